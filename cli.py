@@ -1,0 +1,271 @@
+"""`quad3dof` command line: run, replay, list, model.
+
+Exit status: 0 success (run: pass criteria hold), 1 run failed its criteria or
+diverged, 2 bad input (one line on stderr naming the field and what was expected).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from quad3dof import __version__
+from quad3dof.twin.errors import InputError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit status 2."""
+
+    def error(self, message: str) -> None:  # noqa: D102
+        sys.stderr.write(f"quad3dof: error: {message}\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _versions() -> dict:
+    import control as ct
+    import mujoco
+    import rerun
+
+    return {"quad3dof": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "python-control": ct.__version__, "rerun-sdk": rerun.__version__,
+            "python": platform.python_version()}
+
+
+def _finite_float(name: str):
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, found {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name}: expected a finite number, found {text!r}")
+        return v
+    return conv
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed: expected a non-negative integer, found {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed: expected a non-negative integer, found {text!r}")
+    return v
+
+
+def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, seed: int, **overlay) -> None:
+    from quad3dof.twin import logio, outputs
+
+    if record:
+        from quad3dof import recording
+
+        recording.write(out / f"{name}.rrd", rig, traj, name, seed, **overlay)
+    outputs.write_text(out / f"{name}.csv", logio.trajectory_csv(traj))
+    outputs.write_json(out / f"{name}.json", summary)
+
+
+def cmd_run(args) -> int:
+    import dataclasses
+
+    from quad3dof.control import registry
+    from quad3dof.control.base import TorqueCommander
+    from quad3dof.scenarios import loader
+    from quad3dof.twin import loop, metrics, model
+    from quad3dof.twin.mixer import Mixer
+
+    sc = loader.find(args.scenario)
+    variant = args.variant or sc.variant
+    controller_name = args.controller or sc.controller
+    plan = sc.plan
+    changes = {}
+    if args.rate is not None:
+        if args.rate <= 0:
+            raise InputError("--rate", "a positive controller rate [Hz]", args.rate)
+        changes["rate_hz"] = args.rate
+    if args.duration is not None:
+        if args.duration <= 0:
+            raise InputError("--duration", "a positive duration [s]", args.duration)
+        changes["duration_s"] = args.duration
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    plan = dataclasses.replace(plan, record_poses=not args.no_record, **changes)
+    rig = model.build(variant)
+    loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
+    ctl = registry.make(controller_name, rig, plan.rate_hz)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant, "controller": controller_name,
+                "rate_hz": plan.rate_hz, "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks,
+                "seed": plan.seed, "physics_timestep_s": rig.timestep_s, "free": list(rig.free)}
+    summary = {"settings": settings, "versions": _versions(),
+               "controller_gains": {"K": np.asarray(getattr(ctl, "gains", np.zeros((0,)))).tolist(),
+                                    "state_order": ["rate", "angle_error", "integral_angle_error"]}}
+    try:
+        traj = loop.simulate(rig, plan, TorqueCommander(ctl, Mixer(rig.rotors)))
+        status, reason = None, None
+    except loop.DivergedRun as exc:
+        traj, status, reason = exc.trajectory, "diverged", str(exc)
+    summary["metrics"] = metrics.summary(traj, rig.free, sc.expect.settle_window_s)
+    fails = sc.expect.check(summary["metrics"]) if status is None else [reason]
+    summary["status"] = status or ("passed" if not fails else "failed")
+    summary["failures"] = fails
+    _write_outputs(out, sc.name, rig, traj, summary, not args.no_record, plan.seed)
+    m = summary["metrics"]
+    rmse = ", ".join(f"{a} {v:.3f}" for a, v in m["rmse_deg"].items())
+    final = ", ".join(f"{a} {v:.3f}" for a, v in m["final_error_deg"].items())
+    print(f"{sc.name}: {summary['status']} ({controller_name} on {variant} at {plan.rate_hz:g} Hz, "
+          f"{plan.duration_s:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m['itse']:.4g}; "
+          f"saturated {m['saturation_time_s']:.2f} s -> {out}/")
+    for f in fails:
+        print(f"  {f}")
+    return EXIT_OK if summary["status"] == "passed" else EXIT_FAILED
+
+
+def cmd_replay(args) -> int:
+    from quad3dof.twin import logio, loop, model
+    from quad3dof.twin.ahrs import AhrsConfig
+    from quad3dof.twin.units import DEG_PER_RAD
+
+    log = logio.read_csv(args.log)
+    variant = args.variant or "nominal"
+    free = model.parse_axes(args.free, "--free") if args.free else None
+    rig = model.build(variant, free=free)
+    dt = np.diff(log.t_s)
+    if len(log.t_s) < 2 or np.max(np.abs(dt - dt.mean())) > 1e-6 * max(1.0, dt.mean()) + 1e-9:
+        raise InputError(f"{args.log}: column t_s", "evenly spaced rows (one row per controller tick)",
+                         f"spacing {dt.min():.6g} to {dt.max():.6g} s" if len(dt) else "one row")
+    rate = 1.0 / float(dt.mean())
+    rate = round(rate, 6)
+    x0 = np.where([a in rig.free for a in model.AXES], log.attitude[0], 0.0)
+    w0 = np.where([a in rig.free for a in model.AXES], log.rates[0], 0.0)
+    plan = loop.RunPlan(duration_s=len(log.t_s) / rate, rate_hz=rate, attitude0_deg=tuple(np.degrees(x0)),
+                        rates0_dps=tuple(np.degrees(w0)), omega0_rpm=tuple(log.omega_rpm[0]),
+                        ahrs=AhrsConfig.noiseless(), record_poses=not args.no_record)
+    name = Path(args.log).stem
+    out = Path(args.out) if args.out else Path("runs") / name
+    try:
+        traj = loop.simulate(rig, plan, loop.Playback(log.omega_rpm))
+        status = "completed"
+        reason = None
+    except loop.DivergedRun as exc:
+        traj, status, reason = exc.trajectory, "diverged", str(exc)
+    n = len(traj.t_s)
+    err = {}
+    for i, axis in enumerate(model.AXES):
+        if axis in rig.free and n:
+            e = traj.state[:n, i] - log.attitude[:n, i]
+            if axis == "yaw":
+                e = (e + np.pi) % (2 * np.pi) - np.pi
+            err[axis] = float(np.sqrt(np.mean(e**2)) * DEG_PER_RAD)
+    summary = {"settings": {"log": str(args.log), "variant": variant, "free": list(rig.free), "rate_hz": rate,
+                            "physics_timestep_s": rig.timestep_s, "seed": 0},
+               "versions": _versions(), "status": status, "failures": [reason] if reason else [],
+               "metrics": {"rmse_twin_vs_log_deg": err, "rows": n}}
+    _write_outputs(out, name, rig, traj, summary, not args.no_record, 0,
+                   log_attitude_rad=log.attitude[:n], log_rates_rad_s=log.rates[:n])
+    print(f"{name}: replay {status} on {variant} (free {','.join(rig.free)}, {rate:g} Hz, {n} rows); "
+          f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in err.items()) + f" -> {out}/")
+    return EXIT_OK if status == "completed" else EXIT_FAILED
+
+
+def cmd_list(args) -> int:
+    from quad3dof.control.registry import CONTROLLERS
+    from quad3dof.scenarios import loader
+    from quad3dof.twin.model import VARIANTS
+
+    print("scenarios:")
+    for name in loader.names():
+        print(f"  {name:12s} {loader.find(name).description}")
+    print("controllers:")
+    for name, text in CONTROLLERS.items():
+        print(f"  {name:12s} {text}")
+    print("variants:")
+    for v in VARIANTS:
+        print(f"  {v.name:12s} {v.description}")
+    return EXIT_OK
+
+
+def cmd_model(args) -> int:
+    from quad3dof.twin import linear, model
+    from quad3dof.twin.gamma import TABLE10
+
+    rig = model.build(args.variant)
+    hp = linear.hover_physics(rig)
+    a_lin, b_lin = linear.linearized(rig)
+    info = {"variant": rig.variant, "free": list(rig.free), "inertia_kgm2": hp.inertia.tolist(),
+            "pendulum_mgh_nm": list(hp.mgh_nm), "damping_nms": list(hp.damping),
+            "rotor_inertia_kgm2": hp.rotor_inertia, "gamma_paper_table10": TABLE10.as_dict(),
+            "A_linearized": a_lin.tolist(), "B_linearized": b_lin.tolist(), "state_order": list(linear.STATE_NAMES),
+            "input_order": ["L", "M", "N"]}
+    if len(rig.free) == 3:
+        g = linear.rig_gamma(rig)
+        a_an, b_an = linear.analytic(g, hp.mgh_nm, hp.damping)
+        info.update({"gamma_model": g.as_dict(), "A_analytic": a_an.tolist(), "B_analytic": b_an.tolist(),
+                     "B_max_relative_difference": float(np.abs(b_an - b_lin).max() / np.abs(b_an).max())})
+    if args.json:
+        print(json.dumps(info, indent=2, sort_keys=True))
+        return EXIT_OK
+    np.set_printoptions(precision=6, suppress=False, linewidth=120)
+    print(f"variant {rig.variant} (free: {', '.join(rig.free)})")
+    print(f"inertia about the pivot at zero attitude [kg m^2]:\n{hp.inertia}")
+    print(f"pendulum m g h (roll, pitch) [N m]: {hp.mgh_nm[0]:.6g}, {hp.mgh_nm[1]:.6g}")
+    if "gamma_model" in info:
+        print("Gamma        model (this variant)   paper Table 10")
+        for k, v in info["gamma_model"].items():
+            print(f"  {k:4s} {v:22.6g} {TABLE10.as_dict()[k]:16.6g}")
+        print(f"B rate rows, analytic (eq. 18):\n{b_an[[0, 2, 4]]}")
+    print(f"B rate rows, linearized from MuJoCo:\n{b_lin[[0, 2, 4]]}")
+    print(f"A rate rows over angles, linearized:\n{a_lin[[0, 2, 4]][:, [1, 3, 5]]}")
+    if "B_max_relative_difference" in info:
+        print(f"max |B_analytic - B_linearized| / max |B| = {info['B_max_relative_difference']:.2e}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from quad3dof.twin.model import VARIANT_NAMES
+
+    p = _Parser(prog="quad3dof", description="MuJoCo digital twin of a 3-DoF gimballed quadrotor rig")
+    p.add_argument("--version", action="version", version=f"quad3dof {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scenario headless; writes NAME.rrd, NAME.csv, NAME.json")
+    r.add_argument("scenario", help="a shipped scenario name (see `quad3dof list`) or a .toml path")
+    r.add_argument("--controller")
+    r.add_argument("--variant", choices=VARIANT_NAMES)
+    r.add_argument("--rate", type=_finite_float("--rate"), help="controller rate [Hz]; must divide the physics rate")
+    r.add_argument("--duration", type=_finite_float("--duration"), help="simulated time [s]")
+    r.add_argument("--seed", type=_seed)
+    r.add_argument("--out", help="output folder (default runs/NAME/)")
+    r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
+    r.set_defaults(func=cmd_run)
+    rp = sub.add_parser("replay", help="drive the twin open loop with a log's rotor commands")
+    rp.add_argument("log", help="a CSV rig log (conventions.md schema)")
+    rp.add_argument("--variant", choices=VARIANT_NAMES)
+    rp.add_argument("--free", help="free axes, e.g. roll,pitch (default: the variant's)")
+    rp.add_argument("--out")
+    rp.add_argument("--no-record", action="store_true")
+    rp.set_defaults(func=cmd_replay)
+    ls = sub.add_parser("list", help="scenarios, controllers, variants")
+    ls.set_defaults(func=cmd_list)
+    mo = sub.add_parser("model", help="inertia, Gamma, A and B (analytic vs linearized)")
+    mo.add_argument("--variant", choices=VARIANT_NAMES, default="nominal")
+    mo.add_argument("--json", action="store_true")
+    mo.set_defaults(func=cmd_model)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script and of `python -m quad3dof`."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        sys.stderr.write(f"quad3dof: error: {exc}\n")
+        return EXIT_BAD_INPUT

@@ -1,0 +1,126 @@
+"""Rerun recordings of runs (an entry-point module: only the CLI imports it).
+
+Rerun is a sink: the run is simulated first, then whole series are sent with
+`send_columns` on a sim-time timeline ("sim_time").  Layout:
+
+    rig/<body>            world pose per tick (Transform3D), meshes static below it
+    log_rig/quad          (replays) the logged attitude as a ghost of the body
+    angles/<axis>[ _ref | _measured | _log ]   [deg]
+    rates/<p|q|r>[ _measured | _log ]          [deg/s]
+    rotors/omega<i>_cmd, rotors/omega<i>_actual [rpm]
+    torques/u_<axis> [N m], disturbance/... [N m, rpm]
+"""
+
+from __future__ import annotations
+
+import uuid
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from scipy.spatial.transform import Rotation
+
+from quad3dof.twin import meshes
+from quad3dof.twin.loop import RECORDED_BODIES, Trajectory
+from quad3dof.twin.model import AXES, Rig
+from quad3dof.twin.outputs import atomic_path
+from quad3dof.twin.units import DEG_PER_RAD, wxyz_to_xyzw
+
+TIMELINE = "sim_time"
+_RATES = ("p", "q", "r")
+
+
+def _blueprint(replay: bool) -> rrb.Blueprint:
+    series = [rrb.TimeSeriesView(origin="angles", name="Euler angles [deg]"),
+              rrb.TimeSeriesView(origin="rates", name="rates [deg/s]"),
+              rrb.TimeSeriesView(origin="rotors", name="rotor speeds [rpm]")]
+    if not replay:
+        series.append(rrb.TimeSeriesView(origin="torques", name="control torques [N m]"))
+        series.append(rrb.TimeSeriesView(origin="disturbance", name="disturbances"))
+    return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/", contents=["rig/**", "log_rig/**"], name="rig"),
+                                        rrb.Vertical(*series), column_shares=[2, 3]),
+                         collapse_panels=True)
+
+
+def _scalars(rec: rr.RecordingStream, path: str, times: rr.TimeColumn, values: np.ndarray) -> None:
+    rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+
+def _log_meshes(rec: rr.RecordingStream, rig: Rig, root: str, bodies, alpha: float | None = None) -> None:
+    for m in meshes.model_meshes(rig.model):
+        if m.body not in bodies:
+            continue
+        rgba = np.array(m.rgba)
+        if alpha is not None:
+            rgba[3] = alpha
+        rec.log(f"{root}/{m.body}/{m.name}",
+                rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces,
+                          albedo_factor=(rgba * 255).astype(np.uint8)), static=True)
+
+
+def recording_id(name: str, seed: int) -> str:
+    """A deterministic recording id for a run (same inputs, same id)."""
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"quad3dof/{name}/{seed}"))
+
+
+def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
+          log_attitude_rad: np.ndarray | None = None, log_rates_rad_s: np.ndarray | None = None) -> None:
+    """Write the recording of one run atomically.
+
+    Args:
+        path: the .rrd file.
+        rig: the variant that ran (its meshes are logged).
+        traj: the run.
+        name: the run's name (recording id with the seed).
+        seed: the run's seed.
+        log_attitude_rad: for replays, the logged (phi, theta, psi) (n, 3) to overlay.
+        log_rates_rad_s: for replays, the logged rates (n, 3) to overlay.
+    """
+    rec = rr.RecordingStream("quad3dof", recording_id=recording_id(name, seed), send_properties=False)
+    with atomic_path(path) as tmp:
+        rec.save(str(tmp))
+        rec.send_blueprint(_blueprint(log_attitude_rad is not None))
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
+        _log_meshes(rec, rig, "rig", RECORDED_BODIES)
+        if traj.poses is not None:
+            for j, body in enumerate(RECORDED_BODIES):
+                rec.send_columns(f"rig/{body}", indexes=[times], columns=rr.Transform3D.columns(
+                    translation=traj.poses[:, j, :3], quaternion=wxyz_to_xyzw(traj.poses[:, j, 3:])))
+        deg = traj.state * DEG_PER_RAD
+        meas = traj.measured * DEG_PER_RAD
+        for i, axis in enumerate(AXES):
+            if axis not in rig.free:
+                continue
+            _scalars(rec, f"angles/{axis}", times, deg[:, i])
+            _scalars(rec, f"angles/{axis}_measured", times, meas[:, i])
+            if log_attitude_rad is None:
+                _scalars(rec, f"angles/{axis}_ref", times, traj.ref[:, i] * DEG_PER_RAD)
+                _scalars(rec, f"torques/u_{axis}", times, traj.torque_cmd_nm[:, i])
+                _scalars(rec, f"disturbance/torque_{axis}_nm", times, traj.torque_dist_nm[:, i])
+            else:
+                _scalars(rec, f"angles/{axis}_log", times, log_attitude_rad[:, i] * DEG_PER_RAD)
+        for i, name_r in enumerate(_RATES):
+            _scalars(rec, f"rates/{name_r}", times, deg[:, 3 + i])
+            _scalars(rec, f"rates/{name_r}_measured", times, meas[:, 3 + i])
+            if log_rates_rad_s is not None:
+                _scalars(rec, f"rates/{name_r}_log", times, log_rates_rad_s[:, i] * DEG_PER_RAD)
+        for i in range(4):
+            _scalars(rec, f"rotors/omega{i + 1}_cmd", times, traj.omega_cmd_rpm[:, i])
+            _scalars(rec, f"rotors/omega{i + 1}_actual", times, traj.omega_rpm[:, i])
+            if log_attitude_rad is None:
+                _scalars(rec, f"disturbance/rotor{i + 1}_rpm", times, traj.rotor_dist_rpm[:, i])
+        if log_attitude_rad is not None and traj.poses is not None:
+            _log_meshes(rec, rig, "log_rig", ("quad",), alpha=0.35)
+            # ghost of the logged attitude: the rig's base frame times ZYX Euler angles
+            base_id = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_BODY, "base")
+            base_q = Rotation.from_quat(wxyz_to_xyzw(rig.model.body_quat[base_id]))
+            euler = Rotation.from_euler("ZYX", log_attitude_rad[:, ::-1])
+            q = (base_q * euler).as_quat()
+            pivot = traj.poses[:, RECORDED_BODIES.index("quad"), :3]
+            rec.send_columns("log_rig/quad", indexes=[times], columns=rr.Transform3D.columns(
+                translation=pivot, quaternion=q))
+        rec.flush(timeout_sec=60.0)
+        rec.disconnect()

@@ -1,0 +1,1 @@
+"""Scenario files: TOML data for `quad3dof run` (see scenarios/README.md)."""

@@ -1,0 +1,41 @@
+"""Exceptions that cross the package boundary.
+
+`InputError` is bad input from a user (exit status 2 at the CLI); `DivergenceError`
+is a simulation that left the physically meaningful region (NaN, MuJoCo warning,
+angle beyond limits).  Both carry one line meant for a human.
+"""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """Bad user input: a file, field or option with an unexpected value.
+
+    Args:
+        where: the file, option or field at fault (e.g. ``"scenarios/x.toml: duration_s"``).
+        expected: what was expected.
+        found: what was found.
+    """
+
+    def __init__(self, where: str, expected: str, found: object = None) -> None:
+        self.where = where
+        self.expected = expected
+        self.found = found
+        msg = f"{where}: expected {expected}"
+        if found is not None:
+            msg += f", found {found!r}"
+        super().__init__(msg)
+
+
+class DivergenceError(RuntimeError):
+    """A run that diverged.
+
+    Args:
+        t_s: simulated time of the first offending sample [s].
+        reason: which quantity failed and how.
+    """
+
+    def __init__(self, t_s: float, reason: str) -> None:
+        self.t_s = float(t_s)
+        self.reason = reason
+        super().__init__(f"diverged at t = {t_s:.3f} s: {reason}")

@@ -1,0 +1,140 @@
+"""Inertia, Gamma and the linear model (eq. 16-18) of a rig variant.
+
+`analytic` builds A, B from a Gamma set (plus the rig's pendulum and viscous terms);
+`linearized` differentiates MuJoCo itself (mjd_transitionFD) at hover.  The two must
+agree; tests/test_linear.py holds them to 1%.
+
+State order is the paper's: x = (p, phi, q, theta, r, psi); inputs u = (L, M, N) [N m].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from quad3dof.twin.gamma import Gamma
+from quad3dof.twin.loop import RunPlan, initial_data
+from quad3dof.twin.mixer import Mixer
+from quad3dof.twin.model import Rig
+
+STATE_NAMES = ("p", "phi", "q", "theta", "r", "psi")
+RATE_ROWS = (0, 2, 4)
+ANGLE_ROWS = (1, 3, 5)
+
+
+@dataclasses.dataclass(frozen=True)
+class HoverPhysics:
+    """What the linear model needs of a variant, read from MuJoCo at zero attitude.
+
+    Attributes:
+        inertia: (3, 3) effective inertia tensor about the pivot in body axes, rings
+            included (their share at zero attitude) [kg m^2].  Locked axes: NaN rows.
+        mgh_nm: pendulum moments (roll, pitch) of the moving mass above the pivot [N m].
+        damping: viscous joint damping (roll, pitch, yaw) [N m s/rad].
+        rotor_inertia: I_rotor [kg m^2].
+    """
+
+    inertia: np.ndarray
+    mgh_nm: tuple[float, float]
+    damping: tuple[float, float, float]
+    rotor_inertia: float
+
+
+def hover_physics(rig: Rig) -> HoverPhysics:
+    """Read inertia, pendulum moments and damping of a variant at zero attitude."""
+    model = rig.model
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    inertia = np.full((3, 3), np.nan)
+    free = [i for i in range(3) if rig.dof_adr[i] >= 0]
+    for i in free:
+        for j in free:
+            inertia[i, j] = full[rig.dof_adr[i], rig.dof_adr[j]]
+    g = -float(model.opt.gravity[2])
+    pivot = data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "pivot")]
+    mgh = []
+    for body in ("quad", "pitch_ring"):  # what the roll and the pitch joint carry
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        mgh.append(float(model.body_subtreemass[bid] * g * (data.subtree_com[bid][2] - pivot[2])))
+    damping = tuple(float(model.dof_damping[a]) if a >= 0 else 0.0 for a in rig.dof_adr)
+    return HoverPhysics(inertia=inertia, mgh_nm=(mgh[0], mgh[1]), damping=damping,
+                        rotor_inertia=rig.rotors.inertia)
+
+
+def rig_gamma(rig: Rig) -> Gamma:
+    """Gamma of a variant from its MuJoCo inertia (all three axes must be free)."""
+    hp = hover_physics(rig)
+    if np.isnan(hp.inertia).any():
+        raise ValueError(f"rig_gamma needs all axes free; variant {rig.variant!r} has {rig.free}")
+    return Gamma.from_inertia(hp.inertia, hp.rotor_inertia)
+
+
+def analytic(gamma: Gamma, mgh_nm=(0.0, 0.0), damping=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """A (6, 6) and B (6, 3) of eq. (16-18), plus the pendulum and damping terms.
+
+    The rate rows of B are [[G3, 0, G4], [0, G8, 0], [G4, 0, G11]]; gravity adds
+    m g h (phi, theta, 0) and damping -c (p, q, r) to the torques.
+    """
+    ginv = gamma.input_matrix
+    a = np.zeros((6, 6))
+    b = np.zeros((6, 3))
+    grav = np.diag([mgh_nm[0], mgh_nm[1], 0.0])
+    damp = -np.diag(damping)
+    for i, ri in enumerate(RATE_ROWS):
+        a[ANGLE_ROWS[i], ri] = 1.0
+        b[ri] = ginv[i]
+        for j in range(3):
+            a[ri, ANGLE_ROWS[j]] = (ginv @ grav)[i, j]
+            a[ri, RATE_ROWS[j]] = (ginv @ damp)[i, j]
+    return a, b
+
+
+def linearized(rig: Rig, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """A (6, 6), B (6, 3) by finite differences of MuJoCo (mjd_transitionFD) at hover.
+
+    B is taken with respect to the body torques (L, M, N) through the mixer's Jacobian
+    at hover; with a motor lag, the thrust enters through the actuator states, so the
+    columns of A over those states are used (the lag itself is a separate block).
+    Locked axes give zero rows and columns.  Joint friction (Coulomb) is left out.
+    """
+    model = rig.model
+    mixer = Mixer(rig.rotors)
+    data = initial_data(rig, RunPlan(duration_s=1.0), mixer.hover_rpm)
+    nx = 2 * model.nv + model.na
+    ad = np.zeros((nx, nx))
+    bd = np.zeros((nx, model.nu))
+    # Coulomb friction (frictionloss) is a constraint that absorbs small perturbations:
+    # it is not differentiable, so it is switched off while differentiating.
+    flags = model.opt.disableflags
+    model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    try:
+        mujoco.mjd_transitionFD(model, data, eps, True, ad, bd, None, None)
+    finally:
+        model.opt.disableflags = flags
+    dt = model.opt.timestep
+    # dThrust_i / du: thrust = b Omega^2, Omega^2 = Om^2 + mixer.matrix u
+    dthrust_du = rig.rotors.b * mixer.matrix
+    if model.na:
+        cols = [2 * model.nv + model.actuator_actadr[a] for a in rig.thrust_act]
+        dv_dthrust = ad[:, cols]
+    else:
+        dv_dthrust = bd[:, list(rig.thrust_act)]
+    a = np.zeros((6, 6))
+    b = np.zeros((6, 3))
+    nv = model.nv
+    for i, dof_i in enumerate(rig.dof_adr):
+        if dof_i < 0:
+            continue
+        vrow = nv + dof_i
+        b[RATE_ROWS[i]] = (dv_dthrust[vrow] @ dthrust_du) / dt
+        a[ANGLE_ROWS[i], RATE_ROWS[i]] = 1.0
+        for j, dof_j in enumerate(rig.dof_adr):
+            if dof_j < 0:
+                continue
+            a[RATE_ROWS[i], ANGLE_ROWS[j]] = ad[vrow, dof_j] / dt
+            a[RATE_ROWS[i], RATE_ROWS[j]] = (ad[vrow, nv + dof_j] - (i == j)) / dt
+    return a, b

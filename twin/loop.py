@@ -1,0 +1,316 @@
+"""The fixed-rate control loop, written once and used by every run.
+
+Physics steps at the model's timestep; the commander runs every ``steps_per_tick`` steps
+with a zero-order hold, optionally one tick late (computation delay).  Each tick:
+
+1. read the true attitude (twin.state.attitude) and form the AHRS measurement;
+2. ask the commander for rotor speed commands [rpm];
+3. add scheduled rotor-speed disturbances, clip to the ESC range, hold for the tick;
+4. apply scheduled body-torque disturbances; step the physics;
+5. refuse to go on when anything is non-finite, MuJoCo warned, or an angle left its range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from quad3dof.twin.ahrs import AhrsConfig
+from quad3dof.twin.errors import DivergenceError, InputError
+from quad3dof.twin.model import AXES, Rig
+from quad3dof.twin.schedule import (RotorSpeedStep, Setpoint, TorquePulse, rotor_disturbance_rpm,
+                                    torque_disturbance_nm)
+from quad3dof.twin.state import attitude, set_attitude
+from quad3dof.twin.units import DEG_PER_RAD, RPM_PER_RAD_S
+
+#: |pitch| beyond which a run is declared diverged: the ZYX gimbal locks at 90 deg [deg].
+PITCH_LIMIT_DEG = 85.0
+RECORDED_BODIES = ("yaw_ring", "pitch_ring", "quad", "rotor1", "rotor2", "rotor3", "rotor4")
+
+
+class Commander(Protocol):
+    """What the loop closes around: measurement and set-point in, rotor commands out."""
+
+    def reset(self) -> None:
+        """Forget all internal state (integrators, filters, delays)."""
+
+    def command(self, k: int, y: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One tick.
+
+        Args:
+            k: tick index.
+            y: AHRS measurement (phi, theta, psi, p, q, r) [rad, rad/s], (6,).
+            ref: set-point (phi, theta, psi) [rad], (3,).
+
+        Returns:
+            Rotor speed commands (4,) [rpm], before clipping, and the body torque
+            command (3,) [N m] behind them (zeros for open-loop playback).
+        """
+
+
+def steps_per_tick(timestep_s: float, rate_hz: float) -> int:
+    """Physics steps per controller tick, refusing rates that do not divide the physics rate."""
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError("rate_hz", "a positive controller rate [Hz]", rate_hz)
+    physics_hz = 1.0 / timestep_s
+    n = physics_hz / rate_hz
+    if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
+        raise InputError("rate_hz", f"a rate that divides the physics rate {physics_hz:g} Hz "
+                         f"(e.g. 50, 100, 250, 500 Hz)", f"{rate_hz:g} Hz ({n:.4g} steps per tick)")
+    return int(round(n))
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPlan:
+    """Everything a run needs besides the rig and the commander.
+
+    Attributes:
+        duration_s: simulated time [s].
+        rate_hz: controller rate [Hz]; must divide the physics rate.
+        delay_ticks: computation delay, 0 or 1 tick.
+        attitude0_deg: initial (roll, pitch, yaw) [deg].
+        rates0_dps: initial body rates (p, q, r) [deg/s].
+        omega0_rpm: initial rotor speeds (4,) [rpm]; None: the mixer's hover speed.
+        setpoint: attitude set-point.
+        rotor_steps: rotor-speed disturbances.
+        torque_pulses: body-torque disturbances.
+        ahrs: AHRS noise model.
+        seed: seed of the AHRS noise.
+        record_poses: keep every body's world pose per tick (for recordings).
+    """
+
+    duration_s: float
+    rate_hz: float = 50.0
+    delay_ticks: int = 0
+    attitude0_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rates0_dps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    omega0_rpm: tuple[float, float, float, float] | None = None
+    setpoint: Setpoint = Setpoint()
+    rotor_steps: tuple[RotorSpeedStep, ...] = ()
+    torque_pulses: tuple[TorquePulse, ...] = ()
+    ahrs: AhrsConfig = AhrsConfig()
+    seed: int = 0
+    record_poses: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise InputError("duration_s", "a positive duration [s]", self.duration_s)
+        if self.delay_ticks not in (0, 1):
+            raise InputError("delay_ticks", "0 or 1", self.delay_ticks)
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise InputError("seed", "a non-negative integer", self.seed)
+
+    def n_ticks(self) -> int:
+        """Number of controller ticks (rows of the trajectory)."""
+        return int(round(self.duration_s * self.rate_hz))
+
+
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """A run, one row per controller tick, SI units.
+
+    Attributes:
+        t_s: tick times (n,) [s].
+        state: true (phi, theta, psi, p, q, r) (n, 6) [rad, rad/s].
+        measured: AHRS output, same layout; yaw wrapped to [-pi, pi) (n, 6).
+        ref: set-points (phi, theta, psi) (n, 3) [rad].
+        omega_cmd_rpm: rotor speeds sent to the ESCs, after disturbance and clipping (n, 4) [rpm].
+        omega_rpm: actual rotor speeds at the tick (n, 4) [rpm].
+        torque_cmd_nm: commander's body torques (n, 3) [N m].
+        torque_dist_nm: applied body-torque disturbance (n, 3) [N m].
+        rotor_dist_rpm: applied rotor-speed disturbance (n, 4) [rpm].
+        saturated: any rotor command clipped (n,).
+        poses: world pose of RECORDED_BODIES per tick, (n, 7, 7) as pos xyz + quat wxyz; or None.
+        rate_hz: controller rate [Hz].
+    """
+
+    t_s: np.ndarray
+    state: np.ndarray
+    measured: np.ndarray
+    ref: np.ndarray
+    omega_cmd_rpm: np.ndarray
+    omega_rpm: np.ndarray
+    torque_cmd_nm: np.ndarray
+    torque_dist_nm: np.ndarray
+    rotor_dist_rpm: np.ndarray
+    saturated: np.ndarray
+    poses: np.ndarray | None
+    rate_hz: float
+
+    def head(self, n: int) -> Trajectory:
+        """The first n rows."""
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[:n] for f in dataclasses.fields(self)
+                                            if isinstance(getattr(self, f.name), np.ndarray)})
+
+
+class DivergedRun(DivergenceError):
+    """A divergence with the trajectory up to (excluding) the offending tick."""
+
+    def __init__(self, t_s: float, reason: str, trajectory: Trajectory) -> None:
+        super().__init__(t_s, reason)
+        self.trajectory = trajectory
+
+
+def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
+    """MjData at the plan's initial attitude, rotors spinning at omega0 (no spin-up transient)."""
+    data = mujoco.MjData(rig.model)
+    try:
+        set_attitude(rig, data, np.radians(plan.attitude0_deg), np.radians(plan.rates0_dps))
+    except ValueError as exc:
+        raise InputError("initial attitude", str(exc), plan.attitude0_deg) from None
+    for i, axis in enumerate(AXES):
+        lim = rig.limits_rad[i]
+        if lim is not None and rig.qpos_adr[i] >= 0 and not lim[0] <= math.radians(plan.attitude0_deg[i]) <= lim[1]:
+            raise InputError(f"initial attitude ({axis})", f"an angle inside the stops "
+                             f"[{math.degrees(lim[0]):.1f}, {math.degrees(lim[1]):.1f}] deg", plan.attitude0_deg[i])
+    omega0 = np.full(4, hover_rpm) if plan.omega0_rpm is None else np.asarray(plan.omega0_rpm, dtype=float)
+    _apply_rotors(rig, data, omega0 / RPM_PER_RAD_S)
+    if rig.model.na:
+        for i, a in enumerate(rig.thrust_act):
+            data.act[rig.model.actuator_actadr[a]] = rig.rotors.b * (omega0[i] / RPM_PER_RAD_S) ** 2
+    for i, adr in enumerate(rig.rotor_dof_adr):
+        data.qvel[adr] = omega0[i] / RPM_PER_RAD_S
+    mujoco.mj_forward(rig.model, data)
+    return data
+
+
+def _apply_rotors(rig: Rig, data: mujoco.MjData, omega_rad_s: np.ndarray) -> None:
+    b = rig.rotors.b
+    ctrl = data.ctrl
+    for i in range(4):
+        w = omega_rad_s[i]
+        ctrl[rig.thrust_act[i]] = b * w * w
+        ctrl[rig.spin_act[i]] = w
+
+
+def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | None = None) -> Trajectory:
+    """Run the fixed-rate loop.
+
+    Args:
+        rig: the compiled variant.
+        plan: duration, rate, initial state, set-points, disturbances, AHRS, seed.
+        commander: the controller (or playback) closing the loop.
+        hover_rpm: initial rotor speed when plan.omega0_rpm is None [rpm].
+
+    Returns:
+        The trajectory, one row per tick.
+
+    Raises:
+        InputError: a rate that does not divide the physics rate, bad initial state.
+        DivergedRun: non-finite state or command, a MuJoCo warning, pitch beyond
+            PITCH_LIMIT_DEG; carries the trajectory up to the failure.
+    """
+    model = rig.model
+    nstep = steps_per_tick(rig.timestep_s, plan.rate_hz)
+    n = plan.n_ticks()
+    dt_tick = 1.0 / plan.rate_hz
+    hover = rig.rotors.omega_mean_rpm if hover_rpm is None else hover_rpm
+    data = initial_data(rig, plan, hover)
+    commander.reset()
+
+    t = np.arange(n) * dt_tick
+    ref = plan.setpoint.evaluate_rad(t)
+    noise = plan.ahrs.noise(n, np.random.default_rng(plan.seed))
+    rotor_dist = rotor_disturbance_rpm(plan.rotor_steps, t)
+    torque_dist = torque_disturbance_nm(plan.torque_pulses, t)
+    has_torque_dist = bool(np.any(torque_dist))
+    euler_rates = plan.ahrs.rates == "euler"
+
+    state = np.empty((n, 6))
+    measured = np.empty((n, 6))
+    omega_cmd = np.empty((n, 4))
+    omega_act = np.empty((n, 4))
+    torque_cmd = np.empty((n, 3))
+    saturated = np.zeros(n, dtype=bool)
+    body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in RECORDED_BODIES]
+    poses = np.empty((n, len(body_ids), 7)) if plan.record_poses else None
+
+    lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
+    rotor_dof = np.asarray(rig.rotor_dof_adr)
+    quad = rig.quad_body
+    pitch_limit = math.radians(PITCH_LIMIT_DEG)
+    warn = data.warning
+    held = np.full(4, hover) if plan.omega0_rpm is None else np.asarray(plan.omega0_rpm, dtype=float)
+    pending = held.copy()
+    qacc_warning = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    def fail(k: int, reason: str) -> DivergedRun:
+        traj = Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
+                          torque_dist[:k], rotor_dist[:k], saturated[:k], None if poses is None else poses[:k],
+                          plan.rate_hz)
+        return DivergedRun(k * dt_tick, reason, traj)
+
+    for k in range(n):
+        x = attitude(rig, data)
+        if not math.isfinite(x.sum()):
+            bad = ("phi", "theta", "psi", "p", "q", "r")[int(np.argmin(np.isfinite(x)))]
+            raise fail(k, f"state {bad} is not finite")
+        if abs(x[1]) > pitch_limit:
+            raise fail(k, f"|pitch| = {math.degrees(abs(x[1])):.1f} deg beyond {PITCH_LIMIT_DEG} deg (gimbal lock)")
+        state[k] = x
+        y = x + noise[k]
+        if euler_rates:
+            sp, cp, ct = math.sin(x[0]), math.cos(x[0]), math.cos(x[1])
+            w = x[4] * sp + x[5] * cp
+            y[3:] = (x[3] + w * math.tan(x[1]), x[4] * cp - x[5] * sp, w / ct) + noise[k, 3:]
+        y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
+        measured[k] = y
+        omega_act[k] = data.qvel[rotor_dof]
+        if poses is not None:
+            poses[k, :, :3] = data.xpos[body_ids]
+            poses[k, :, 3:] = data.xquat[body_ids]
+
+        cmd, u = commander.command(k, y, ref[k])
+        torque_cmd[k] = u
+        cmd = cmd + rotor_dist[k]
+        if not math.isfinite(cmd.sum()):
+            raise fail(k, f"rotor command {cmd.tolist()} is not finite")
+        clipped = np.clip(cmd, lo, hi)
+        saturated[k] = bool(np.any(clipped != cmd))
+        if plan.delay_ticks:
+            held, pending = pending, clipped
+        else:
+            held = clipped
+        omega_cmd[k] = held
+        _apply_rotors(rig, data, held / RPM_PER_RAD_S)
+        if has_torque_dist:
+            xmat = data.xmat[quad].reshape(3, 3)
+            data.xfrc_applied[quad, 3:] = xmat @ torque_dist[k]
+        mujoco.mj_step(model, data, nstep)
+        if warn[qacc_warning].number:
+            raise fail(k + 1, f"MuJoCo warning BADQACC (unstable simulation) at {warn[qacc_warning].lastinfo}")
+    omega_act *= RPM_PER_RAD_S
+    return Trajectory(t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist,
+                      saturated, poses, plan.rate_hz)
+
+
+class Playback:
+    """Open-loop commander that plays a table of rotor commands, one row per tick.
+
+    Args:
+        omega_rpm: (n, 4) rotor speed commands [rpm]; the last row is held past its end.
+    """
+
+    def __init__(self, omega_rpm: Sequence[Sequence[float]]) -> None:
+        table = np.asarray(omega_rpm, dtype=float)
+        if table.ndim != 2 or table.shape[1] != 4 or len(table) == 0 or not np.all(np.isfinite(table)):
+            raise InputError("omega_rpm", "a non-empty (n, 4) table of finite rotor speeds [rpm]", table.shape)
+        self._table = table
+        self._zero = np.zeros(3)
+
+    def reset(self) -> None:
+        """Nothing to reset: playback is stateless."""
+
+    def command(self, k: int, y: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row k of the table (the last row after the end)."""
+        return self._table[min(k, len(self._table) - 1)], self._zero
+
+
+def degrees(traj: Trajectory) -> np.ndarray:
+    """True attitude and rates of a trajectory in [deg, deg/s], (n, 6)."""
+    return traj.state * DEG_PER_RAD

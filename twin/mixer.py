@@ -1,0 +1,62 @@
+"""The mixer of eq. (5-8): body torques -> rotor speeds, and rotor speeds -> torques."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from quad3dof.twin.model import RotorConstants
+from quad3dof.twin.units import RPM_PER_RAD_S
+
+
+@dataclasses.dataclass(frozen=True)
+class Mixer:
+    """Eq. (5-8) with the rig's spin directions and speed range.
+
+    Attributes:
+        rotors: rotor constants (b, d, d_cg, spin, speed range).
+        omega_mean_rpm: hover speed Om [rpm]; defaults to the rotors' mean speed.
+    """
+
+    rotors: RotorConstants
+    omega_mean_rpm: float | None = None
+
+    def __post_init__(self) -> None:
+        if tuple(self.rotors.spin) != (1, -1, 1, -1):
+            raise ValueError(f"Mixer: eq. (5-8) needs rotors 1, 3 CCW and 2, 4 CW, got spin {self.rotors.spin}")
+        if self.omega_mean_rpm is not None and not self.omega_mean_rpm > 0:
+            raise ValueError(f"Mixer.omega_mean_rpm must be > 0, got {self.omega_mean_rpm}")
+
+    @property
+    def hover_rpm(self) -> float:
+        """Hover speed Om [rpm]."""
+        return self.rotors.omega_mean_rpm if self.omega_mean_rpm is None else float(self.omega_mean_rpm)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """(4, 3) map from torques (L, M, N) [N m] to Omega_i^2 - Om^2 [rad^2/s^2]."""
+        r = self.rotors
+        a, c = 1.0 / (2.0 * r.b * r.d_cg), 1.0 / (4.0 * r.d)
+        return np.array([[0.0, a, c], [a, 0.0, -c], [0.0, -a, c], [-a, 0.0, -c]])
+
+    @property
+    def torque_matrix(self) -> np.ndarray:
+        """(3, 4) map from Omega_i^2 [rad^2/s^2] to torques (L, M, N) [N m]."""
+        r = self.rotors
+        bl = r.b * r.d_cg
+        return np.array([[0.0, bl, 0.0, -bl], [bl, 0.0, -bl, 0.0], [r.d, -r.d, r.d, -r.d]])
+
+    def omega_rpm(self, torque_nm) -> np.ndarray:
+        """Unclipped rotor speed commands [rpm] for torques (3,) [N m]; negative squares give 0."""
+        om2 = (self.hover_rpm / RPM_PER_RAD_S) ** 2 + self.matrix @ np.asarray(torque_nm, dtype=float)
+        return np.sqrt(np.maximum(om2, 0.0)) * RPM_PER_RAD_S
+
+    def clip_rpm(self, omega_rpm) -> np.ndarray:
+        """Clip speeds to the ESC range [rpm]."""
+        return np.clip(omega_rpm, self.rotors.omega_min_rpm, self.rotors.omega_max_rpm)
+
+    def torques(self, omega_rpm) -> np.ndarray:
+        """Body torques (3,) [N m] produced by rotor speeds (4,) [rpm]."""
+        om = np.asarray(omega_rpm, dtype=float) / RPM_PER_RAD_S
+        return self.torque_matrix @ (om * om)

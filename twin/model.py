@@ -1,0 +1,327 @@
+"""The rig model: loading models/quad3dof.xml and deriving its variants with MjSpec.
+
+Every variant is the base MJCF plus a documented list of edits (`VARIANTS`); nothing is
+copied.  `build(variant, free=...)` returns a `Rig`: the compiled MuJoCo model plus the
+indices and rotor constants that the rest of the twin needs, all read from the model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from quad3dof.twin import meshes
+from quad3dof.twin.errors import InputError
+
+MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "quad3dof.xml"
+
+AXES = ("roll", "pitch", "yaw")
+N_ROTORS = 4
+# Added mass, paper section 5.4.3: 50 g on the roll axis, 100 g on the pitch axis.  The
+# paper gives no positions; Fig. 12 shows the weights clamped on the arms.  We place them
+# half-way along the arms (0.1 m from the pivot, in the arm plane z_B = 0): 50 g on the arm of
+# rotor 4 (+y_B, it loads the roll axis) and 100 g on the arm of rotor 1 (+x_B, it loads
+# the pitch axis).  Point masses on the arm axes: they change Ixx, Iyy, Izz (no products
+# of inertia) and move the CG off the pivot axis, so gravity acts at zero attitude.
+ADDED_MASSES = (
+    ("added_roll", 0.050, (0.0, 0.1, 0.0)),  # [kg], [m] in the body frame
+    ("added_pitch", 0.100, (0.1, 0.0, 0.0)),
+)
+_MASSLESS_KG = 1e-7  # MuJoCo refuses moving bodies with zero mass
+_MASSLESS_INERTIA = 1e-10  # [kg m^2]
+
+
+@dataclasses.dataclass(frozen=True)
+class RotorConstants:
+    """Rotor and mixer constants, all read from the compiled model.
+
+    Attributes:
+        b: thrust factor [N s^2/rad^2].
+        d: drag factor [N m s^2/rad^2].
+        d_cg: arm length from the pivot axis to each rotor [m].
+        inertia: rotor spin inertia I_rotor [kg m^2].
+        spin: +1 for rotors turning CCW seen from above, -1 for CW, shape (4,).
+        omega_mean_rpm: hover speed of the mixer, eq. (5-8) [rpm].
+        omega_min_rpm: lowest speed the ESCs accept [rpm].
+        omega_max_rpm: highest speed the ESCs accept [rpm].
+        tau_s: first-order motor time constant, 0 for none [s].
+    """
+
+    b: float
+    d: float
+    d_cg: float
+    inertia: float
+    spin: tuple[int, int, int, int]
+    omega_mean_rpm: float
+    omega_min_rpm: float
+    omega_max_rpm: float
+    tau_s: float
+
+    def __post_init__(self) -> None:
+        for name in ("b", "d", "d_cg", "inertia", "omega_mean_rpm", "omega_max_rpm"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"RotorConstants.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.omega_min_rpm < self.omega_max_rpm:
+            raise ValueError("RotorConstants: need 0 <= omega_min_rpm < omega_max_rpm")
+        if self.tau_s < 0:
+            raise ValueError(f"RotorConstants.tau_s must be >= 0, got {self.tau_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Rig:
+    """A compiled variant of the rig and the indices into its MuJoCo arrays.
+
+    Attributes:
+        model: the compiled MuJoCo model.
+        variant: the variant's name.
+        free: the free gimbal axes, in roll, pitch, yaw order.
+        qpos_adr: qpos address of each gimbal joint (roll, pitch, yaw), -1 when locked.
+        dof_adr: dof address of each gimbal joint (roll, pitch, yaw), -1 when locked.
+        rotor_dof_adr: dof address of each rotor spin joint, shape (4,).
+        thrust_act: actuator ids of the thrust actuators, shape (4,).
+        spin_act: actuator ids of the spin servos, shape (4,).
+        quad_body: body id of the quadrotor frame.
+        rotors: rotor and mixer constants.
+        limits_rad: (low, high) stop of each gimbal joint, None where unlimited.
+    """
+
+    model: mujoco.MjModel
+    variant: str
+    free: tuple[str, ...]
+    qpos_adr: tuple[int, int, int]
+    dof_adr: tuple[int, int, int]
+    rotor_dof_adr: tuple[int, int, int, int]
+    thrust_act: tuple[int, int, int, int]
+    spin_act: tuple[int, int, int, int]
+    quad_body: int
+    rotors: RotorConstants
+    limits_rad: tuple[tuple[float, float] | None, ...]
+
+    @property
+    def timestep_s(self) -> float:
+        """Physics timestep [s]."""
+        return float(self.model.opt.timestep)
+
+
+def _set_massless(body: mujoco.MjsBody) -> None:
+    body.mass = _MASSLESS_KG
+    body.inertia = [_MASSLESS_INERTIA] * 3
+    body.fullinertia = [math.nan] * 6
+
+
+def _ideal(spec: mujoco.MjSpec) -> None:
+    """Ideal pivot: massless rings, no lag, no friction, no stops, CG at the pivot.
+
+    The CG moves to the pivot with the inertia about the pivot kept (parallel axes), so
+    the body is exactly Table 1's rigid body rotating about its CG.
+    """
+    for name in ("yaw_ring", "pitch_ring"):
+        _set_massless(spec.body(name))
+    quad = spec.body("quad")
+    h = np.asarray(quad.ipos, dtype=float)
+    m = float(quad.mass)
+    full = np.asarray(quad.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz about CG
+    tensor = np.array([[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]])
+    tensor += m * (float(h @ h) * np.eye(3) - np.outer(h, h))
+    quad.ipos = [0.0, 0.0, 0.0]
+    quad.fullinertia = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
+    for axis in AXES:
+        joint = spec.joint(axis)
+        joint.frictionloss = 0.0
+        joint.damping = [0.0, 0.0, 0.0]
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    _set_motor_tau(spec, 0.0)
+
+
+def _added_mass(spec: mujoco.MjSpec) -> None:
+    """Paper section 5.4.3: point masses on the arms (see ADDED_MASSES)."""
+    quad = spec.body("quad")
+    for name, mass_kg, pos_m in ADDED_MASSES:
+        child = quad.add_body(name=name, pos=list(pos_m))
+        child.mass = mass_kg
+        child.inertia = [1e-9] * 3  # a point mass (MuJoCo needs a positive inertia)
+        child.explicitinertial = True
+
+
+def _set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
+    """Set the first-order motor lag of thrust and spin together.
+
+    tau_s = 0 removes the lag: thrust follows the command at once and the spin servo
+    gets the shortest time constant the integrator represents (one physics step).
+    """
+    spec.numeric("motor_tau_s").data = [tau_s]
+    inertia = float(spec.body("rotor1").inertia[2])
+    spin_tau = tau_s if tau_s > 0 else spec.option.timestep
+    for i in range(1, N_ROTORS + 1):
+        thrust = spec.actuator(f"thrust{i}")
+        if tau_s > 0:
+            thrust.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+            thrust.dynprm[0] = tau_s
+        else:
+            thrust.dyntype = mujoco.mjtDyn.mjDYN_NONE
+        spin = spec.actuator(f"spin{i}")
+        kv = inertia / spin_tau
+        spin.gainprm[0] = kv
+        spin.biasprm[2] = -kv
+
+
+def _identity(spec: mujoco.MjSpec) -> None:
+    del spec
+
+
+@dataclasses.dataclass(frozen=True)
+class VariantSpec:
+    """A named variant: edits to the base spec and the axes it leaves free."""
+
+    name: str
+    description: str
+    edit: Callable[[mujoco.MjSpec], None]
+    free: tuple[str, ...] = AXES
+
+
+VARIANTS: tuple[VariantSpec, ...] = (
+    VariantSpec("nominal", "the real rig's best-known values (stops, CG 2 cm above the pivot, friction, motor lag)", _identity),
+    VariantSpec("ideal", "the paper's rigid body exactly: massless rings, no lag, friction or stops, CG at the pivot", _ideal),
+    VariantSpec("added-mass", "nominal plus 50 g on the roll arm and 100 g on the pitch arm (paper 5.4.3)", _added_mass),
+    VariantSpec("roll", "nominal with pitch and yaw locked (Table 9 scenario I, roll free)", _identity, ("roll",)),
+    VariantSpec("pitch", "nominal with roll and yaw locked (Table 9 scenario I, pitch free)", _identity, ("pitch",)),
+    VariantSpec("yaw", "nominal with roll and pitch locked (Table 9 scenario I, yaw free)", _identity, ("yaw",)),
+    VariantSpec("roll-pitch", "nominal with yaw locked (Table 9 scenario II)", _identity, ("roll", "pitch")),
+)
+VARIANT_NAMES = tuple(v.name for v in VARIANTS)
+
+
+def variant_spec(name: str) -> VariantSpec:
+    """Look a variant up by name, raising InputError naming the allowed values."""
+    for v in VARIANTS:
+        if v.name == name:
+            return v
+    raise InputError("variant", f"one of {', '.join(VARIANT_NAMES)}", name)
+
+
+def parse_axes(text: str | Sequence[str], where: str = "free") -> tuple[str, ...]:
+    """Parse a set of gimbal axes ("roll,pitch" or a sequence) into roll, pitch, yaw order."""
+    items = [s.strip() for s in text.split(",")] if isinstance(text, str) else [str(s) for s in text]
+    items = [s for s in items if s]
+    bad = [s for s in items if s not in AXES]
+    if bad or not items or len(set(items)) != len(items):
+        raise InputError(where, "distinct axes from roll, pitch, yaw (e.g. roll,pitch)", text)
+    return tuple(a for a in AXES if a in items)
+
+
+def load_spec(path: Path | str = MODEL_PATH) -> mujoco.MjSpec:
+    """Parse the base MJCF, raising InputError when it cannot be read."""
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except (OSError, ValueError) as exc:  # MuJoCo raises ValueError on parse errors
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(str(path), "a readable MJCF model", first) from None
+
+
+def build_spec(variant: str = "nominal", free: Sequence[str] | None = None,
+               path: Path | str = MODEL_PATH) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
+    """Apply a variant's edits and lock the axes that are not free.
+
+    Returns:
+        The edited spec (with visual meshes), the variant and the free axes.
+    """
+    vs = variant_spec(variant)
+    spec = load_spec(path)
+    vs.edit(spec)
+    free_axes = vs.free if free is None else parse_axes(free)
+    if free is not None and variant not in ("nominal", "ideal", "added-mass") and set(free_axes) - set(vs.free):
+        raise InputError("free", f"a subset of the axes variant {variant!r} leaves free ({','.join(vs.free)})", ",".join(free_axes))
+    for axis in AXES:
+        if axis not in free_axes:
+            spec.delete(spec.joint(axis))  # welds the ring or body to its parent at 0
+    meshes.add_visuals(spec)
+    return spec, vs, free_axes
+
+
+def build(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH) -> Rig:
+    """Compile a variant of the rig.
+
+    Args:
+        variant: one of VARIANT_NAMES.
+        free: gimbal axes left free (default: the variant's).
+        path: the base MJCF.
+
+    Returns:
+        The compiled rig with its indices and rotor constants.
+    """
+    spec, vs, free_axes = build_spec(variant, free, path)
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise InputError(str(path), "an MJCF model that compiles", str(exc).splitlines()[0]) from None
+    return _rig_from_model(model, vs.name, free_axes)
+
+
+def _numeric(model: mujoco.MjModel, name: str) -> np.ndarray:
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if nid < 0:
+        raise InputError(f"model <custom> numeric {name!r}", "present")
+    adr, size = model.numeric_adr[nid], model.numeric_size[nid]
+    return np.array(model.numeric_data[adr:adr + size])
+
+
+def _rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -> Rig:
+    qpos_adr, dof_adr, limits = [], [], []
+    for axis in AXES:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, axis)
+        if jid < 0:
+            qpos_adr.append(-1)
+            dof_adr.append(-1)
+            limits.append(None)
+            continue
+        qpos_adr.append(int(model.jnt_qposadr[jid]))
+        dof_adr.append(int(model.jnt_dofadr[jid]))
+        limits.append(tuple(float(x) for x in model.jnt_range[jid]) if model.jnt_limited[jid] else None)
+
+    b = float(_numeric(model, "thrust_factor_b")[0])
+    d = float(_numeric(model, "drag_factor_d")[0])
+    omega_range = _numeric(model, "omega_range_rpm")
+    tau_s = float(_numeric(model, "motor_tau_s")[0])
+    quad = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "quad")
+
+    rotor_dof, thrust_act, spin_act, spins, arms = [], [], [], [], []
+    for i in range(1, N_ROTORS + 1):
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"rotor{i}")
+        bid = model.jnt_bodyid[jid]
+        rotor_dof.append(int(model.jnt_dofadr[jid]))
+        # spin direction: the rotor joint axis in the body frame; up (-z_B) means CCW seen from above
+        axis_quad = np.zeros(3)
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, model.body_quat[bid])
+        axis_quad = mat.reshape(3, 3) @ model.jnt_axis[jid]
+        spins.append(1 if axis_quad[2] < 0 else -1)
+        arms.append(float(np.hypot(*model.body_pos[bid][:2])))
+        ta = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"thrust{i}")
+        sa = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"spin{i}")
+        thrust_act.append(ta)
+        spin_act.append(sa)
+        gear = model.actuator_gear[ta]
+        # the drag torque must follow the spin: CCW (spin up) -> reaction about +z_B
+        if not np.allclose(gear[:3], [0, 0, -1]) or not math.isclose(gear[5], spins[-1] * d / b, rel_tol=1e-6):
+            raise InputError(f"model actuator thrust{i} gear", f"0 0 -1 0 0 {spins[-1] * d / b:.8g} (spin {spins[-1]:+d}, d/b)",
+                             " ".join(f"{g:.8g}" for g in gear))
+    if max(arms) - min(arms) > 1e-9:
+        raise InputError("model rotor bodies", "all four rotors at the same arm length", arms)
+    for ta in thrust_act:
+        lagged = model.actuator_dyntype[ta] == mujoco.mjtDyn.mjDYN_FILTEREXACT
+        if (tau_s > 0) != lagged or (lagged and not math.isclose(model.actuator_dynprm[ta, 0], tau_s, rel_tol=1e-9)):
+            raise InputError(f"model actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ta)} dynprm",
+                             f"a filterexact lag equal to numeric motor_tau_s = {tau_s} s", float(model.actuator_dynprm[ta, 0]))
+    inertia = float(model.body_inertia[model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "rotor1")]][2])
+    rotors = RotorConstants(
+        b=b, d=d, d_cg=arms[0], inertia=inertia, spin=tuple(spins),
+        omega_mean_rpm=float(_numeric(model, "omega_mean_rpm")[0]),
+        omega_min_rpm=float(omega_range[0]), omega_max_rpm=float(omega_range[1]), tau_s=tau_s)
+    return Rig(model=model, variant=variant, free=free, qpos_adr=tuple(qpos_adr), dof_adr=tuple(dof_adr),
+               rotor_dof_adr=tuple(rotor_dof), thrust_act=tuple(thrust_act), spin_act=tuple(spin_act),
+               quad_body=quad, rotors=rotors, limits_rad=tuple(limits))

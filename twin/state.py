@@ -1,0 +1,57 @@
+"""The one mapping between MuJoCo's state and the paper's attitude variables.
+
+The gimbal joints are the ZYX Euler angles (twin/model.py), and their velocities are the
+Euler-angle rates; body rates follow from the inverse of eq. (9).  Locked axes read 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from quad3dof.twin.model import AXES, Rig
+
+
+def attitude(rig: Rig, data: mujoco.MjData) -> np.ndarray:
+    """(phi, theta, psi, p, q, r) [rad, rad/s] of the rig's body in the paper's frames."""
+    qpos, qvel = data.qpos, data.qvel
+    e = [0.0, 0.0, 0.0]
+    de = [0.0, 0.0, 0.0]
+    for i in range(3):
+        a = rig.qpos_adr[i]
+        if a >= 0:
+            e[i] = qpos[a]
+            de[i] = qvel[rig.dof_adr[i]]
+    phi, theta = e[0], e[1]
+    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    return np.array([phi, theta, e[2],
+                     de[0] - de[2] * st,
+                     de[1] * cp + de[2] * sp * ct,
+                     -de[1] * sp + de[2] * cp * ct])
+
+
+def euler_rates_from_body(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
+    """Eq. (9): Euler-angle rates [rad/s] from body rates [rad/s]."""
+    sp, cp, ct = math.sin(phi), math.cos(phi), math.cos(theta)
+    w = q * sp + r * cp
+    return p + w * math.tan(theta), q * cp - r * sp, w / ct
+
+
+def set_attitude(rig: Rig, data: mujoco.MjData, euler_rad, body_rates_rad_s=(0.0, 0.0, 0.0)) -> None:
+    """Set the gimbal joints from Euler angles and body rates (locked axes must be 0).
+
+    Raises:
+        ValueError: a non-zero angle or rate asked of a locked axis.
+    """
+    phi, theta, _ = (float(v) for v in euler_rad)
+    rates = euler_rates_from_body(phi, theta, *(float(v) for v in body_rates_rad_s))
+    for i, axis in enumerate(AXES):
+        a = rig.qpos_adr[i]
+        if a < 0:
+            if abs(euler_rad[i]) > 0 or abs(rates[i]) > 1e-12:
+                raise ValueError(f"axis {axis} is locked in this variant; its angle and rate must be 0")
+            continue
+        data.qpos[a] = euler_rad[i]
+        data.qvel[rig.dof_adr[i]] = rates[i]
