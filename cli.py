@@ -97,7 +97,7 @@ def cmd_run(args) -> int:
     if args.seed is not None:
         changes["seed"] = args.seed
     plan = dataclasses.replace(plan, record_poses=not args.no_record, **changes)
-    rig = model.build(variant)
+    rig = model.build(variant, path=args.model)
     loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
     ctl = registry.make(controller_name, rig, plan.rate_hz)
     out = Path(args.out) if args.out else Path("runs") / sc.name
@@ -136,7 +136,7 @@ def cmd_replay(args) -> int:
     log = logio.read_csv(args.log)
     variant = args.variant or "nominal"
     free = model.parse_axes(args.free, "--free") if args.free else None
-    rig = model.build(variant, free=free)
+    rig = model.build(variant, free=free, path=args.model)
     dt = np.diff(log.t_s)
     if len(log.t_s) < 2 or np.max(np.abs(dt - dt.mean())) > 1e-6 * max(1.0, dt.mean()) + 1e-9:
         raise InputError(f"{args.log}: column t_s", "evenly spaced rows (one row per controller tick)",
@@ -196,7 +196,7 @@ def cmd_model(args) -> int:
     from quad3dof.twin import linear, model
     from quad3dof.twin.gamma import TABLE10
 
-    rig = model.build(args.variant)
+    rig = model.build(args.variant, path=args.model)
     hp = linear.hover_physics(rig)
     a_lin, b_lin = linear.linearized(rig)
     info = {"variant": rig.variant, "free": list(rig.free), "inertia_kgm2": hp.inertia.tolist(),
@@ -229,12 +229,14 @@ def cmd_model(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quad3dof.twin.model import VARIANT_NAMES
+    from quad3dof.twin.model import MODEL_PATH, VARIANT_NAMES
 
     p = _Parser(prog="quad3dof", description="MuJoCo digital twin of a 3-DoF gimballed quadrotor rig")
     p.add_argument("--version", action="version", version=f"quad3dof {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    r = sub.add_parser("run", help="run a scenario headless; writes NAME.rrd, NAME.csv, NAME.json")
+    model_opt = _Parser(add_help=False)
+    model_opt.add_argument("--model", default=str(MODEL_PATH), help="base MJCF (default: the shipped models/quad3dof.xml)")
+    r = sub.add_parser("run", parents=[model_opt], help="run a scenario headless; writes NAME.rrd, NAME.csv, NAME.json")
     r.add_argument("scenario", help="a shipped scenario name (see `quad3dof list`) or a .toml path")
     r.add_argument("--controller")
     r.add_argument("--variant", choices=VARIANT_NAMES)
@@ -244,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default runs/NAME/)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
     r.set_defaults(func=cmd_run)
-    rp = sub.add_parser("replay", help="drive the twin open loop with a log's rotor commands")
+    rp = sub.add_parser("replay", parents=[model_opt], help="drive the twin open loop with a log's rotor commands")
     rp.add_argument("log", help="a CSV rig log (conventions.md schema)")
     rp.add_argument("--variant", choices=VARIANT_NAMES)
     rp.add_argument("--free", help="free axes, e.g. roll,pitch (default: the variant's)")
@@ -253,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=cmd_replay)
     ls = sub.add_parser("list", help="scenarios, controllers, variants")
     ls.set_defaults(func=cmd_list)
-    mo = sub.add_parser("model", help="inertia, Gamma, A and B (analytic vs linearized)")
+    mo = sub.add_parser("model", parents=[model_opt], help="inertia, Gamma, A and B (analytic vs linearized)")
     mo.add_argument("--variant", choices=VARIANT_NAMES, default="nominal")
     mo.add_argument("--json", action="store_true")
     mo.set_defaults(func=cmd_model)

@@ -283,7 +283,10 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             data.xfrc_applied[quad, 3:] = xmat @ torque_dist[k]
         mujoco.mj_step(model, data, nstep)
         if warn[qacc_warning].number:
-            raise fail(k + 1, f"MuJoCo warning BADQACC (unstable simulation) at {warn[qacc_warning].lastinfo}")
+            dof = int(warn[qacc_warning].lastinfo)
+            joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[dof])) if 0 <= dof < model.nv else "?"
+            raise fail(k + 1, f"MuJoCo found a NaN, Inf or huge acceleration of joint {joint} (it resets such "
+                       "a state; the run stops instead)")
     omega_act *= RPM_PER_RAD_S
     return Trajectory(t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist,
                       saturated, poses, plan.rate_hz)

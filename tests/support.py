@@ -1,0 +1,16 @@
+"""Test support: paths and compiled variants cached per session (compiling costs ~50 ms)."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+from quad3dof.twin import model
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO.parent / "shared"
+
+
+@functools.cache
+def rig(variant: str = "nominal", free: tuple[str, ...] | None = None):
+    return model.build(variant, free=free)

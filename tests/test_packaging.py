@@ -1,0 +1,66 @@
+"""The project's `control/` folder never shadows python-control."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import control as ct
+
+import quad3dof
+from quad3dof.control import lqir
+
+from support import REPO
+
+
+def _is_python_control(module) -> bool:
+    return hasattr(module, "lqr") and hasattr(module, "dlqr") and Path(module.__file__).parent != REPO / "control"
+
+
+def test_control_inside_the_project_is_python_control():
+    assert lqir.ct is ct
+    assert _is_python_control(lqir.ct)
+    assert ct.__name__ == "control"
+
+
+def test_project_control_is_a_subpackage():
+    import quad3dof.control as qc
+
+    assert qc.__name__ == "quad3dof.control"
+    assert not hasattr(qc, "lqr")
+
+
+def test_repo_root_on_sys_path_still_gives_python_control():
+    # what `python -m quad3dof` started in the repository root sees: cwd first on sys.path
+    code = ("import sys, control, quad3dof.control.lqir as l; "
+            "assert hasattr(control, 'dlqr'), control.__file__; assert l.ct is control; print(control.__file__)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert Path(out.stdout.strip()).parent != REPO / "control"
+
+
+def test_python_m_quad3dof_from_repo_root():
+    out = subprocess.run([sys.executable, "-m", "quad3dof", "list"], cwd=REPO, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "lqir" in out.stdout and "regulation" in out.stdout
+
+
+def test_console_script_runs():
+    exe = Path(sys.executable).parent / "quad3dof"
+    assert exe.exists()
+    out = subprocess.run([str(exe), "--version"], capture_output=True, text=True, env={**os.environ})
+    assert out.returncode == 0 and quad3dof.__version__ in out.stdout
+
+
+def test_install_has_no_top_level_control_package():
+    """The installed distribution's RECORD puts everything under quad3dof/ (or only the
+    editable hook), never a top-level control/ (python-control owns that name)."""
+    dists = [d for d in importlib.metadata.distributions(name="quad3dof") if str(d._path).endswith(".dist-info")]
+    assert dists, "quad3dof is not installed"
+    for dist in dists:
+        files = [str(f) for f in dist.files or []]
+        assert files
+        assert not any(f.startswith("control/") for f in files)
+        assert all(f.startswith(("quad3dof/", "quad3dof-", "__editable__", "__pycache__/__editable__", "../")) for f in files), files
