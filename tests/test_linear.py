@@ -1,0 +1,76 @@
+"""Gamma and the linear model: MuJoCo's inertia and linearization against eq. (4), (16)-(18)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from quad3dof.control import lqir
+from quad3dof.control.base import channel_models
+from quad3dof.twin import gamma, linear
+
+from support import rig
+
+
+def test_gamma_of_table1_by_hand():
+    g = gamma.Gamma.from_inertia(gamma.TABLE1_INERTIA, gamma.TABLE1_ROTOR_INERTIA)
+    big = 0.02839 * 0.0439 - 6.87e-7**2
+    assert g.G3 == pytest.approx(0.0439 / big, rel=1e-12)
+    assert g.G8 == pytest.approx(1 / 0.03066, rel=1e-12)
+    assert g.G11 == pytest.approx(0.02839 / big, rel=1e-12)
+    assert g.G10 == pytest.approx((0.02839 * (0.02839 - 0.03066) + 6.87e-7**2) / big, rel=1e-12)
+    assert g.G4 > 0  # tensor entry -Ixz, Ixz = +6.87e-7
+
+
+def test_ideal_variant_gamma_is_table1():
+    g_model = linear.rig_gamma(rig("ideal"))
+    g_table = gamma.Gamma.from_inertia(gamma.TABLE1_INERTIA, gamma.TABLE1_ROTOR_INERTIA)
+    for name, v in g_table.as_dict().items():
+        assert getattr(g_model, name) == pytest.approx(v, rel=2e-5, abs=1e-12), name
+
+
+@pytest.mark.parametrize("variant", ["ideal", "nominal", "added-mass"])
+def test_linearized_b_matches_eq18_within_1_percent(variant):
+    r = rig(variant)
+    hp = linear.hover_physics(r)
+    a_an, b_an = linear.analytic(linear.rig_gamma(r), hp.mgh_nm, hp.damping)
+    a_lin, b_lin = linear.linearized(r)
+    for i in linear.RATE_ROWS:
+        for j in range(3):
+            if abs(b_an[i, j]) > 1e-3 * np.abs(b_an).max():
+                assert b_lin[i, j] == pytest.approx(b_an[i, j], rel=0.01)
+            else:
+                assert abs(b_lin[i, j]) < 1e-3 * np.abs(b_an).max()
+    np.testing.assert_allclose(b_lin[list(linear.ANGLE_ROWS)], 0.0, atol=1e-9)
+
+
+def test_nominal_pendulum_term_matches_cg_offset():
+    """A's rate/angle entries are G3 m g h and G8 m g h with h = 0.02 m, m = 1.074 kg (rig-data README)."""
+    r = rig("nominal")
+    a_lin, _ = linear.linearized(r)
+    g = linear.rig_gamma(r)
+    mgh = 1.074 * 9.81 * 0.02
+    assert a_lin[0, 1] == pytest.approx(g.G3 * mgh, rel=0.01)
+    assert a_lin[2, 3] == pytest.approx(g.G8 * mgh, rel=0.01)
+    assert a_lin[1, 0] == pytest.approx(1.0) and a_lin[3, 2] == pytest.approx(1.0)
+
+
+def test_dlqir_matches_scipy_dare_and_is_stable():
+    r = rig("nominal")
+    hp = linear.hover_physics(r)
+    ch = channel_models(linear.rig_gamma(r), hp.mgh_nm, hp.damping)[0]
+    q = np.diag([1.0, 200.0, 200.0])
+    k, s, e = lqir.dlqir(ch, q, 1.0, 0.02)
+    ad, bd = lqir.augmented_discrete(ch, 0.02)
+    p = scipy.linalg.solve_discrete_are(ad, bd, q, np.eye(1))
+    k_ref = np.linalg.solve(np.eye(1) + bd.T @ p @ bd, bd.T @ p @ ad)
+    np.testing.assert_allclose(k, k_ref, rtol=1e-8)
+    assert np.max(np.abs(np.linalg.eigvals(ad - bd @ k))) < 1.0
+    # ZOH of the double integrator with the pendulum term, by the matrix exponential
+    cont = np.zeros((3, 3))
+    cont[:2, :2] = ch.a
+    cont[:2, 2:] = ch.b
+    ex = scipy.linalg.expm(cont * 0.02)
+    np.testing.assert_allclose(ad[:2, :2], ex[:2, :2], rtol=1e-12)
+    np.testing.assert_allclose(bd[:2], ex[:2, 2:], rtol=1e-12)
