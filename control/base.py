@@ -83,9 +83,7 @@ class TorqueCommander:
 
     def __init__(self, controller: Controller, mixer: Mixer) -> None:
         self.controller = controller
-        self._matrix = mixer.matrix
-        self._hover2 = (mixer.hover_rpm * np.pi / 30.0) ** 2
-        self._to_rpm = 30.0 / np.pi
+        self.mixer = mixer
 
     def reset(self) -> None:
         """Reset the controller."""
@@ -94,5 +92,4 @@ class TorqueCommander:
     def command(self, k: int, y: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Torques from the controller, rotor speeds [rpm] from eq. (5-8)."""
         u = self.controller.step(y, ref)
-        om2 = self._hover2 + self._matrix @ u
-        return np.sqrt(np.maximum(om2, 0.0)) * self._to_rpm, u
+        return self.mixer.omega_rpm(u), u

@@ -24,10 +24,10 @@ def design_gamma(rig: Rig, gammas: str = "model") -> tuple[Gamma, tuple[float, f
     """
     if gammas not in GAMMA_SOURCES:
         raise InputError("gammas", f"one of {', '.join(GAMMA_SOURCES)}", gammas)
-    full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass") else "nominal")
-    hp = hover_physics(full)
     if gammas == "paper":
         return TABLE10, (0.0, 0.0), (0.0, 0.0, 0.0)
+    full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass") else "nominal")
+    hp = hover_physics(full)
     return rig_gamma(full), hp.mgh_nm, hp.damping
 
 

@@ -60,7 +60,3 @@ class AhrsConfig:
         out[:, 3:] += np.asarray(self.rate_bias_dps, dtype=float) / DEG_PER_RAD
         return out
 
-
-def wrap_rad(angle: float) -> float:
-    """Wrap an angle [rad] to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -121,13 +121,6 @@ def euler_rates(phi: float, theta: float, pqr) -> np.ndarray:
     return np.array([p + (q * sp + r * cp) * tt, q * cp - r * sp, (q * sp + r * cp) / ct])
 
 
-def body_rates(phi: float, theta: float, euler_dot) -> np.ndarray:
-    """Body rates (p, q, r) from Euler-angle rates (inverse of eq. 9) [rad/s]."""
-    dphi, dtheta, dpsi = euler_dot
-    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
-    return np.array([dphi - dpsi * st, dtheta * cp + dpsi * sp * ct, -dtheta * sp + dpsi * cp * ct])
-
-
 def gravity_torque(mgh_nm: float, phi: float, theta: float) -> np.ndarray:
     """Torque of a CG a distance h above the pivot, m g h (sin phi cos theta, sin theta, 0) [N m]."""
     return mgh_nm * np.array([math.sin(phi) * math.cos(theta), math.sin(theta), 0.0])

@@ -26,7 +26,8 @@ from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import (RotorSpeedStep, Setpoint, TorquePulse, rotor_disturbance_rpm,
                                     torque_disturbance_nm)
 from quad3dof.twin.state import attitude, set_attitude
-from quad3dof.twin.units import DEG_PER_RAD, RPM_PER_RAD_S
+from quad3dof.twin.gamma import euler_rates
+from quad3dof.twin.units import RPM_PER_RAD_S
 
 #: |pitch| beyond which a run is declared diverged: the ZYX gimbal locks at 90 deg [deg].
 PITCH_LIMIT_DEG = 85.0
@@ -142,11 +143,6 @@ class Trajectory:
     poses: np.ndarray | None
     rate_hz: float
 
-    def head(self, n: int) -> Trajectory:
-        """The first n rows."""
-        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[:n] for f in dataclasses.fields(self)
-                                            if isinstance(getattr(self, f.name), np.ndarray)})
-
 
 class DivergedRun(DivergenceError):
     """A divergence with the trajectory up to (excluding) the offending tick."""
@@ -219,7 +215,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     rotor_dist = rotor_disturbance_rpm(plan.rotor_steps, t)
     torque_dist = torque_disturbance_nm(plan.torque_pulses, t)
     has_torque_dist = bool(np.any(torque_dist))
-    euler_rates = plan.ahrs.rates == "euler"
+    euler_output = plan.ahrs.rates == "euler"
 
     state = np.empty((n, 6))
     measured = np.empty((n, 6))
@@ -254,10 +250,8 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             raise fail(k, f"|pitch| = {math.degrees(abs(x[1])):.1f} deg beyond {PITCH_LIMIT_DEG} deg (gimbal lock)")
         state[k] = x
         y = x + noise[k]
-        if euler_rates:
-            sp, cp, ct = math.sin(x[0]), math.cos(x[0]), math.cos(x[1])
-            w = x[4] * sp + x[5] * cp
-            y[3:] = (x[3] + w * math.tan(x[1]), x[4] * cp - x[5] * sp, w / ct) + noise[k, 3:]
+        if euler_output:
+            y[3:] = euler_rates(x[0], x[1], x[3:]) + noise[k, 3:]
         y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
         measured[k] = y
         omega_act[k] = data.qvel[rotor_dof]
@@ -313,7 +307,3 @@ class Playback:
         """Row k of the table (the last row after the end)."""
         return self._table[min(k, len(self._table) - 1)], self._zero
 
-
-def degrees(traj: Trajectory) -> np.ndarray:
-    """True attitude and rates of a trajectory in [deg, deg/s], (n, 6)."""
-    return traj.state * DEG_PER_RAD

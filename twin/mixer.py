@@ -21,12 +21,19 @@ class Mixer:
 
     rotors: RotorConstants
     omega_mean_rpm: float | None = None
+    _matrix: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if tuple(self.rotors.spin) != (1, -1, 1, -1):
             raise ValueError(f"Mixer: eq. (5-8) needs rotors 1, 3 CCW and 2, 4 CW, got spin {self.rotors.spin}")
         if self.omega_mean_rpm is not None and not self.omega_mean_rpm > 0:
             raise ValueError(f"Mixer.omega_mean_rpm must be > 0, got {self.omega_mean_rpm}")
+        r = self.rotors
+        a, c = 1.0 / (2.0 * r.b * r.d_cg), 1.0 / (4.0 * r.d)
+        matrix = np.array([[0.0, a, c], [a, 0.0, -c], [0.0, -a, c], [-a, 0.0, -c]])
+        matrix.flags.writeable = False
+        object.__setattr__(self, "_matrix", matrix)
+        object.__setattr__(self, "_hover2", (self.hover_rpm / RPM_PER_RAD_S) ** 2)
 
     @property
     def hover_rpm(self) -> float:
@@ -35,10 +42,8 @@ class Mixer:
 
     @property
     def matrix(self) -> np.ndarray:
-        """(4, 3) map from torques (L, M, N) [N m] to Omega_i^2 - Om^2 [rad^2/s^2]."""
-        r = self.rotors
-        a, c = 1.0 / (2.0 * r.b * r.d_cg), 1.0 / (4.0 * r.d)
-        return np.array([[0.0, a, c], [a, 0.0, -c], [0.0, -a, c], [-a, 0.0, -c]])
+        """(4, 3) map from torques (L, M, N) [N m] to Omega_i^2 - Om^2 [rad^2/s^2] (read-only)."""
+        return self._matrix
 
     @property
     def torque_matrix(self) -> np.ndarray:
@@ -49,7 +54,7 @@ class Mixer:
 
     def omega_rpm(self, torque_nm) -> np.ndarray:
         """Unclipped rotor speed commands [rpm] for torques (3,) [N m]; negative squares give 0."""
-        om2 = (self.hover_rpm / RPM_PER_RAD_S) ** 2 + self.matrix @ np.asarray(torque_nm, dtype=float)
+        om2 = self._hover2 + self._matrix @ torque_nm
         return np.sqrt(np.maximum(om2, 0.0)) * RPM_PER_RAD_S
 
     def clip_rpm(self, omega_rpm) -> np.ndarray:

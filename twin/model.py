@@ -295,7 +295,6 @@ def _rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) 
         bid = model.jnt_bodyid[jid]
         rotor_dof.append(int(model.jnt_dofadr[jid]))
         # spin direction: the rotor joint axis in the body frame; up (-z_B) means CCW seen from above
-        axis_quad = np.zeros(3)
         mat = np.zeros(9)
         mujoco.mju_quat2Mat(mat, model.body_quat[bid])
         axis_quad = mat.reshape(3, 3) @ model.jnt_axis[jid]

@@ -11,6 +11,7 @@ import math
 import mujoco
 import numpy as np
 
+from quad3dof.twin.gamma import euler_rates
 from quad3dof.twin.model import AXES, Rig
 
 
@@ -32,13 +33,6 @@ def attitude(rig: Rig, data: mujoco.MjData) -> np.ndarray:
                      -de[1] * sp + de[2] * cp * ct])
 
 
-def euler_rates_from_body(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
-    """Eq. (9): Euler-angle rates [rad/s] from body rates [rad/s]."""
-    sp, cp, ct = math.sin(phi), math.cos(phi), math.cos(theta)
-    w = q * sp + r * cp
-    return p + w * math.tan(theta), q * cp - r * sp, w / ct
-
-
 def set_attitude(rig: Rig, data: mujoco.MjData, euler_rad, body_rates_rad_s=(0.0, 0.0, 0.0)) -> None:
     """Set the gimbal joints from Euler angles and body rates (locked axes must be 0).
 
@@ -46,7 +40,7 @@ def set_attitude(rig: Rig, data: mujoco.MjData, euler_rad, body_rates_rad_s=(0.0
         ValueError: a non-zero angle or rate asked of a locked axis.
     """
     phi, theta, _ = (float(v) for v in euler_rad)
-    rates = euler_rates_from_body(phi, theta, *(float(v) for v in body_rates_rad_s))
+    rates = euler_rates(phi, theta, [float(v) for v in body_rates_rad_s])
     for i, axis in enumerate(AXES):
         a = rig.qpos_adr[i]
         if a < 0:
