@@ -125,3 +125,44 @@ def test_plan_validation():
         loop.RunPlan(duration_s=1.0, delay_ticks=2)
     with pytest.raises(InputError):
         dataclasses.replace(loop.RunPlan(duration_s=1.0), seed=-3)
+
+
+def test_torque_pulse_accelerates_roll_by_g3():
+    """A 0.01 N m roll pulse on the ideal body at hover: phi = G3 tau t^2 / 2 (Table 1 G3 = 35.22)."""
+    from quad3dof.twin.schedule import TorquePulse
+
+    r = rig("ideal")
+    hover = np.full((50, 4), r.rotors.omega_mean_rpm)
+    plan = loop.RunPlan(duration_s=0.5, rate_hz=100.0, ahrs=AhrsConfig.noiseless(), record_poses=False,
+                        torque_pulses=(TorquePulse(0.0, 1.0, (0.01, 0.0, 0.0)),))
+    traj = loop.simulate(r, plan, loop.Playback(hover))
+    g3 = 0.0439 / (0.02839 * 0.0439 - 6.87e-7**2)
+    t = traj.t_s[-1]
+    assert traj.state[-1, 0] == pytest.approx(0.5 * g3 * 0.01 * t * t, rel=0.01)
+    assert abs(traj.state[-1, 1]) < 1e-6
+    np.testing.assert_array_equal(traj.torque_dist_nm[:, 0], 0.01)
+
+
+def test_rotor_speed_step_of_eq29_is_added_to_the_commands():
+    from quad3dof.twin.schedule import RotorSpeedStep
+
+    r = rig("nominal")
+    hover = np.full((50, 4), 2000.0)
+    step = RotorSpeedStep(0.2, 0.6, (500.0, 500.0, -500.0, -500.0))
+    plan = loop.RunPlan(duration_s=1.0, ahrs=AhrsConfig.noiseless(), record_poses=False, rotor_steps=(step,))
+    traj = loop.simulate(r, plan, loop.Playback(hover))
+    inside = (traj.t_s > 0.2) & (traj.t_s < 0.6)
+    np.testing.assert_array_equal(traj.omega_cmd_rpm[inside], np.tile([2500.0, 2500.0, 1500.0, 1500.0], (inside.sum(), 1)))
+    np.testing.assert_array_equal(traj.omega_cmd_rpm[~inside], 2000.0)
+
+
+def test_ahrs_wraps_yaw_and_noise_is_seeded():
+    r = rig("nominal", ("yaw",))
+    plan = loop.RunPlan(duration_s=0.1, attitude0_deg=(0.0, 0.0, 179.9), rates0_dps=(0.0, 0.0, 90.0),
+                        ahrs=AhrsConfig.noiseless(), record_poses=False)
+    traj = loop.simulate(r, plan, loop.Playback(np.full((5, 4), 2000.0)))
+    assert traj.state[-1, 2] > np.pi  # the true yaw goes past 180 deg
+    assert -np.pi <= traj.measured[-1, 2] < -np.pi + 0.2  # the AHRS reports it wrapped
+    noise = AhrsConfig(rate_bias_dps=(1.0, -2.0, 3.0)).noise(20000, np.random.default_rng(0))
+    np.testing.assert_allclose(np.degrees(noise[:, 3:].mean(axis=0)), [1.0, -2.0, 3.0], atol=0.01)
+    np.testing.assert_allclose(np.degrees(noise[:, :3].std(axis=0)), 0.05, rtol=0.03)

@@ -166,3 +166,22 @@ def test_replay_of_sample_log_runs(tmp_path):
     src = SHARED / "logs" / "sample" / "I_roll.csv"
     assert main(["replay", str(src), "--variant", "roll", "--out", str(tmp_path), "--no-record"]) == 0
     assert logio.read_csv(tmp_path / "I_roll.csv").t_s.shape == logio.read_csv(src).t_s.shape
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    from quad3dof.twin.outputs import atomic_path
+
+    target = tmp_path / "x.csv"
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half a file")
+            raise RuntimeError("crash while writing")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_recording_has_a_blueprint_and_a_fixed_id(tmp_path):
+    assert _run(tmp_path, "--duration", "1.0") == 1
+    reader = RrdReader(str(tmp_path / "regulation.rrd"))
+    assert reader.blueprints()
+    from quad3dof.recording import recording_id
+    assert reader.recordings()[0].recording_id == recording_id("regulation", 1)
