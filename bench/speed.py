@@ -2,7 +2,7 @@
 
     python bench/speed.py [--sim-s 100] [--repeats 5]
 
-Prints the best of N repeats of: raw stepping of the nominal model over the simulated
+Prints the best of N interleaved repeats of: raw stepping of the nominal model over the simulated
 time (one mj_step call per tick of nstep steps, no Python per step), the closed loop
 (LQIR at 50 Hz, AHRS noise, mixer, clipping, checks) with recording off, the closed loop
 keeping body poses, and the same plus writing the .rrd.  Ratios are to raw stepping.
@@ -25,12 +25,14 @@ from quad3dof.twin import loop, model
 from quad3dof.twin.mixer import Mixer
 
 
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
+def _best_interleaved(fns, repeats: int) -> list[float]:
+    """Best time of each function, the functions run in turn so machine noise hits all alike."""
+    best = [float("inf")] * len(fns)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
     return best
 
 
@@ -65,10 +67,13 @@ def main() -> None:
         traj = loop.simulate(rig, posed, commander)
         recording.write(tmp / "bench.rrd", rig, traj, "bench", 1)
 
-    t_raw = _best(raw, args.repeats)
-    t_closed = _best(closed, args.repeats)
-    t_poses = _best(closed_poses, args.repeats)
-    t_rec = _best(closed_recorded, args.repeats)
+    traj = loop.simulate(rig, posed, commander)
+
+    def write_only():
+        recording.write(tmp / "bench.rrd", rig, traj, "bench", 1)
+
+    t_raw, t_closed, t_poses, t_rec, t_write = _best_interleaved(
+        [raw, closed, closed_poses, closed_recorded, write_only], args.repeats)
     steps = n_ticks * nstep
     print(f"simulated {args.sim_s:g} s = {steps} physics steps, {n_ticks} ticks at {plan.rate_hz:g} Hz "
           f"(best of {args.repeats})")
@@ -78,6 +83,8 @@ def main() -> None:
     print(f"  closed loop + poses    {t_poses:7.3f} s  ratio {t_poses / t_raw:5.2f}")
     print(f"  closed loop + .rrd     {t_rec:7.3f} s  ratio {t_rec / t_raw:5.2f}  "
           f"(recording adds {100 * (t_rec - t_closed) / t_closed:.0f} % to the closed loop)")
+    print(f"  .rrd write alone       {t_write:7.3f} s  = {100 * t_write / t_closed:.0f} % of the closed loop; "
+          f"pose capture {100 * (t_poses - t_closed) / t_closed:+.0f} %")
 
 
 if __name__ == "__main__":

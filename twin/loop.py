@@ -176,6 +176,7 @@ def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
 
 
 def _apply_rotors(rig: Rig, data: mujoco.MjData, omega_rad_s: np.ndarray) -> None:
+    """Set thrust (b Omega^2) and spin (Omega) controls; the loop inlines the same."""
     b = rig.rotors.b
     ctrl = data.ctrl
     for i in range(4):
@@ -224,21 +225,31 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     torque_cmd = np.empty((n, 3))
     saturated = np.zeros(n, dtype=bool)
     body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in RECORDED_BODIES]
-    poses = np.empty((n, len(body_ids), 7)) if plan.record_poses else None
+    if body_ids == list(range(body_ids[0], body_ids[0] + len(body_ids))):
+        body_ids = slice(body_ids[0], body_ids[0] + len(body_ids))  # a view, cheaper than fancy indexing
+    nb = len(RECORDED_BODIES)
+    pose_pos, pose_quat = (np.empty((n, nb, 3)), np.empty((n, nb, 4))) if plan.record_poses else (None, None)
+    xpos_view, xquat_view = data.xpos[body_ids], data.xquat[body_ids]  # views when body_ids is a slice
 
     lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
     rotor_dof = np.asarray(rig.rotor_dof_adr)
     quad = rig.quad_body
     pitch_limit = math.radians(PITCH_LIMIT_DEG)
     warn = data.warning
-    held = np.full(4, hover) if plan.omega0_rpm is None else np.asarray(plan.omega0_rpm, dtype=float)
-    pending = held.copy()
+    held = [float(hover)] * 4 if plan.omega0_rpm is None else [float(v) for v in plan.omega0_rpm]
+    pending = list(held)
+    has_rotor_dist = bool(np.any(rotor_dist))
+    ctrl, b = data.ctrl, rig.rotors.b
+    thrust_act, spin_act = rig.thrust_act, rig.spin_act
     qacc_warning = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
+    def poses_upto(k: int) -> np.ndarray | None:
+        return None if pose_pos is None else np.concatenate([pose_pos[:k], pose_quat[:k]], axis=2)
+
     def fail(k: int, reason: str) -> DivergedRun:
+        omega_act[:k] *= RPM_PER_RAD_S
         traj = Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
-                          torque_dist[:k], rotor_dist[:k], saturated[:k], None if poses is None else poses[:k],
-                          plan.rate_hz)
+                          torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz)
         return DivergedRun(k * dt_tick, reason, traj)
 
     for k in range(n):
@@ -255,23 +266,31 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
         measured[k] = y
         omega_act[k] = data.qvel[rotor_dof]
-        if poses is not None:
-            poses[k, :, :3] = data.xpos[body_ids]
-            poses[k, :, 3:] = data.xquat[body_ids]
+        if pose_pos is not None:
+            if isinstance(body_ids, slice):
+                pose_pos[k] = xpos_view
+                pose_quat[k] = xquat_view
+            else:
+                pose_pos[k] = data.xpos[body_ids]
+                pose_quat[k] = data.xquat[body_ids]
 
         cmd, u = commander.command(k, y, ref[k])
         torque_cmd[k] = u
-        cmd = cmd + rotor_dist[k]
-        if not math.isfinite(cmd.sum()):
-            raise fail(k, f"rotor command {cmd.tolist()} is not finite")
-        clipped = np.clip(cmd, lo, hi)
-        saturated[k] = bool(np.any(clipped != cmd))
+        # per-tick work on 4 floats is cheaper in Python than in numpy
+        cmd = (cmd + rotor_dist[k]).tolist() if has_rotor_dist else cmd.tolist()
+        if not math.isfinite(sum(cmd)):
+            raise fail(k, f"rotor command {cmd} is not finite")
+        clipped = [lo if v < lo else hi if v > hi else v for v in cmd]
+        saturated[k] = clipped != cmd
         if plan.delay_ticks:
             held, pending = pending, clipped
         else:
             held = clipped
         omega_cmd[k] = held
-        _apply_rotors(rig, data, held / RPM_PER_RAD_S)
+        for i in range(4):
+            w = held[i] / RPM_PER_RAD_S
+            ctrl[thrust_act[i]] = b * w * w
+            ctrl[spin_act[i]] = w
         if has_torque_dist:
             xmat = data.xmat[quad].reshape(3, 3)
             data.xfrc_applied[quad, 3:] = xmat @ torque_dist[k]
@@ -283,7 +302,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
                        "a state; the run stops instead)")
     omega_act *= RPM_PER_RAD_S
     return Trajectory(t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist,
-                      saturated, poses, plan.rate_hz)
+                      saturated, poses_upto(n), plan.rate_hz)
 
 
 class Playback:
