@@ -74,3 +74,44 @@ def test_dlqir_matches_scipy_dare_and_is_stable():
     ex = scipy.linalg.expm(cont * 0.02)
     np.testing.assert_allclose(ad[:2, :2], ex[:2, :2], rtol=1e-12)
     np.testing.assert_allclose(bd[:2], ex[:2, 2:], rtol=1e-12)
+
+
+def test_gamma_model_ode_matches_euler_equations():
+    """GammaModel.rhs integrated against Euler's equations with rotor momentum (Table 1)."""
+    from scipy.integrate import solve_ivp
+
+    from quad3dof.twin.mixer import Mixer
+    from support import rig as _rig
+
+    g = gamma.Gamma.from_inertia(gamma.TABLE1_INERTIA, gamma.TABLE1_ROTOR_INERTIA)
+    gm = gamma.GammaModel(g, mgh_nm=0.0)
+    omega_rpm = np.array([2100.0, 2080.0, 2000.0, 2020.0])
+    w = omega_rpm * np.pi / 30
+    torque = Mixer(_rig("ideal").rotors).torques(omega_rpm)
+    o_r = w[0] - w[1] + w[2] - w[3]
+    h = -gamma.TABLE1_ROTOR_INERTIA * o_r * np.array([0, 0, 1.0])
+    tensor = gamma.TABLE1_INERTIA
+    x0 = np.array([0.08, -0.05, 0.17, 0.1, -0.05, 0.2])
+
+    def euler(t, x):
+        om = x[3:]
+        return np.concatenate([gamma.euler_rates(x[0], x[1], om),
+                               np.linalg.solve(tensor, torque - np.cross(om, tensor @ om + h))])
+
+    t = np.linspace(0, 1.5, 151)
+    a = solve_ivp(lambda t, x: gm.rhs(x, torque, o_r), (0, 1.5), x0, t_eval=t, rtol=1e-10, atol=1e-12).y
+    b = solve_ivp(euler, (0, 1.5), x0, t_eval=t, rtol=1e-10, atol=1e-12).y
+    assert np.degrees(np.abs(a[:3] - b[:3])).max() < 1e-3
+    assert np.degrees(np.abs(b[:3, -1] - b[:3, 0])).max() > 5.0
+
+
+def test_gamma_model_pendulum_term():
+    """With m g h, a small roll offset grows like cosh(sqrt(G3 m g h) t) (the inverted pendulum)."""
+    from scipy.integrate import solve_ivp
+
+    g = gamma.Gamma.from_inertia(gamma.TABLE1_INERTIA, gamma.TABLE1_ROTOR_INERTIA)
+    mgh = 1.074 * 9.81 * 0.02
+    gm = gamma.GammaModel(g, mgh_nm=mgh)
+    sol = solve_ivp(lambda t, x: gm.rhs(x, np.zeros(3), 0.0), (0, 0.5), [1e-4, 0, 0, 0, 0, 0], rtol=1e-10, atol=1e-14)
+    lam = np.sqrt(g.G3 * mgh)
+    assert sol.y[0, -1] == pytest.approx(1e-4 * np.cosh(lam * 0.5), rel=1e-4)
