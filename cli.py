@@ -73,19 +73,10 @@ def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool,
 
 
 def cmd_run(args) -> int:
-    import dataclasses
-
-    from quad3dof.control import registry
-    from quad3dof.control.base import TorqueCommander
-    from quad3dof.scenarios import loader
-    from quad3dof.twin import loop, metrics, model
-    from quad3dof.twin.mixer import Mixer
+    from quad3dof.scenarios import loader, runner
 
     sc = loader.find(args.scenario)
-    variant = args.variant or sc.variant
-    controller_name = args.controller or sc.controller
-    plan = sc.plan
-    changes = {}
+    changes = {"record_poses": not args.no_record}
     if args.rate is not None:
         if args.rate <= 0:
             raise InputError("--rate", "a positive controller rate [Hz]", args.rate)
@@ -96,36 +87,20 @@ def cmd_run(args) -> int:
         changes["duration_s"] = args.duration
     if args.seed is not None:
         changes["seed"] = args.seed
-    plan = dataclasses.replace(plan, record_poses=not args.no_record, **changes)
-    rig = model.build(variant, path=args.model)
-    loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
-    ctl = registry.make(controller_name, rig, plan.rate_hz)
+    res = runner.run_scenario(sc, variant=args.variant, controller=args.controller, preset=args.preset,
+                              gammas=args.gammas, plan_changes=changes, model_path=args.model, versions=_versions())
     out = Path(args.out) if args.out else Path("runs") / sc.name
-    settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant, "controller": controller_name,
-                "rate_hz": plan.rate_hz, "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks,
-                "seed": plan.seed, "physics_timestep_s": rig.timestep_s, "free": list(rig.free)}
-    summary = {"settings": settings, "versions": _versions(),
-               "controller_gains": {"K": np.asarray(getattr(ctl, "gains", np.zeros((0,)))).tolist(),
-                                    "state_order": ["rate", "angle_error", "integral_angle_error"]}}
-    try:
-        traj = loop.simulate(rig, plan, TorqueCommander(ctl, Mixer(rig.rotors)))
-        status, reason = None, None
-    except loop.DivergedRun as exc:
-        traj, status, reason = exc.trajectory, "diverged", str(exc)
-    summary["metrics"] = metrics.summary(traj, rig.free, sc.expect.settle_window_s)
-    fails = sc.expect.check(summary["metrics"]) if status is None else [reason]
-    summary["status"] = status or ("passed" if not fails else "failed")
-    summary["failures"] = fails
-    _write_outputs(out, sc.name, rig, traj, summary, not args.no_record, plan.seed)
-    m = summary["metrics"]
+    st = res.summary["settings"]
+    _write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
+    m = res.summary["metrics"]
     rmse = ", ".join(f"{a} {v:.3f}" for a, v in m["rmse_deg"].items())
     final = ", ".join(f"{a} {v:.3f}" for a, v in m["final_error_deg"].items())
-    print(f"{sc.name}: {summary['status']} ({controller_name} on {variant} at {plan.rate_hz:g} Hz, "
-          f"{plan.duration_s:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m['itse']:.4g}; "
+    print(f"{sc.name}: {res.status} ({st['controller']} {st['preset']} on {st['variant']} at {st['rate_hz']:g} Hz, "
+          f"{st['duration_s']:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m['itse']:.4g}; "
           f"saturated {m['saturation_time_s']:.2f} s -> {out}/")
-    for f in fails:
+    for f in res.summary["failures"]:
         print(f"  {f}")
-    return EXIT_OK if summary["status"] == "passed" else EXIT_FAILED
+    return EXIT_OK if res.status == "passed" else EXIT_FAILED
 
 
 def cmd_replay(args) -> int:
@@ -173,6 +148,38 @@ def cmd_replay(args) -> int:
     print(f"{name}: replay {status} on {variant} (free {','.join(rig.free)}, {rate:g} Hz, {n} rows); "
           f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in err.items()) + f" -> {out}/")
     return EXIT_OK if status == "completed" else EXIT_FAILED
+
+
+def cmd_gains(args) -> int:
+    from quad3dof.control import registry
+    from quad3dof.twin import model
+
+    rig = model.build(args.variant, path=args.model)
+    d = registry.design(args.controller, rig, args.rate, preset=args.preset, gammas=args.gammas, r_d=args.rd,
+                        units=args.units)
+    if args.json:
+        print(json.dumps(d.report, indent=2, sort_keys=True))
+        return EXIT_OK
+    rep = d.report
+    print(f"{args.controller} ({args.preset} preset, {rep['gammas']} Gamma, {args.units} weights) at {args.rate:g} Hz: "
+          f"sampled loop {'stable' if d.stable else 'UNSTABLE'}")
+    for axis in ("roll", "pitch", "yaw"):
+        e = rep.get(axis)
+        if not isinstance(e, dict):
+            continue
+        line = [f"  {axis:5s}"]
+        for key in ("K", "K_d", "K_sampled"):
+            if e.get(key) is not None:
+                line.append(f"{key} [" + ", ".join(f"{v:.6g}" for v in e[key]) + "]")
+        if "poles" in e:
+            line.append("poles " + ", ".join(f"{re:.4g}{im:+.4g}j" if im else f"{re:.4g}" for re, im in e["poles"]))
+        for key in ("spectral_radius", "spectral_radius_running", "phase_margin_deg", "gain_margin", "saddle_margin"):
+            if e.get(key) is not None:
+                line.append(f"{key} {e[key]:.4g}")
+        print("; ".join(line))
+    if "gains" in rep:
+        print("  gains: " + json.dumps(rep["gains"]) + f"; spectral radius {rep['spectral_radius_running']}")
+    return EXIT_OK
 
 
 def cmd_list(args) -> int:
@@ -229,6 +236,7 @@ def cmd_model(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from quad3dof.control.registry import CONTROLLERS, GAMMA_SOURCES, INPUT_UNITS, PRESETS
     from quad3dof.twin.model import MODEL_PATH, VARIANT_NAMES
 
     p = _Parser(prog="quad3dof", description="MuJoCo digital twin of a 3-DoF gimballed quadrotor rig")
@@ -239,6 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", parents=[model_opt], help="run a scenario headless; writes NAME.rrd, NAME.csv, NAME.json")
     r.add_argument("scenario", help="a shipped scenario name (see `quad3dof list`) or a .toml path")
     r.add_argument("--controller")
+    r.add_argument("--preset", choices=PRESETS, default="twin")
+    r.add_argument("--gammas", choices=GAMMA_SOURCES, default="model", help="design model: the variant's Gamma or Table 10")
     r.add_argument("--variant", choices=VARIANT_NAMES)
     r.add_argument("--rate", type=_finite_float("--rate"), help="controller rate [Hz]; must divide the physics rate")
     r.add_argument("--duration", type=_finite_float("--duration"), help="simulated time [s]")
@@ -253,6 +263,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out")
     rp.add_argument("--no-record", action="store_true")
     rp.set_defaults(func=cmd_replay)
+    g = sub.add_parser("gains", parents=[model_opt], help="print a controller design: gains, poles, spectral radius, margins")
+    g.add_argument("--controller", required=True, choices=tuple(CONTROLLERS))
+    g.add_argument("--preset", choices=PRESETS, default="twin")
+    g.add_argument("--gammas", choices=GAMMA_SOURCES, default="model")
+    g.add_argument("--variant", choices=VARIANT_NAMES, default="nominal")
+    g.add_argument("--rate", type=_finite_float("--rate"), default=50.0, help="controller rate [Hz]")
+    g.add_argument("--rd", type=_finite_float("--rd"), help="override R_d of the game (lqir-dg)")
+    g.add_argument("--units", choices=INPUT_UNITS, default="acceleration",
+                   help="read the weights as acceleration (the authors' code) or torque weights")
+    g.add_argument("--json", action="store_true")
+    g.set_defaults(func=cmd_gains)
     ls = sub.add_parser("list", help="scenarios, controllers, variants")
     ls.set_defaults(func=cmd_list)
     mo = sub.add_parser("model", parents=[model_opt], help="inertia, Gamma, A and B (analytic vs linearized)")

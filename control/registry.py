@@ -1,39 +1,323 @@
-"""Controllers by name, designed for a rig variant at a rate.
+"""Controllers by name and preset, designed for a rig variant at a rate.
 
-`gammas` selects the design model: "model" (the variant's own Gamma from its MuJoCo
-inertia, with its pendulum term) or "paper" (Table 10, no pendulum term).
+A `DesignModel` is the linear model a design starts from: a Gamma set (the variant's own,
+`model`, or the paper's Table 10, `paper`), the per-channel (rate, angle) models with unit
+input gain, and the map from acceleration commands to torques.  `design(...)` returns the
+controller that runs and a report (gains, poles, sampled-loop spectral radius, margins).
+
+Presets: `paper` uses the published numbers as printed (Table 8 with R = 1,
+R_d = 1.2764 for LQIR-DG, its Q for LQR/LQIR, Table 12 for PID; the rig files' ADRC
+bandwidths; the rig's command limits of 12 and 18 rad/s^2) and runs the continuous
+design's gains in the sampled loop, as the authors did.  `twin` holds weights chosen on
+the twin at 50 Hz and designs for the sampled loop at the configured rate.
 """
 
 from __future__ import annotations
 
-from quad3dof.control.base import Controller, channel_models
-from quad3dof.control.lqir import Lqir, LqirWeights
+import dataclasses
+import math
+
+import control as ct  # python-control
+import numpy as np
+
+from quad3dof.control import authors, game, lqr
+from quad3dof.control.adrc import Adrc, AdrcGains
+from quad3dof.control.base import CHANNELS, ChannelModel, Controller, acceleration_to_torque, channel_models
+from quad3dof.control.dobc import Dobc, DobcGains
+from quad3dof.control.feedback import StateFeedback
+from quad3dof.control.pid import Pid, PidGains
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE10, Gamma
 from quad3dof.twin.linear import hover_physics, rig_gamma
 from quad3dof.twin.model import Rig, build
 
-CONTROLLERS = {"lqir": "LQR with integral action on (rate, angle, integral), designed for the sampled loop (dlqr)"}
+CONTROLLERS = {
+    "lqr": "LQR on (rate, angle), no integral action (python-control lqr / dlqr)",
+    "lqir": "LQR with integral action on (rate, angle, integral) (lqr / dlqr)",
+    "lqir-dg": "zero-sum game LQIR-DG: control against the worst-case input disturbance (paper eq. 21-25)",
+    "lqir-dg-authors": "the authors' computation: open-loop Nash Riccati ODEs over 15 s, 4-state (rig files' gains)",
+    "pid": "PID per axis with derivative filter and anti-windup (paper Table 12)",
+    "adrc": "linear ADRC: extended-state observer, bandwidth parametrization",
+    "dobc": "PID inner loop with a disturbance observer (Q-filter)",
+}
+PRESETS = ("twin", "paper")
 GAMMA_SOURCES = ("model", "paper")
+INPUT_UNITS = ("acceleration", "torque")
+
+# Table 8 (R = 1), listed (angle, rate, int angle, int rate); the 3-state reading takes
+# (entry 2, entry 1, entry 3) on (rate, angle, integral) (conventions.md).
+TABLE8 = {"roll": (0.02, 65.96, 83.04, 0.0), "pitch": (435.01, 262.60, 262.60, 0.0), "yaw": (4e-4, 0.0, 0.133, 0.0)}
+TABLE8_RD = 1.2764
+# The authors' solver weights at the data commit (rig-data manifest, lqir-dg runs):
+# log10 of Q roll (4), Q pitch (4), R_d; yaw from the 3-DoF files' Table 8 entries.
+AUTHORS_WEIGHTS_LOG10 = (2.6085, 1.8193, 1.9193, -5.631, 1.7385, 2.6193, 2.6193, -5.631, 0.106)
 
 
-def design_gamma(rig: Rig, gammas: str = "model") -> tuple[Gamma, tuple[float, float], tuple[float, float, float]]:
-    """Gamma, pendulum moments and damping of the design model.
+def table8_3state(axis: str) -> tuple[float, float, float]:
+    """Table 8's weights on (rate, angle, integral)."""
+    q = TABLE8[axis]
+    return (q[1], q[0], q[2])
 
-    Locked-axis variants are designed from the same rig with all axes free.
+
+@dataclasses.dataclass(frozen=True)
+class StateWeights:
+    """Per-channel weights on the design state, R and (for the game) R_d."""
+
+    roll: tuple[float, ...]
+    pitch: tuple[float, ...]
+    yaw: tuple[float, ...]
+    r: float = 1.0
+    r_d: float | None = None
+
+
+TWIN = {
+    "lqr": StateWeights((1.0, 200.0), (1.0, 200.0), (1.0, 40.0)),
+    "lqir": StateWeights((1.0, 200.0, 200.0), (1.0, 200.0, 200.0), (1.0, 40.0, 10.0)),
+    "lqir-dg": StateWeights((1.0, 200.0, 200.0), (1.0, 200.0, 200.0), (1.0, 40.0, 10.0), r_d=2.0),
+    "pid": PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0), tau_d_s=0.02),
+    "adrc": AdrcGains(omega_c=(4.0, 4.0, 2.0), omega_o=(20.0, 20.0, 10.0)),
+    "dobc": DobcGains(PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0)), omega_q=10.0),
+}
+# Paper preset.  Yaw: the paper gives no PID yaw gains; the twin's yaw gains are used.
+# ADRC: the rig's b0 = 1, omega_c = 5, omega_o = 50 rad/s (manifest), here on radians.
+PAPER = {
+    "lqr": StateWeights(*(table8_3state(a)[:2] for a in CHANNELS)),
+    "lqir": StateWeights(*(table8_3state(a) for a in CHANNELS)),
+    "lqir-dg": StateWeights(*(table8_3state(a) for a in CHANNELS), r_d=TABLE8_RD),
+    "pid": PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0), tau_d_s=0.02, u_max=12.0),
+    "adrc": AdrcGains(omega_c=(5.0, 5.0, 5.0), omega_o=(50.0, 50.0, 50.0), u_max=12.0),
+    "dobc": DobcGains(PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0), u_max=12.0)),
+}
+PAPER_U_MAX = {"lqr": 18.0, "lqir": 18.0, "lqir-dg": 12.0, "lqir-dg-authors": 12.0}
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignModel:
+    """The linear model behind a design.
+
+    Attributes:
+        gamma: the Gamma set.
+        channels: (roll, pitch, yaw) models with unit input gain.
+        source: "model" (the variant's own) or "paper" (Table 10).
     """
+
+    gamma: Gamma
+    channels: tuple[ChannelModel, ChannelModel, ChannelModel]
+    source: str
+
+    @property
+    def to_torque(self) -> np.ndarray:
+        """(3, 3) acceleration -> torque map (conventions.md)."""
+        return acceleration_to_torque(self.gamma)
+
+
+def design_model(rig: Rig, gammas: str = "model") -> DesignModel:
+    """The design model of a rig; locked-axis variants use the same rig with all axes free."""
     if gammas not in GAMMA_SOURCES:
-        raise InputError("gammas", f"one of {', '.join(GAMMA_SOURCES)}", gammas)
+        raise InputError("--gammas", f"one of {', '.join(GAMMA_SOURCES)}", gammas)
     if gammas == "paper":
-        return TABLE10, (0.0, 0.0), (0.0, 0.0, 0.0)
+        return DesignModel(TABLE10, channel_models(TABLE10), "paper")
     full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass") else "nominal")
     hp = hover_physics(full)
-    return rig_gamma(full), hp.mgh_nm, hp.damping
+    g = rig_gamma(full)
+    return DesignModel(g, channel_models(g, hp.mgh_nm, hp.damping), "model")
 
 
-def make(name: str, rig: Rig, rate_hz: float, gammas: str = "model") -> Controller:
-    """Design the named controller for a rig at a controller rate [Hz]."""
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """A designed controller and what it was designed from.
+
+    Attributes:
+        controller: the controller that runs.
+        report: JSON-ready description (per channel: K, K_d, K_sampled, poles,
+            spectral_radius, margins; plus the settings).
+        stable: the sampled loop (of the running gains on the design model) is stable.
+    """
+
+    controller: Controller
+    report: dict
+    stable: bool
+
+
+def _channel_input(ch: ChannelModel, gain: float) -> ChannelModel:
+    return ChannelModel(a=ch.a, b=ch.b * gain)
+
+
+def _margins(a, b, k) -> dict:
+    """Gain and phase margins of the loop broken at the plant input, L(s) = K (sI - A)^-1 B."""
+    loop = ct.ss(a, b, np.atleast_2d(k), 0)
+    gm, pm, _, _ = ct.margin(loop)
+    return {"gain_margin": None if not math.isfinite(gm) else float(gm),
+            "phase_margin_deg": None if not math.isfinite(pm) else float(pm)}
+
+
+def _rho(ad, bd, k) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(ad - bd @ np.atleast_2d(k)))))
+
+
+def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float, sampled: bool,
+                    units: str, u_max: float | None) -> Design:
+    rows, report, stable = [], {}, True
+    input_gain = {"roll": dm.gamma.G3, "pitch": dm.gamma.G8, "yaw": dm.gamma.G11}
+    for axis, ch in zip(CHANNELS, dm.channels):
+        q = getattr(w, axis)
+        ch_u = _channel_input(ch, input_gain[axis]) if units == "torque" else ch
+        integral = name != "lqr"
+        if integral:
+            a, b = lqr.augmented_continuous(ch_u)
+            ad, bd = lqr.augmented_discrete(ch_u, period_s)
+        else:
+            a, b = ch_u.a, ch_u.b
+            ad, bd = lqr.discrete(ch_u, period_s)
+        entry = {}
+        if name == "lqir-dg":
+            cont = game.lqir_dg(a, b, q, w.r, w.r_d)
+            k, poles = cont.K, cont.poles
+            entry.update(K_d=cont.K_d.ravel().tolist(), saddle_margin=cont.saddle_margin)
+            try:
+                disc = game.dlqir_dg(ad, bd, q, w.r, w.r_d)
+                k_s = disc.K
+                entry.update(K_d_sampled=disc.K_d.ravel().tolist(), saddle_margin_sampled=disc.saddle_margin)
+            except game.InfeasibleGame as exc:
+                k_s = None
+                entry["sampled_design_refused"] = str(exc)
+        else:
+            k, _, poles = (lqr.lqir if integral else lqr.lqr)(ch_u, q, w.r)
+            k_s = (lqr.dlqir(ch_u, q, w.r, period_s) if integral else lqr.dlqr(ch_u, q, w.r, period_s))[0]
+        running = k_s if (sampled and k_s is not None) else k
+        rho = _rho(ad, bd, running)
+        stable &= rho < 1.0
+        entry.update(K=np.ravel(k).tolist(), K_sampled=None if k_s is None else np.ravel(k_s).tolist(),
+                     poles=[[float(p.real), float(p.imag)] for p in np.asarray(poles)],
+                     spectral_radius=_rho(ad, bd, k), spectral_radius_running=rho,
+                     weights=list(q), **_margins(a, b, k))
+        report[axis] = entry
+        gains = np.ravel(running)
+        rows.append(gains if integral else np.concatenate([gains, [0.0]]))
+    to_torque = np.eye(3) if units == "torque" else dm.to_torque
+    gains = np.array(rows)
+    report.update(state_order=["rate", "angle_error", "integral_angle_error"][: 3 if name != "lqr" else 2],
+                  r=w.r, r_d=w.r_d, input_units=units)
+    return Design(StateFeedback(gains, to_torque, period_s, u_max), report, stable)
+
+
+def _authors(dm: DesignModel, period_s: float, u_max: float | None) -> Design:
+    lw = np.array(AUTHORS_WEIGHTS_LOG10)
+    a, b = authors.double_integrator_4state()
+    r_d = 10.0 ** lw[8]
+    rows, report = [], {}
+    qs = {"roll": 10.0 ** lw[0:4], "pitch": 10.0 ** lw[4:8], "yaw": np.array(TABLE8["yaw"][:3] + (0.976,))}
+    for axis in CHANNELS:
+        d = authors.nash_rde(a, b, qs[axis], 1.0, r_d)
+        rows.append(authors.to_state_feedback(d.K))
+        report[axis] = {"K": d.K.ravel().tolist(), "K_d": d.K_d.ravel().tolist(), "weights": qs[axis].tolist()}
+    report.update(state_order=["e", "e_dot", "int_e", "int_e_dot"], r=1.0, r_d=r_d, horizon_s=authors.AUTHORS_HORIZON_S)
+    gains = np.array(rows)
+    # stability of the running gains in each sampled channel.  int(rate) = angle - angle(0)
+    # is not an independent state (the 4-state form is not stabilizable: a marginal mode at
+    # z = 1 that no gain moves), so its gain is folded into the angle gain.
+    stable = True
+    for i, (axis, ch) in enumerate(zip(CHANNELS, dm.channels)):
+        ad, bd = lqr.augmented_discrete(ch, period_s)
+        k3 = gains[i, :3] + np.array([0.0, gains[i, 3], 0.0])
+        rho = _rho(ad, bd, k3)
+        report[axis]["spectral_radius_running"] = rho
+        stable &= rho < 1.0
+    return Design(StateFeedback(gains, dm.to_torque, period_s, u_max), report, stable)
+
+
+def _linear_check(ctl: Controller, dm: DesignModel, period_s: float) -> float:
+    """Spectral radius of a black-box controller on the linear sampled channels, estimated
+    from the decay of a small initial angle over 40 s (envelope ratio per tick)."""
+    ads = [lqr.discrete(ch, period_s) for ch in dm.channels]
+    x = np.zeros((3, 2))
+    x[:, 1] = 1e-3
+    ctl.reset()
+    n = int(round(40.0 / period_s))
+    inv = np.linalg.inv(dm.to_torque)
+    norms = np.empty(n)
+    for k in range(n):
+        y = np.concatenate([x[:, 1], x[:, 0]])
+        acc = inv @ ctl.step(y, np.zeros(3))
+        for i, (ad, bd) in enumerate(ads):
+            x[i] = ad @ x[i] + bd[:, 0] * acc[i]
+        norms[k] = np.abs(x).max()
+        if not np.isfinite(norms[k]) or norms[k] > 1e6:
+            return float("inf")
+        if norms[k] < 1e-15:  # decayed to nothing: estimate from what it took
+            n = k + 1
+            break
+    m = n // 2
+    return float((norms[n - 1] / norms[m]) ** (1.0 / max(1, n - 1 - m)))
+
+
+def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: str = "model",
+           r_d: float | None = None, units: str = "acceleration") -> Design:
+    """Design the named controller.
+
+    Args:
+        name: one of CONTROLLERS.
+        rig: the variant it will run on (its design model, unless gammas = "paper").
+        rate_hz: controller rate [Hz].
+        preset: "twin" or "paper".
+        gammas: "model" or "paper".
+        r_d: override of the game's R_d (LQIR-DG only).
+        units: read the weights as acceleration (the authors' reading) or torque weights.
+
+    Raises:
+        InputError: unknown name, preset, source or units; infeasible game weights.
+    """
     if name not in CONTROLLERS:
-        raise InputError("controller", f"one of {', '.join(CONTROLLERS)}", name)
-    gamma, mgh, damping = design_gamma(rig, gammas)
-    return Lqir.design(gamma, channel_models(gamma, mgh, damping), LqirWeights(), 1.0 / rate_hz)
+        raise InputError("--controller", f"one of {', '.join(CONTROLLERS)}", name)
+    if preset not in PRESETS:
+        raise InputError("--preset", f"one of {', '.join(PRESETS)}", preset)
+    if units not in INPUT_UNITS:
+        raise InputError("--units", f"one of {', '.join(INPUT_UNITS)}", units)
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError("--rate", "a positive controller rate [Hz]", rate_hz)
+    period = 1.0 / rate_hz
+    dm = design_model(rig, gammas)
+    u_max = PAPER_U_MAX.get(name) if preset == "paper" else None
+    if r_d is not None and name != "lqir-dg":
+        raise InputError("--rd", "only with --controller lqir-dg", r_d)
+    try:
+        if name in ("lqr", "lqir", "lqir-dg"):
+            w = (PAPER if preset == "paper" else TWIN)[name]
+            if r_d is not None:
+                w = dataclasses.replace(w, r_d=float(r_d))
+            d = _state_feedback(name, w, dm, period, sampled=preset == "twin", units=units, u_max=u_max)
+        elif name == "lqir-dg-authors":
+            d = _authors(dm, period, u_max)
+        else:
+            g = (PAPER if preset == "paper" else TWIN)[name]
+            cls = {"pid": Pid, "adrc": Adrc, "dobc": Dobc}[name]
+            ctl = cls(g, dm.to_torque, period)
+            rho = _linear_check(ctl, dm, period)
+            report = {"gains": dataclasses.asdict(g), "spectral_radius_running": rho}
+            d = Design(ctl, report, rho < 1.0)
+    except game.InfeasibleGame as exc:
+        raise InputError("--rd" if r_d is not None else f"{name} {preset} weights", "a feasible game", str(exc)) from None
+    d.report.update(controller=name, preset=preset, gammas=dm.source, rate_hz=rate_hz, stable=d.stable)
+    return dataclasses.replace(d, report=json_ready(d.report))
+
+
+def json_ready(obj):
+    """Plain Python types for JSON: numpy scalars and arrays converted, non-finite floats None."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_ready(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def make(name: str, rig: Rig, rate_hz: float, gammas: str = "model", preset: str = "twin") -> Controller:
+    """The controller of `design` (for callers that need only the controller)."""
+    return design(name, rig, rate_hz, preset=preset, gammas=gammas).controller

@@ -61,7 +61,8 @@ class Scenario:
     Attributes:
         name: the scenario's name (output folder and file stem).
         description: one line.
-        variant: rig variant.
+        variant: rig variant that runs.
+        design_variant: variant the controller is designed for (None: the same).
         controller: controller name.
         plan: the run plan (duration, rate, initial state, set-points, disturbances, AHRS, seed).
         expect: pass criteria.
@@ -71,13 +72,14 @@ class Scenario:
     name: str
     description: str
     variant: str
+    design_variant: str | None
     controller: str
     plan: RunPlan
     expect: Expect
     source: str
 
 
-_TOP = {"name": str, "description": str, "variant": str, "controller": str, "duration_s": float,
+_TOP = {"name": str, "description": str, "variant": str, "design_variant": str, "controller": str, "duration_s": float,
         "rate_hz": float, "delay_ticks": int, "seed": int, "initial": dict, "setpoint": dict, "ahrs": dict,
         "disturbance": list, "expect": dict}
 _INITIAL = {"attitude_deg": (float, 3), "rates_dps": (float, 3)}
@@ -178,7 +180,7 @@ def parse(src: str, doc: dict) -> Scenario:
                    rates0_dps=initial.get("rates_dps", (0.0, 0.0, 0.0)), setpoint=setpoint,
                    rotor_steps=tuple(rotor_steps), torque_pulses=tuple(pulses), ahrs=ahrs, seed=top.get("seed", 0))
     return Scenario(name=top["name"], description=top.get("description", ""), variant=top.get("variant", "nominal"),
-                    controller=top.get("controller", "lqir"), plan=plan, expect=Expect(**expect), source=src)
+                    design_variant=top.get("design_variant"), controller=top.get("controller", "lqir-dg"), plan=plan, expect=Expect(**expect), source=src)
 
 
 def load(path: Path | str) -> Scenario:

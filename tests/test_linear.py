@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from quad3dof.control import lqir
+from quad3dof.control import lqr
 from quad3dof.control.base import channel_models
 from quad3dof.twin import gamma, linear
 
@@ -61,8 +61,8 @@ def test_dlqir_matches_scipy_dare_and_is_stable():
     hp = linear.hover_physics(r)
     ch = channel_models(linear.rig_gamma(r), hp.mgh_nm, hp.damping)[0]
     q = np.diag([1.0, 200.0, 200.0])
-    k, s, e = lqir.dlqir(ch, q, 1.0, 0.02)
-    ad, bd = lqir.augmented_discrete(ch, 0.02)
+    k, s, e = lqr.dlqir(ch, q, 1.0, 0.02)
+    ad, bd = lqr.augmented_discrete(ch, 0.02)
     p = scipy.linalg.solve_discrete_are(ad, bd, q, np.eye(1))
     k_ref = np.linalg.solve(np.eye(1) + bd.T @ p @ bd, bd.T @ p @ ad)
     np.testing.assert_allclose(k, k_ref, rtol=1e-8)

@@ -11,7 +11,7 @@ from pathlib import Path
 import control as ct
 
 import quad3dof
-from quad3dof.control import lqir
+from quad3dof.control import lqr as lqir
 
 from support import REPO
 
@@ -30,12 +30,12 @@ def test_project_control_is_a_subpackage():
     import quad3dof.control as qc
 
     assert qc.__name__ == "quad3dof.control"
-    assert not hasattr(qc, "lqr")
+    assert not hasattr(qc, "ss") and not hasattr(qc, "tf")  # python-control API is not here
 
 
 def test_repo_root_on_sys_path_still_gives_python_control():
     # what `python -m quad3dof` started in the repository root sees: cwd first on sys.path
-    code = ("import sys, control, quad3dof.control.lqir as l; "
+    code = ("import sys, control, quad3dof.control.lqr as l; "
             "assert hasattr(control, 'dlqr'), control.__file__; assert l.ct is control; print(control.__file__)")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert Path(out.stdout.strip()).parent != REPO / "control"

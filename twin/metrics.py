@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -27,25 +28,102 @@ def itse(traj: Trajectory) -> float:
     return float(np.sum((y[1:] + y[:-1]) * np.diff(traj.t_s)) / 2.0) if len(y) > 1 else 0.0
 
 
-def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.0) -> dict:
+@dataclasses.dataclass(frozen=True)
+class GameWeights:
+    """Weights of the game cost, eq. (21), per channel on (rate, angle error, integral).
+
+    Attributes:
+        q: (roll, pitch, yaw) weights, 3 each.
+        r: control weight.
+        r_d: disturbance weight.
+        input_matrix: rate rows of B (3, 3) [1/(kg m^2)], to turn torques into the
+            accelerations the weights are for.
+    """
+
+    q: tuple[tuple[float, float, float], ...]
+    r: float
+    r_d: float
+    input_matrix: np.ndarray
+
+
+def _trapz(y: np.ndarray, dt: float) -> float:
+    return float((np.sum(y) - 0.5 * (y[0] + y[-1])) * dt) if len(y) > 1 else 0.0
+
+
+def game_cost(traj: Trajectory, weights: GameWeights, disturbance_torque_nm: np.ndarray) -> float:
+    """Eq. (21) along the run: integral of x_a'Q x_a + u'R u - d'R_d d over the three channels.
+
+    x_a = (rate, angle - ref, integral of (angle - ref)) [SI]; u and d are the torque
+    command and the applied disturbance torque as angular accelerations [rad/s^2].
+    """
+    dt = 1.0 / traj.rate_hz
+    e = -angle_error_rad(traj)
+    z = np.cumsum(e, axis=0) * dt
+    u = traj.torque_cmd_nm @ weights.input_matrix.T
+    d = disturbance_torque_nm @ weights.input_matrix.T
+    total = np.zeros(len(e))
+    for i in range(3):
+        q = weights.q[i]
+        total += q[0] * traj.state[:, 3 + i] ** 2 + q[1] * e[:, i] ** 2 + q[2] * z[:, i] ** 2
+        total += weights.r * u[:, i] ** 2 - weights.r_d * d[:, i] ** 2
+    return _trapz(total, dt)
+
+
+def settling_time_s(t_s: np.ndarray, ref: np.ndarray, err: np.ndarray, band_frac: float = 0.05,
+                    band_min: float = 0.5) -> float | None:
+    """Time from the last set-point change (or t = 0) until |err| stays inside the band.
+
+    Args:
+        t_s: times (n,) [s].
+        ref: set-point of one axis (n,) [deg].
+        err: its error (n,) [deg].
+        band_frac: band as a fraction of the step (the set-point change or the initial error).
+        band_min: smallest band [deg].
+
+    Returns:
+        The settling time [s], or None when the error never stays inside the band.
+    """
+    changes = np.flatnonzero(np.abs(np.diff(ref)) > 1e-9)
+    k0 = int(changes[-1]) + 1 if changes.size else 0
+    step = abs(ref[k0] - ref[k0 - 1]) if k0 > 0 else abs(err[0])
+    band = max(band_min, band_frac * step)
+    outside = np.flatnonzero(np.abs(err[k0:]) > band)
+    if outside.size == 0:
+        return 0.0
+    last = k0 + int(outside[-1])
+    if last >= len(err) - 1:
+        return None
+    return float(t_s[last + 1] - t_s[k0])
+
+
+def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.0,
+            game: GameWeights | None = None, disturbance_torque_nm: np.ndarray | None = None) -> dict:
     """Metrics of a run, free axes only, in interface units (deg, s).
 
     Returns:
-        {"rmse_deg": {axis: ...}, "peak_error_deg": {...}, "final_error_deg": {...},
-         "itse": ..., "saturation_time_s": ..., "duration_s": ...}; final error is the
-        mean |error| over the last settle_window_s seconds.
+        {"rmse_deg", "peak_error_deg", "final_error_deg", "settling_time_s",
+         "control_effort_n2m2s": per axis; "itse", "game_cost", "saturation_time_s",
+         "duration_s"}; final error is the mean |error| over the last settle_window_s
+        seconds; control effort is the integral of the squared torque command.
     """
     e = np.degrees(angle_error_rad(traj))
     dt = 1.0 / traj.rate_hz
     n_last = max(1, min(len(e), int(round(settle_window_s / dt))))
-    out = {"rmse_deg": {}, "peak_error_deg": {}, "final_error_deg": {}}
+    out = {"rmse_deg": {}, "peak_error_deg": {}, "final_error_deg": {}, "settling_time_s": {},
+           "control_effort_n2m2s": {}}
+    ref_deg = np.degrees(traj.ref)
     for i, axis in enumerate(AXES):
         if axis not in free or len(e) == 0:
             continue
         out["rmse_deg"][axis] = float(np.sqrt(np.mean(e[:, i] ** 2)))
         out["peak_error_deg"][axis] = float(np.max(np.abs(e[:, i])))
         out["final_error_deg"][axis] = float(np.mean(np.abs(e[-n_last:, i])))
+        out["settling_time_s"][axis] = settling_time_s(traj.t_s, ref_deg[:, i], e[:, i])
+        out["control_effort_n2m2s"][axis] = _trapz(traj.torque_cmd_nm[:, i] ** 2, dt)
     out["itse"] = itse(traj)
+    if game is not None and len(e):
+        dist = traj.torque_dist_nm if disturbance_torque_nm is None else disturbance_torque_nm
+        out["game_cost"] = game_cost(traj, game, dist)
     out["saturation_time_s"] = float(np.count_nonzero(traj.saturated) * dt)
     out["duration_s"] = float(len(e) * dt)
     return out

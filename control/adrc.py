@@ -1,0 +1,106 @@
+"""Linear ADRC per axis: an extended-state observer with bandwidth parametrization.
+
+Each axis is taken as rate' = b0 a + f, with a the acceleration command and f the total
+disturbance (gravity, friction, coupling, model error).  A reduced-order ESO driven by
+the AHRS rate estimates (rate, f) with gains (2 w_o, w_o^2); the control law is
+a = (w_c^2 (ref - angle) - 2 w_c rate_hat - f_hat) / b0 (Gao's bandwidth
+parametrization).  The observer is discretized exactly (zero-order hold of the command
+and the measured rate over the controller period), so any observer bandwidth is stable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import scipy.linalg
+
+from quad3dof.control.linalg import matrix, positive
+
+
+@dataclasses.dataclass(frozen=True)
+class AdrcGains:
+    """Bandwidths per axis.
+
+    Attributes:
+        omega_c: controller bandwidth (roll, pitch, yaw) [rad/s].
+        omega_o: observer bandwidth [rad/s].
+        b0: input gain estimate [-] (1: acceleration units).
+        u_max: acceleration command limit [rad/s^2] (None: none).
+    """
+
+    omega_c: tuple[float, float, float]
+    omega_o: tuple[float, float, float]
+    b0: float = 1.0
+    u_max: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("omega_c", "omega_o"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
+                raise ValueError(f"AdrcGains.{name} must be 3 numbers > 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        positive(self.b0, "AdrcGains.b0")
+        if self.u_max is not None:
+            positive(self.u_max, "AdrcGains.u_max")
+
+
+class Adrc:
+    """Three ADRC loops at a fixed period.
+
+    Args:
+        gains: bandwidths.
+        to_torque: (3, 3) map from accelerations to torques.
+        period_s: controller period [s].
+    """
+
+    def __init__(self, gains: AdrcGains, to_torque, period_s: float) -> None:
+        self.gains = gains
+        self._to_torque = matrix(to_torque, (3, 3), "to_torque")
+        self.period_s = positive(period_s, "period_s")
+        wo = np.array(gains.omega_o)
+        wc = np.array(gains.omega_c)
+        self._kp, self._kd = wc * wc, 2.0 * wc
+        # per axis: [w, f]' = F [w, f] + G [a, rate], F = [[-l1, 1], [-l2, 0]], G = [[b0, l1], [0, l2]]
+        self._phi, self._gam = [], []
+        for w in wo:
+            l1, l2 = 2.0 * w, w * w
+            big = np.zeros((4, 4))
+            big[:2, :2] = [[-l1, 1.0], [-l2, 0.0]]
+            big[:2, 2:] = [[gains.b0, l1], [0.0, l2]]
+            ex = scipy.linalg.expm(big * self.period_s)
+            self._phi.append(ex[:2, :2])
+            self._gam.append(ex[:2, 2:])
+        self._w = np.zeros(3)
+        self._f = np.zeros(3)
+        self._a = np.zeros(3)
+        self._prev_rate = np.zeros(3)
+        self._first = True
+
+    def reset(self) -> None:
+        """Zero the observer."""
+        self._w[:] = 0.0
+        self._f[:] = 0.0
+        self._a[:] = 0.0
+        self._first = True
+
+    def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Torques (3,) [N m]."""
+        b0 = self.gains.b0
+        rate = y[3:]
+        if self._first:
+            self._w[:] = rate
+            self._first = False
+        else:  # observer update over the last period, with the command that was held
+            for i in range(3):
+                s = self._phi[i] @ (self._w[i], self._f[i]) + self._gam[i] @ (self._a[i], self._prev_rate[i])
+                self._w[i], self._f[i] = s
+        self._prev_rate = rate.copy()
+        e = ref - y[:3]
+        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
+        a = (self._kp * e - self._kd * self._w - self._f) / b0
+        if self.gains.u_max is not None:
+            a = np.clip(a, -self.gains.u_max, self.gains.u_max)
+        self._a = a
+        return self._to_torque @ a

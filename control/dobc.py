@@ -1,0 +1,72 @@
+"""DOBC: a disturbance observer around a nominal PID inner loop (PID-DOBC of the rig).
+
+The nominal plant of each axis is rate' = a (unit input gain).  The observer compares
+the measured angular acceleration with the command that was applied and low-passes the
+difference through a first-order Q-filter of bandwidth omega_q:
+d_hat += alpha ((rate - rate_prev) / T - a_prev - d_hat); the command is
+a = a_pid - d_hat.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from quad3dof.control.linalg import positive
+from quad3dof.control.pid import Pid, PidGains
+
+
+@dataclasses.dataclass(frozen=True)
+class DobcGains:
+    """Attributes:
+        pid: the nominal inner loop.
+        omega_q: Q-filter bandwidth [rad/s].
+    """
+
+    pid: PidGains
+    omega_q: float = 10.0
+
+    def __post_init__(self) -> None:
+        positive(self.omega_q, "DobcGains.omega_q")
+
+
+class Dobc:
+    """PID plus disturbance observer at a fixed period.
+
+    Args:
+        gains: inner PID and Q-filter.
+        to_torque: (3, 3) map from accelerations to torques.
+        period_s: controller period [s].
+    """
+
+    def __init__(self, gains: DobcGains, to_torque, period_s: float) -> None:
+        self.gains = gains
+        self._pid = Pid(gains.pid, np.eye(3), period_s)
+        self._to_torque = np.asarray(to_torque, dtype=float)
+        self.period_s = positive(period_s, "period_s")
+        self._alpha = self.period_s * gains.omega_q / (1.0 + self.period_s * gains.omega_q)
+        self._d = np.zeros(3)
+        self._prev_rate = None
+        self._prev_a = np.zeros(3)
+
+    def reset(self) -> None:
+        """Zero the PID and the observer."""
+        self._pid.reset()
+        self._d[:] = 0.0
+        self._prev_rate = None
+        self._prev_a[:] = 0.0
+
+    def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Torques (3,) [N m]."""
+        rate = y[3:]
+        if self._prev_rate is not None:
+            measured = (rate - self._prev_rate) / self.period_s
+            self._d += self._alpha * (measured - self._prev_a - self._d)
+        self._prev_rate = rate.copy()
+        a = self._pid.step(y, ref) - self._d
+        u = self.gains.pid.u_max
+        if u is not None:
+            a = np.clip(a, -u, u)
+        self._prev_a = a
+        return self._to_torque @ a

@@ -1,0 +1,92 @@
+"""PID per axis on the angle error, in angular-acceleration units (paper Table 12).
+
+acc = Kp e + Ki integral(e) + Kd e_dot_f with e = ref - angle, e_dot = -rate (the AHRS
+rate, as the rig's chain computes it) through a first-order filter of time constant
+tau_d_s, and conditional integration while the output is saturated (anti-windup).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from quad3dof.control.linalg import matrix, positive
+
+
+@dataclasses.dataclass(frozen=True)
+class PidGains:
+    """Gains of the three axes.
+
+    Attributes:
+        kp: (roll, pitch, yaw) [1/s^2].
+        ki: [1/s^3].
+        kd: [1/s].
+        tau_d_s: derivative filter time constant [s] (0: no filter).
+        u_max: acceleration command limit [rad/s^2] (None: none).
+    """
+
+    kp: tuple[float, float, float]
+    ki: tuple[float, float, float]
+    kd: tuple[float, float, float]
+    tau_d_s: float = 0.02
+    u_max: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
+                raise ValueError(f"PidGains.{name} must be 3 finite numbers >= 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        if not (math.isfinite(self.tau_d_s) and self.tau_d_s >= 0):
+            raise ValueError(f"PidGains.tau_d_s must be >= 0, got {self.tau_d_s!r}")
+        if self.u_max is not None:
+            positive(self.u_max, "PidGains.u_max")
+
+
+class Pid:
+    """Three independent PIDs run at a fixed period.
+
+    Args:
+        gains: the gains.
+        to_torque: (3, 3) map from accelerations to torques.
+        period_s: controller period [s].
+    """
+
+    def __init__(self, gains: PidGains, to_torque, period_s: float) -> None:
+        self.gains = gains
+        self._to_torque = matrix(to_torque, (3, 3), "to_torque")
+        self.period_s = positive(period_s, "period_s")
+        self._kp, self._ki, self._kd = (np.array(v) for v in (gains.kp, gains.ki, gains.kd))
+        tau = gains.tau_d_s
+        self._alpha = self.period_s / (tau + self.period_s) if tau > 0 else 1.0
+        self._z = np.zeros(3)
+        self._d = np.zeros(3)
+        self._first = True
+
+    def reset(self) -> None:
+        """Zero the integrators and the derivative filter."""
+        self._z[:] = 0.0
+        self._d[:] = 0.0
+        self._first = True
+
+    def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Torques (3,) [N m]."""
+        e = ref - y[:3]
+        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
+        edot = -y[3:]
+        if self._first:
+            self._d[:] = edot
+            self._first = False
+        else:
+            self._d += self._alpha * (edot - self._d)
+        acc = self._kp * e + self._ki * self._z + self._kd * self._d
+        if self.gains.u_max is not None:
+            u = self.gains.u_max
+            free = (np.abs(acc) < u) | (np.sign(acc) != np.sign(e))
+            acc = np.clip(acc, -u, u)
+            self._z += self.period_s * e * free
+        else:
+            self._z += self.period_s * e
+        return self._to_torque @ acc

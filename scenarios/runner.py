@@ -1,0 +1,86 @@
+"""Run one scenario: build the variant, design the controller, close the loop, measure.
+
+The CLI's `run` and the comparison both go through `run_scenario`; outputs are the
+caller's business.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+
+from quad3dof.control import registry
+from quad3dof.control.base import TorqueCommander
+from quad3dof.scenarios.loader import Scenario
+from quad3dof.twin import loop, metrics, model
+from quad3dof.twin.mixer import Mixer
+from quad3dof.twin.model import MODEL_PATH, Rig
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """Attributes:
+        rig: the variant that ran.
+        trajectory: the run (up to the failure when it diverged).
+        summary: settings, design, metrics, status, failures (JSON-ready).
+        status: "passed", "failed" or "diverged".
+    """
+
+    rig: Rig
+    trajectory: loop.Trajectory
+    summary: dict
+    status: str
+
+
+def game_weights(rig: Rig) -> metrics.GameWeights:
+    """Eq. (21) weights for every controller's summary: Table 8 (3-state), R = 1, R_d = 1.2764."""
+    dm = registry.design_model(rig)
+    return metrics.GameWeights(q=tuple(registry.table8_3state(a) for a in ("roll", "pitch", "yaw")), r=1.0,
+                               r_d=registry.TABLE8_RD, input_matrix=dm.gamma.input_matrix)
+
+
+def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
+    """Body torque of all disturbances (n, 3) [N m]: the torque pulses plus what the rotor-speed
+    steps add to the commands (through the mixer's torque map)."""
+    if not np.any(traj.rotor_dist_rpm):
+        return traj.torque_dist_nm
+    mx = Mixer(rig.rotors)
+    sent = traj.omega_cmd_rpm
+    without = np.clip(sent - traj.rotor_dist_rpm, rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm)
+    om_s, om_w = sent * np.pi / 30.0, without * np.pi / 30.0
+    return traj.torque_dist_nm + (om_s**2 - om_w**2) @ mx.torque_matrix.T
+
+
+def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | None = None, preset: str = "twin",
+                 gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
+                 versions: dict | None = None, warn=sys.stderr) -> RunResult:
+    """Run a scenario with optional overrides (variant, controller, plan fields)."""
+    variant = variant or sc.variant
+    name = controller or sc.controller
+    plan = dataclasses.replace(sc.plan, **(plan_changes or {}))
+    rig = model.build(variant, path=model_path)
+    loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
+    design_rig = model.build(sc.design_variant, path=model_path) if sc.design_variant and variant == sc.variant else rig
+    design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas)
+    if not design.stable and warn is not None:
+        print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
+              "design model; running it anyway", file=warn)
+    settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant, "design_variant": design_rig.variant,
+                "controller": name, "preset": preset, "gammas": gammas, "rate_hz": plan.rate_hz,
+                "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks, "seed": plan.seed,
+                "physics_timestep_s": rig.timestep_s, "free": list(rig.free)}
+    summary = {"settings": settings, "versions": versions or {}, "design": design.report}
+    try:
+        traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)))
+        reason = None
+    except loop.DivergedRun as exc:
+        traj, reason = exc.trajectory, str(exc)
+    summary["metrics"] = registry.json_ready(metrics.summary(
+        traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig), disturbance_torque(rig, traj)))
+    fails = sc.expect.check(summary["metrics"]) if reason is None else [reason]
+    status = "diverged" if reason else ("passed" if not fails else "failed")
+    summary["status"] = status
+    summary["failures"] = fails
+    return RunResult(rig, traj, summary, status)
