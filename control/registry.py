@@ -71,10 +71,12 @@ class StateWeights:
 
 
 TWIN = {
-    "lqr": StateWeights((1.0, 200.0), (1.0, 200.0), (1.0, 40.0)),
+    # LQR has no integral action: stiff angle weights keep its steady offsets (gravity at
+    # +-20 deg, the added mass) at a few degrees instead of 10-20 deg.
+    "lqr": StateWeights((10.0, 5000.0), (10.0, 5000.0), (1.0, 40.0)),
     "lqir": StateWeights((1.0, 200.0, 200.0), (1.0, 200.0, 200.0), (1.0, 40.0, 10.0)),
     "lqir-dg": StateWeights((1.0, 200.0, 200.0), (1.0, 200.0, 200.0), (1.0, 40.0, 10.0), r_d=2.0),
-    "pid": PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0), tau_d_s=0.02),
+    "pid": PidGains(kp=(40.0, 40.0, 6.0), ki=(20.0, 20.0, 1.0), kd=(12.0, 12.0, 5.0), tau_d_s=0.02),
     "adrc": AdrcGains(omega_c=(4.0, 4.0, 2.0), omega_o=(20.0, 20.0, 10.0)),
     "dobc": DobcGains(PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0)), omega_q=10.0),
 }
@@ -201,13 +203,16 @@ def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float
     return Design(StateFeedback(gains, to_torque, period_s, u_max), report, stable)
 
 
-def _authors(dm: DesignModel, period_s: float, u_max: float | None) -> Design:
+def _authors(dm: DesignModel, period_s: float, u_max: float | None, pendulum: bool) -> Design:
+    """The authors' computation on their double integrator: it reproduces the gains stored in
+    the rig files, so both presets give those gains (with the pendulum term of the twin's
+    model, pendulum=True, the 15 s horizon gives gains that put the twin on its stops)."""
     lw = np.array(AUTHORS_WEIGHTS_LOG10)
-    a, b = authors.double_integrator_4state()
     r_d = 10.0 ** lw[8]
     rows, report = [], {}
     qs = {"roll": 10.0 ** lw[0:4], "pitch": 10.0 ** lw[4:8], "yaw": np.array(TABLE8["yaw"][:3] + (0.976,))}
-    for axis in CHANNELS:
+    for axis, ch in zip(CHANNELS, dm.channels):
+        a, b = authors.double_integrator_4state(float(ch.a[0, 1]) if pendulum else 0.0)
         d = authors.nash_rde(a, b, qs[axis], 1.0, r_d)
         rows.append(authors.to_state_feedback(d.K))
         report[axis] = {"K": d.K.ravel().tolist(), "K_d": d.K_d.ravel().tolist(), "weights": qs[axis].tolist()}
@@ -287,7 +292,7 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
                 w = dataclasses.replace(w, r_d=float(r_d))
             d = _state_feedback(name, w, dm, period, sampled=preset == "twin", units=units, u_max=u_max)
         elif name == "lqir-dg-authors":
-            d = _authors(dm, period, u_max)
+            d = _authors(dm, period, u_max, pendulum=False)
         else:
             g = (PAPER if preset == "paper" else TWIN)[name]
             cls = {"pid": Pid, "adrc": Adrc, "dobc": Dobc}[name]

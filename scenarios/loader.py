@@ -12,12 +12,14 @@ import math
 import tomllib
 from pathlib import Path
 
+from quad3dof.control.registry import CONTROLLERS
 from quad3dof.twin.ahrs import RATE_KINDS, AhrsConfig
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import RunPlan
 from quad3dof.twin.schedule import SETPOINT_TYPES, RotorSpeedStep, Setpoint, TorquePulse
 
 SCENARIO_DIR = Path(__file__).resolve().parent
+CONTROLLER_NAMES = tuple(CONTROLLERS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +39,14 @@ class Expect:
     peak_error_deg: float | None = None
     saturation_time_s: float | None = None
     settle_window_s: float = 5.0
+    by_controller: tuple[tuple[str, Expect], ...] = ()
+
+    def for_controller(self, name: str) -> Expect:
+        """The criteria for one controller: its [expect.NAME] table over the defaults."""
+        for key, sub in self.by_controller:
+            if key == name:
+                return sub
+        return self
 
     def check(self, metrics: dict) -> list[str]:
         """Failed criteria as readable lines (empty: pass)."""
@@ -169,7 +179,17 @@ def parse(src: str, doc: dict) -> Scenario:
             pulses.append(TorquePulse(d["start_s"], d["end_s"], d["torque_nm"]))
         else:
             raise InputError(f"{src}: {pre}type", "one of rotor-speed, torque", d["type"])
-    expect = _table(src, "expect.", top.get("expect", {}), _EXPECT)
+    raw_expect = dict(top.get("expect", {}))
+    subs = {k: raw_expect.pop(k) for k in list(raw_expect) if isinstance(raw_expect[k], dict)}
+    expect = _table(src, "expect.", raw_expect, _EXPECT)
+    by_controller = []
+    for key, table in subs.items():
+        if key not in CONTROLLER_NAMES:
+            raise InputError(f"{src}: expect.{key}", f"a criterion ({', '.join(_EXPECT)}) or a controller table "
+                             f"({', '.join(CONTROLLER_NAMES)})", "unknown key")
+        merged = {**expect, **_table(src, f"expect.{key}.", table, _EXPECT)}
+        by_controller.append((key, Expect(**merged)))
+    expect["by_controller"] = tuple(by_controller)
     try:
         setpoint = Setpoint(**sp)
         ahrs = AhrsConfig(**ah)

@@ -79,7 +79,7 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         traj, reason = exc.trajectory, str(exc)
     summary["metrics"] = registry.json_ready(metrics.summary(
         traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig), disturbance_torque(rig, traj)))
-    fails = sc.expect.check(summary["metrics"]) if reason is None else [reason]
+    fails = sc.expect.for_controller(name).check(summary["metrics"]) if reason is None else [reason]
     status = "diverged" if reason else ("passed" if not fails else "failed")
     summary["status"] = status
     summary["failures"] = fails

@@ -1,0 +1,158 @@
+"""Controller designs against independent oracles, and the paper's experiments on the twin."""
+
+from __future__ import annotations
+
+import tomllib
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.linalg
+
+from quad3dof.control import authors, game, lqr, registry
+from quad3dof.control.base import ChannelModel
+from quad3dof.scenarios import loader, runner
+
+from support import SHARED, rig
+
+DOUBLE_INTEGRATOR = ChannelModel(a=np.array([[0.0, 0.0], [1.0, 0.0]]), b=np.array([[1.0], [0.0]]))
+R, RD = 1.0, 1.2764
+REFF = 1.0 / (1.0 / R - 1.0 / RD)
+
+
+@pytest.mark.parametrize("axis", ["roll", "pitch", "yaw"])
+def test_game_equals_scaled_lqr_oracle(axis):
+    """B_d = B: the game is an LQR with R_eff = (1/R - 1/R_d)^-1, K = R_eff / R K_lqr (conventions.md)."""
+    a, b = lqr.augmented_continuous(DOUBLE_INTEGRATOR)
+    q = registry.table8_3state(axis)
+    d = game.lqir_dg(a, b, q, R, RD)
+    k_lqr, _, _ = ct.lqr(a, b, np.diag(q), REFF)
+    np.testing.assert_allclose(d.K, REFF / R * k_lqr, rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(d.K_d, d.K * R / RD, rtol=1e-9)
+    assert game.riccati_residual(a, b, np.diag(q), R, RD, d.P) < 1e-8 * max(1.0, np.abs(d.P).max())
+    assert np.all(d.poles.real < 0)
+
+
+def test_game_gains_of_table8_match_conventions():
+    """The published reading: Table 8, unit input gain, R = 1, R_d = 1.2764 (conventions.md)."""
+    expected = {"roll": (24.2777, 30.8371, 19.5825), "pitch": (43.2080, 70.8390, 34.8235),
+                "yaw": (5.1138, 2.8315, 0.7837)}
+    a, b = lqr.augmented_continuous(DOUBLE_INTEGRATOR)
+    for axis, k in expected.items():
+        np.testing.assert_allclose(game.lqir_dg(a, b, registry.table8_3state(axis), R, RD).K[0], k, atol=1e-4)
+
+
+def test_sampled_game_equals_scaled_dlqr():
+    ad, bd = lqr.augmented_discrete(DOUBLE_INTEGRATOR, 0.02)
+    q = (1.0, 200.0, 200.0)
+    d = game.dlqir_dg(ad, bd, q, R, 2.0)
+    reff = 1.0 / (1.0 / R - 1.0 / 2.0)
+    k_lqr, _, _ = ct.dlqr(ad, bd, np.diag(q), reff)
+    np.testing.assert_allclose(d.K, reff / R * k_lqr, rtol=1e-7)
+    assert d.saddle_margin > 0 and d.spectral_radius < 1
+
+
+def test_game_refusals_name_the_condition():
+    a, b = lqr.augmented_continuous(DOUBLE_INTEGRATOR)
+    with pytest.raises(game.InfeasibleGame, match="R_d must exceed R"):
+        game.lqir_dg(a, b, (1, 1, 1), 1.0, 0.9)
+    with pytest.raises(game.InfeasibleGame, match="R_d must exceed R"):
+        game.lqir_dg(a, b, (1, 1, 1), 1.0, 1.0)
+    a4, b4 = game.four_state_augmentation(DOUBLE_INTEGRATOR.a, DOUBLE_INTEGRATOR.b)
+    with pytest.raises(game.InfeasibleGame, match=r"rank 3 of 4.*angle.*integral\(rate\)"):
+        game.lqir_dg(a4, b4, (0.02, 65.96, 83.04, 0.0), R, RD)
+    # a disturbance with more authority than the control has no saddle point
+    with pytest.raises(game.InfeasibleGame):
+        game.lqir_dg(a, b, (1, 100, 100), 1.0, 1.5, b_d=5.0 * b)
+
+
+def test_table8_as_torque_weights_is_unstable_at_50hz():
+    """Read as torque weights (B = G), Table 8 puts the rate poles near -650 to -740 rad/s."""
+    d = registry.design("lqir-dg", rig("nominal"), 50.0, preset="paper", gammas="paper", units="torque")
+    assert not d.stable
+    fast = min(p[0] for p in d.report["roll"]["poles"])
+    assert -800 < fast < -600
+    # independent check: ZOH of the roll channel with its torque gain G3, scipy's expm
+    g3 = registry.TABLE10.G3
+    k = np.array(d.report["roll"]["K"])
+    a, b = lqr.augmented_continuous(ChannelModel(a=DOUBLE_INTEGRATOR.a, b=DOUBLE_INTEGRATOR.b * g3))
+    big = np.zeros((4, 4))
+    big[:3, :3], big[:3, 3:] = a, b
+    ex = scipy.linalg.expm(big * 0.02)
+    ad, bd = ex[:3, :3], ex[:3, 3:]
+    ad[2] = (0.0, 0.02, 1.0)
+    bd[2] = 0.0
+    rho = np.max(np.abs(np.linalg.eigvals(ad - bd @ k[None, :])))
+    assert rho > 1.0
+    assert d.report["roll"]["spectral_radius"] == pytest.approx(rho, rel=1e-6)
+    # read as acceleration weights, the same numbers give a stable sampled loop
+    assert registry.design("lqir-dg", rig("nominal"), 50.0, preset="paper", gammas="paper").stable
+
+
+def _manifest_controllers(name):
+    doc = tomllib.loads((SHARED / "rig-data" / "manifest.toml").read_text())
+    return [log["controller"] for log in doc["log"] if log.get("controller", {}).get("name") == name]
+
+
+def test_authors_design_reproduces_the_rig_files_gains():
+    """The open-loop Nash RDEs with the stored weights give the gains stored in the rig's files."""
+    found = 0
+    a, b = authors.double_integrator_4state()
+    for c in _manifest_controllers("lqir-dg"):
+        w = c.get("weights_log10")
+        if not w or len(w) != 9 or "gains_roll" not in c:
+            continue
+        for axis, sl in (("roll", slice(0, 4)), ("pitch", slice(4, 8))):
+            d = authors.nash_rde(a, b, 10.0 ** np.array(w[sl]), 1.0, 10.0 ** w[8])
+            np.testing.assert_allclose(d.K[0, :3], c[f"gains_{axis}"][:3], rtol=2e-5)
+            if f"disturbance_gains_{axis}" in c:
+                np.testing.assert_allclose(d.K_d[0, :3], c[f"disturbance_gains_{axis}"][:3], rtol=2e-4)
+            found += 1
+    assert found >= 2
+
+
+def _window_error(res, t0, t1):
+    t = res.trajectory.t_s
+    sel = (t >= t0) & (t < t1)
+    e = np.degrees(np.abs(res.trajectory.state[sel, :2] - res.trajectory.ref[sel, :2]))
+    return e.mean(axis=0)
+
+
+def test_integral_action_rejects_the_eq29_disturbance_and_lqr_does_not():
+    sc = loader.find("disturbance")
+    err = {c: _window_error(runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None),
+                            55.0, 60.0) for c in ("lqr", "lqir", "lqir-dg")}
+    assert np.all(err["lqir"] < 0.1) and np.all(err["lqir-dg"] < 0.1)
+    assert np.all(err["lqr"] > 0.3)  # a proportional loop keeps an offset under a constant torque
+
+
+def test_integral_controllers_settle_with_the_added_mass():
+    sc = loader.find("uncertainty")
+    for c in ("lqir", "lqir-dg", "pid", "adrc", "dobc"):
+        res = runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None)
+        assert np.all(_window_error(res, 35.0, 40.0) < 0.1), c
+    res = runner.run_scenario(sc, controller="lqr", plan_changes={"record_poses": False}, warn=None)
+    assert _window_error(res, 35.0, 40.0).max() > 1.0
+
+
+@pytest.mark.parametrize("scenario", ["regulation", "tracking", "disturbance", "uncertainty"])
+def test_every_controller_passes_every_scenario(scenario):
+    sc = loader.find(scenario)
+    for c in registry.CONTROLLERS:
+        res = runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None)
+        assert res.status == "passed", (scenario, c, res.summary["failures"])
+
+
+def test_gains_json_and_refusals(capsys):
+    import json
+
+    from quad3dof.cli import main
+
+    assert main(["gains", "--controller", "lqir-dg", "--gammas", "paper", "--preset", "paper", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(rep["roll"]["K"], (24.2777, 30.8371, 19.5825), atol=1e-4)
+    for axis in ("roll", "pitch", "yaw"):
+        assert {"K", "K_d", "K_sampled", "poles", "spectral_radius"} <= set(rep[axis])
+    assert main(["gains", "--controller", "lqir-dg", "--rd", "0.9"]) == 2
+    assert "R_d must exceed R" in capsys.readouterr().err
+    assert main(["gains", "--controller", "lqr", "--rd", "2"]) == 2
