@@ -72,9 +72,73 @@ def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool,
     outputs.write_json(out / f"{name}.json", summary)
 
 
-def cmd_run(args) -> int:
-    from quad3dof.scenarios import loader, runner
+def _progress(done: int, total: int) -> None:
+    if sys.stderr.isatty():
+        width = 30
+        fill = int(width * done / total)
+        sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
 
+
+def cmd_comparison(comp, args) -> int:
+    import csv
+    import io
+
+    from quad3dof import plots
+    from quad3dof.scenarios import comparison
+    from quad3dof.twin import outputs
+
+    if args.jobs < 1:
+        raise InputError("--jobs", "an integer >= 1", args.jobs)
+    changes = {}
+    if args.duration is not None:
+        if args.duration <= 0:
+            raise InputError("--duration", "a positive duration [s]", args.duration)
+        changes["duration_s"] = args.duration
+    if args.rate is not None:
+        changes["rate_hz"] = args.rate
+    rows = comparison.run(comp, jobs=args.jobs, plan_changes=changes, model_path=args.model, progress=_progress)
+    tab = comparison.table(rows)
+    out = Path(args.out) if args.out else Path("runs") / comp.name
+    pngs = {s: plots.box_plot_png(s, rows) for s in tab}
+    for s, png in pngs.items():
+        with outputs.atomic_path(out / f"{comp.name}_{s}.png") as tmp:
+            tmp.write_bytes(png)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scenario", "controller", "sample", "seed", "status", "rmse_roll_deg", "rmse_pitch_deg",
+                "rmse_yaw_deg", "rmse_roll_pitch_deg", "itse", "game_cost", "saturation_time_s"])
+    for r in rows:
+        w.writerow([r["scenario"], r["controller"], r["sample"], r["seed"], r["status"]]
+                   + [f"{r['rmse_deg'][a]:.9g}" if a in r["rmse_deg"] else "" for a in ("roll", "pitch", "yaw")]
+                   + [f"{r['rmse_roll_pitch_deg']:.9g}", f"{r['itse']:.9g}", f"{r['game_cost']:.9g}",
+                      f"{r['saturation_time_s']:.9g}"])
+    outputs.write_text(out / f"{comp.name}.csv", buf.getvalue())
+    outputs.write_text(out / f"{comp.name}.md", comparison.markdown(comp, tab) + "\n")
+    if not args.no_record:
+        from quad3dof import recording
+
+        recording.write_comparison(out / f"{comp.name}.rrd", comp.name, comp.seed, rows, pngs)
+    summary = {"settings": {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
+                            "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,
+                            "plan_changes": changes},
+               "versions": _versions(), "table": tab, "runs": rows}
+    outputs.write_json(out / f"{comp.name}.json", summary)
+    print(comparison.markdown(comp, tab))
+    print(f"-> {out}/")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from quad3dof.scenarios import comparison, loader, runner
+
+    comp = comparison.find(args.scenario)
+    if comp is not None:
+        return cmd_comparison(comp, args)
+    if args.jobs != 1:
+        raise InputError("--jobs", "1 for a single scenario (processes are for comparisons)", args.jobs)
     sc = loader.find(args.scenario)
     changes = {"record_poses": not args.no_record}
     if args.rate is not None:
@@ -187,9 +251,13 @@ def cmd_list(args) -> int:
     from quad3dof.scenarios import loader
     from quad3dof.twin.model import VARIANTS
 
+    from quad3dof.scenarios import comparison
+
     print("scenarios:")
     for name in loader.names():
         print(f"  {name:12s} {loader.find(name).description}")
+    for name in loader.names("comparison"):
+        print(f"  {name:12s} {comparison.find(name).description}")
     print("controllers:")
     for name, text in CONTROLLERS.items():
         print(f"  {name:12s} {text}")
@@ -255,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_seed)
     r.add_argument("--out", help="output folder (default runs/NAME/)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
+    r.add_argument("--jobs", type=int, default=1, help="processes for a comparison")
     r.set_defaults(func=cmd_run)
     rp = sub.add_parser("replay", parents=[model_opt], help="drive the twin open loop with a log's rotor commands")
     rp.add_argument("log", help="a CSV rig log (conventions.md schema)")

@@ -124,3 +124,24 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
                 translation=pivot, quaternion=q))
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
+
+
+def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], pngs: dict[str, bytes]) -> None:
+    """A comparison's recording: the box plots as images and every run's RMSE on a
+    "sample" sequence timeline, per scenario and controller."""
+    rec = rr.RecordingStream("quad3dof", recording_id=recording_id(name, seed), send_properties=False)
+    with atomic_path(path) as tmp:
+        rec.save(str(tmp))
+        views = [rrb.Spatial2DView(origin=f"plots/{s}", name=s) for s in pngs]
+        series = [rrb.TimeSeriesView(origin=f"rmse/{s}", name=f"{s} RMSE [deg]") for s in pngs]
+        rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views), rrb.Vertical(*series))))
+        for s, png in pngs.items():
+            rec.log(f"plots/{s}", rr.EncodedImage(contents=png, media_type="image/png"), static=True)
+        groups: dict[tuple[str, str], list[dict]] = {}
+        for r in rows:
+            groups.setdefault((r["scenario"], r["controller"]), []).append(r)
+        for (s, c), rs in groups.items():
+            times = rr.TimeColumn("sample", sequence=[r["sample"] for r in rs])
+            _scalars(rec, f"rmse/{s}/{c}", times, [r["rmse_roll_pitch_deg"] for r in rs])
+        rec.flush(timeout_sec=60.0)
+        rec.disconnect()

@@ -59,3 +59,32 @@ class StateFeedback:
             self._z += self.period_s * e
             self._zr += self.period_s * rate
         return self._to_torque @ acc
+
+
+class MimoFeedback:
+    """u = -K x over all channels at once, x = (p, phi - ref, z_phi, q, theta - ref, z_theta,
+    r, psi - ref, z_psi), K (3, 9) giving torques (L, M, N) [N m] directly.
+
+    Args:
+        gains: (3, 9) gains [N m per state unit].
+        period_s: controller period [s].
+    """
+
+    def __init__(self, gains, period_s: float) -> None:
+        self.gains = matrix(gains, (3, 9), "gains")
+        self.period_s = positive(period_s, "period_s")
+        self._z = np.zeros(3)
+        self._x = np.zeros(9)
+
+    def reset(self) -> None:
+        """Zero the integrators."""
+        self._z[:] = 0.0
+
+    def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Torques (3,) [N m]; the yaw error is wrapped to [-pi, pi)."""
+        e = y[:3] - ref
+        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
+        x = self._x
+        x[0::3], x[1::3], x[2::3] = y[3:], e, self._z
+        self._z += self.period_s * e
+        return -(self.gains @ x)

@@ -19,12 +19,13 @@ import math
 
 import control as ct  # python-control
 import numpy as np
+import scipy.linalg
 
 from quad3dof.control import authors, game, lqr
 from quad3dof.control.adrc import Adrc, AdrcGains
 from quad3dof.control.base import CHANNELS, ChannelModel, Controller, acceleration_to_torque, channel_models
 from quad3dof.control.dobc import Dobc, DobcGains
-from quad3dof.control.feedback import StateFeedback
+from quad3dof.control.feedback import MimoFeedback, StateFeedback
 from quad3dof.control.pid import Pid, PidGains
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE10, Gamma
@@ -35,6 +36,7 @@ CONTROLLERS = {
     "lqr": "LQR on (rate, angle), no integral action (python-control lqr / dlqr)",
     "lqir": "LQR with integral action on (rate, angle, integral) (lqr / dlqr)",
     "lqir-dg": "zero-sum game LQIR-DG: control against the worst-case input disturbance (paper eq. 21-25)",
+    "lqir-dg-mimo": "LQIR-DG as one coupled MIMO game on 9 states, torque inputs (B couples roll and yaw via G4)",
     "lqir-dg-authors": "the authors' computation: open-loop Nash Riccati ODEs over 15 s, 4-state (rig files' gains)",
     "pid": "PID per axis with derivative filter and anti-windup (paper Table 12)",
     "adrc": "linear ADRC: extended-state observer, bandwidth parametrization",
@@ -231,6 +233,64 @@ def _authors(dm: DesignModel, period_s: float, u_max: float | None, pendulum: bo
     return Design(StateFeedback(gains, dm.to_torque, period_s, u_max), report, stable)
 
 
+def mimo_model(dm: DesignModel) -> tuple[np.ndarray, np.ndarray]:
+    """The coupled model on (p, phi, z_phi, q, theta, z_theta, r, psi, z_psi), torque inputs.
+
+    Rate rows: the inverse inertia (G3, G4, G8, G11) times the torques and the pendulum
+    and damping terms of each channel model mapped back to torques, so that roll and yaw
+    couple through G4 exactly as in eq. (18).
+    """
+    ginv = dm.gamma.input_matrix
+    inv_diag = np.array([dm.gamma.G3, dm.gamma.G8, dm.gamma.G11])
+    a = np.zeros((9, 9))
+    b = np.zeros((9, 3))
+    for i, ch in enumerate(dm.channels):
+        # channel terms are per unit of the channel's own inverse inertia: back to torques
+        damp_t, grav_t = ch.a[0, 0] / inv_diag[i], ch.a[0, 1] / inv_diag[i]
+        for j in range(3):
+            a[3 * j, 3 * i] += ginv[j, i] * damp_t
+            a[3 * j, 3 * i + 1] += ginv[j, i] * grav_t
+        a[3 * i + 1, 3 * i] = 1.0
+        a[3 * i + 2, 3 * i + 1] = 1.0
+        b[3 * i] = ginv[i]
+    return a, b
+
+
+def _mimo(w: StateWeights, dm: DesignModel, period_s: float, sampled: bool) -> Design:
+    """The coupled game.  The published weights are acceleration weights: with
+    a = G u, R_u = G' R G and R_d,u = G' R_d G keep their meaning for torque inputs."""
+    a, b = mimo_model(dm)
+    q = scipy.linalg.block_diag(*(np.diag(getattr(w, axis)) for axis in CHANNELS))
+    ginv = dm.gamma.input_matrix
+    r_u = ginv.T @ (w.r * np.eye(3)) @ ginv
+    rd_u = ginv.T @ (w.r_d * np.eye(3)) @ ginv
+    cont = game.lqir_dg(a, b, q, r_u, rd_u)
+    big = np.zeros((12, 12))
+    big[:9, :9], big[:9, 9:] = a, b
+    ex = scipy.linalg.expm(big * period_s)
+    ad, bd = ex[:9, :9], ex[:9, 9:]
+    for i in range(3):  # integrators as implemented: z[k+1] = z[k] + T e[k]
+        ad[3 * i + 2] = 0.0
+        ad[3 * i + 2, 3 * i + 1] = period_s
+        ad[3 * i + 2, 3 * i + 2] = 1.0
+        bd[3 * i + 2] = 0.0
+    disc = game.dlqir_dg(ad, bd, q, r_u, rd_u)
+    running = disc.K if sampled else cont.K
+    rho = _rho(ad, bd, running)
+    # the per-channel design of the same weights, in torques, for comparison
+    per = _state_feedback("lqir-dg", w, dm, period_s, sampled, "acceleration", None)
+    k_per = np.zeros((3, 9))
+    for i in range(3):
+        k_per[:, 3 * i:3 * i + 3] = dm.to_torque[:, [i]] @ per.controller.gains[[i], :3]
+    report = {"K": cont.K.tolist(), "K_d": cont.K_d.tolist(), "K_sampled": disc.K.tolist(),
+              "poles": [[float(p.real), float(p.imag)] for p in cont.poles], "spectral_radius": _rho(ad, bd, cont.K),
+              "spectral_radius_running": rho, "saddle_margin": cont.saddle_margin,
+              "state_order": ["p", "phi", "z_phi", "q", "theta", "z_theta", "r", "psi", "z_psi"],
+              "max_relative_difference_from_per_channel": float(np.abs(running - k_per).max() / np.abs(k_per).max()),
+              "r": w.r, "r_d": w.r_d, "input_units": "torque (acceleration weights mapped by G)"}
+    return Design(MimoFeedback(running, period_s), report, rho < 1.0)
+
+
 def _linear_check(ctl: Controller, dm: DesignModel, period_s: float) -> float:
     """Spectral radius of a black-box controller on the linear sampled channels, estimated
     from the decay of a small initial angle over 40 s (envelope ratio per tick)."""
@@ -283,14 +343,19 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
     period = 1.0 / rate_hz
     dm = design_model(rig, gammas)
     u_max = PAPER_U_MAX.get(name) if preset == "paper" else None
-    if r_d is not None and name != "lqir-dg":
-        raise InputError("--rd", "only with --controller lqir-dg", r_d)
+    if r_d is not None and name not in ("lqir-dg", "lqir-dg-mimo"):
+        raise InputError("--rd", "only with --controller lqir-dg or lqir-dg-mimo", r_d)
     try:
         if name in ("lqr", "lqir", "lqir-dg"):
             w = (PAPER if preset == "paper" else TWIN)[name]
             if r_d is not None:
                 w = dataclasses.replace(w, r_d=float(r_d))
             d = _state_feedback(name, w, dm, period, sampled=preset == "twin", units=units, u_max=u_max)
+        elif name == "lqir-dg-mimo":
+            w = (PAPER if preset == "paper" else TWIN)["lqir-dg"]
+            if r_d is not None:
+                w = dataclasses.replace(w, r_d=float(r_d))
+            d = _mimo(w, dm, period, sampled=preset == "twin")
         elif name == "lqir-dg-authors":
             d = _authors(dm, period, u_max, pendulum=False)
         else:

@@ -217,9 +217,16 @@ def load(path: Path | str) -> Scenario:
     return parse(str(path), doc)
 
 
-def names() -> list[str]:
-    """Names of the scenarios shipped in this folder."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+def _kind(path: Path) -> str:
+    try:
+        return str(tomllib.loads(path.read_text(encoding="utf-8")).get("kind", "scenario"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return "scenario"
+
+
+def names(kind: str = "scenario") -> list[str]:
+    """Names of the shipped files of a kind ("scenario" or "comparison") in this folder."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml") if _kind(p) == kind)
 
 
 def find(name_or_path: str) -> Scenario:

@@ -55,14 +55,22 @@ def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
 
 def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | None = None, preset: str = "twin",
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
-                 versions: dict | None = None, warn=sys.stderr) -> RunResult:
-    """Run a scenario with optional overrides (variant, controller, plan fields)."""
+                 versions: dict | None = None, warn=sys.stderr,
+                 perturbation: model.Perturbation | None = None) -> RunResult:
+    """Run a scenario with optional overrides (variant, controller, plan fields).
+
+    With a perturbation, the rig that runs is perturbed and the controller is designed for
+    the unperturbed variant (model error, as on a real rig).
+    """
     variant = variant or sc.variant
     name = controller or sc.controller
     plan = dataclasses.replace(sc.plan, **(plan_changes or {}))
-    rig = model.build(variant, path=model_path)
+    rig = model.build(variant, path=model_path, perturbation=perturbation)
     loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
-    design_rig = model.build(sc.design_variant, path=model_path) if sc.design_variant and variant == sc.variant else rig
+    if sc.design_variant and variant == sc.variant:
+        design_rig = model.build(sc.design_variant, path=model_path)
+    else:
+        design_rig = rig if perturbation is None else model.build(variant, path=model_path)
     design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas)
     if not design.stable and warn is not None:
         print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
@@ -70,7 +78,8 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
     settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant, "design_variant": design_rig.variant,
                 "controller": name, "preset": preset, "gammas": gammas, "rate_hz": plan.rate_hz,
                 "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks, "seed": plan.seed,
-                "physics_timestep_s": rig.timestep_s, "free": list(rig.free)}
+                "physics_timestep_s": rig.timestep_s, "free": list(rig.free),
+                "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}
     summary = {"settings": settings, "versions": versions or {}, "design": design.report}
     try:
         traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)))

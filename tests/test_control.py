@@ -156,3 +156,33 @@ def test_gains_json_and_refusals(capsys):
     assert main(["gains", "--controller", "lqir-dg", "--rd", "0.9"]) == 2
     assert "R_d must exceed R" in capsys.readouterr().err
     assert main(["gains", "--controller", "lqr", "--rd", "2"]) == 2
+
+
+def test_mimo_game_matches_per_channel_design_and_couples_roll_and_yaw():
+    """With acceleration weights mapped by G, the coupled 9-state game reproduces the
+    per-channel design (mapped to torques) up to the G4 pendulum coupling (Ixz = 6.87e-7)."""
+    d = registry.design("lqir-dg-mimo", rig("nominal"), 50.0)
+    assert d.stable
+    assert d.report["max_relative_difference_from_per_channel"] < 1e-3
+    a, b = registry.mimo_model(registry.design_model(rig("nominal")))
+    g = registry.design_model(rig("nominal")).gamma
+    assert b[0, 2] == pytest.approx(g.G4) and b[6, 0] == pytest.approx(g.G4) and b[3, 0] == 0.0
+
+
+def test_comparison_is_the_same_with_any_job_count(tmp_path):
+    from quad3dof.cli import main
+
+    comp = tmp_path / "small.toml"
+    comp.write_text('kind = "comparison"\nname = "small"\ncontrollers = ["lqir-dg", "pid"]\n'
+                    'scenarios = ["regulation"]\nsamples = 2\nseed = 7\n[perturbation]\ninertia_pct = 5.0\n')
+    assert main(["run", str(comp), "--duration", "2", "--out", str(tmp_path / "a"), "--jobs", "1"]) == 0
+    assert main(["run", str(comp), "--duration", "2", "--out", str(tmp_path / "b"), "--jobs", "2", "--no-record"]) == 0
+    for name in ("small.json", "small.csv", "small.md", "small_regulation.png"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert (tmp_path / "a" / "small.rrd").exists() and not (tmp_path / "b" / "small.rrd").exists()
+    import json
+    rows = json.loads((tmp_path / "a" / "small.json").read_text())["runs"]
+    assert len(rows) == 4 and len({r["perturbation"]["inertia_scale"][0] for r in rows}) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text('kind = "comparison"\nname = "x"\ncontrollers = ["nope"]\nscenarios = ["regulation"]\n')
+    assert main(["run", str(bad)]) == 2

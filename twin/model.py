@@ -175,6 +175,48 @@ def _identity(spec: mujoco.MjSpec) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """Parameter perturbation of a variant (the comparison's Monte Carlo of model error).
+
+    Attributes:
+        inertia_scale: factors on the body's (Ixx, Iyy, Izz) about its CG [-].
+        cg_height_m: height of the body's CG above the pivot [m] (None: unchanged).
+        friction_scale: factor on every gimbal joint's Coulomb friction [-].
+        motor_tau_s: motor time constant [s] (None: unchanged; ignored by variants without lag).
+    """
+
+    inertia_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    cg_height_m: float | None = None
+    friction_scale: float = 1.0
+    motor_tau_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.inertia_scale) != 3 or not all(math.isfinite(v) and v > 0 for v in self.inertia_scale):
+            raise ValueError(f"Perturbation.inertia_scale must be 3 positive factors, got {self.inertia_scale!r}")
+        if self.cg_height_m is not None and not math.isfinite(self.cg_height_m):
+            raise ValueError(f"Perturbation.cg_height_m must be finite, got {self.cg_height_m!r}")
+        if not (math.isfinite(self.friction_scale) and self.friction_scale >= 0):
+            raise ValueError(f"Perturbation.friction_scale must be >= 0, got {self.friction_scale!r}")
+        if self.motor_tau_s is not None and not (math.isfinite(self.motor_tau_s) and self.motor_tau_s > 0):
+            raise ValueError(f"Perturbation.motor_tau_s must be > 0, got {self.motor_tau_s!r}")
+
+    def apply(self, spec: mujoco.MjSpec) -> None:
+        """Edit the spec in place."""
+        quad = spec.body("quad")
+        full = list(quad.fullinertia)
+        if not any(math.isnan(v) for v in full):
+            quad.fullinertia = [full[0] * self.inertia_scale[0], full[1] * self.inertia_scale[1],
+                                full[2] * self.inertia_scale[2], full[3], full[4], full[5]]
+        if self.cg_height_m is not None:
+            quad.ipos = [quad.ipos[0], quad.ipos[1], -self.cg_height_m]  # z_B is down
+        for joint in spec.joints:
+            if joint.name in AXES:
+                joint.frictionloss = joint.frictionloss * self.friction_scale
+        if self.motor_tau_s is not None and spec.actuator("thrust1").dyntype != mujoco.mjtDyn.mjDYN_NONE:
+            _set_motor_tau(spec, self.motor_tau_s)
+
+
+@dataclasses.dataclass(frozen=True)
 class VariantSpec:
     """A named variant: edits to the base spec and the axes it leaves free."""
 
@@ -223,8 +265,8 @@ def load_spec(path: Path | str = MODEL_PATH) -> mujoco.MjSpec:
         raise InputError(str(path), "a readable MJCF model", first) from None
 
 
-def build_spec(variant: str = "nominal", free: Sequence[str] | None = None,
-               path: Path | str = MODEL_PATH) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
+def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH,
+               perturbation: Perturbation | None = None) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
     """Apply a variant's edits and lock the axes that are not free.
 
     Returns:
@@ -233,6 +275,8 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None,
     vs = variant_spec(variant)
     spec = load_spec(path)
     vs.edit(spec)
+    if perturbation is not None:
+        perturbation.apply(spec)
     free_axes = vs.free if free is None else parse_axes(free)
     if free is not None and variant not in ("nominal", "ideal", "added-mass") and set(free_axes) - set(vs.free):
         raise InputError("free", f"a subset of the axes variant {variant!r} leaves free ({','.join(vs.free)})", ",".join(free_axes))
@@ -243,18 +287,20 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None,
     return spec, vs, free_axes
 
 
-def build(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH) -> Rig:
+def build(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH,
+          perturbation: Perturbation | None = None) -> Rig:
     """Compile a variant of the rig.
 
     Args:
         variant: one of VARIANT_NAMES.
         free: gimbal axes left free (default: the variant's).
         path: the base MJCF.
+        perturbation: parameter changes applied after the variant's edits.
 
     Returns:
         The compiled rig with its indices and rotor constants.
     """
-    spec, vs, free_axes = build_spec(variant, free, path)
+    spec, vs, free_axes = build_spec(variant, free, path, perturbation)
     try:
         model = spec.compile()
     except ValueError as exc:

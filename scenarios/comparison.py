@@ -1,0 +1,226 @@
+"""The comparison of paper section 5.4.4: every controller on several scenarios, over a
+Monte Carlo of AHRS noise seeds and parameter perturbations.
+
+Sample i of a comparison uses seed + i for the AHRS noise and for drawing the
+perturbation, so results do not depend on the number of processes; the controllers are
+designed for the unperturbed variant.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from quad3dof.control.registry import CONTROLLERS
+from quad3dof.scenarios import loader, runner
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.model import MODEL_PATH, Perturbation
+
+
+@dataclasses.dataclass(frozen=True)
+class PerturbationRanges:
+    """Uniform ranges of the Monte Carlo perturbation.
+
+    Attributes:
+        inertia_pct: +- percent on each of Ixx, Iyy, Izz about the CG.
+        cg_height_m: (low, high) CG height above the pivot [m].
+        friction_scale: (low, high) factor on Coulomb friction.
+        motor_tau_s: (low, high) motor time constant [s].
+    """
+
+    inertia_pct: float = 10.0
+    cg_height_m: tuple[float, float] = (0.015, 0.025)
+    friction_scale: tuple[float, float] = (0.5, 2.0)
+    motor_tau_s: tuple[float, float] = (0.015, 0.03)
+
+    def draw(self, rng: np.random.Generator) -> Perturbation:
+        """One perturbation."""
+        k = self.inertia_pct / 100.0
+        return Perturbation(inertia_scale=tuple(float(v) for v in rng.uniform(1 - k, 1 + k, 3)),
+                            cg_height_m=float(rng.uniform(*self.cg_height_m)),
+                            friction_scale=float(rng.uniform(*self.friction_scale)),
+                            motor_tau_s=float(rng.uniform(*self.motor_tau_s)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """A comparison file (kind = "comparison").
+
+    Attributes:
+        name: output name.
+        description: one line.
+        controllers: controller names.
+        scenarios: scenario names or paths.
+        samples: Monte Carlo samples per controller and scenario.
+        seed: base seed.
+        perturbation: ranges; None for noise seeds only.
+        source: the file.
+    """
+
+    name: str
+    description: str
+    controllers: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    samples: int
+    seed: int
+    perturbation: PerturbationRanges | None
+    source: str
+
+
+def parse(src: str, doc: dict) -> Comparison:
+    """Validate a comparison document."""
+    allowed = {"kind", "name", "description", "controllers", "scenarios", "samples", "seed", "perturbation"}
+    for key in doc:
+        if key not in allowed:
+            raise InputError(f"{src}: {key}", f"a known key ({', '.join(sorted(allowed))})", "unknown key")
+    ctl = doc.get("controllers", list(CONTROLLERS))
+    if not isinstance(ctl, list) or not ctl or any(c not in CONTROLLERS for c in ctl):
+        raise InputError(f"{src}: controllers", f"a list from {', '.join(CONTROLLERS)}", ctl)
+    scs = doc.get("scenarios")
+    if not isinstance(scs, list) or not scs or not all(isinstance(s, str) for s in scs):
+        raise InputError(f"{src}: scenarios", "a non-empty list of scenario names", scs)
+    for s in scs:
+        loader.find(s)  # validates
+    samples = doc.get("samples", 8)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise InputError(f"{src}: samples", "an integer >= 1", samples)
+    seed = doc.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"{src}: seed", "an integer >= 0", seed)
+    pert = None
+    if "perturbation" in doc:
+        p = doc["perturbation"]
+        fields = {f.name for f in dataclasses.fields(PerturbationRanges)}
+        if not isinstance(p, dict):
+            raise InputError(f"{src}: perturbation", "a table", p)
+        for key, v in p.items():
+            if key not in fields:
+                raise InputError(f"{src}: perturbation.{key}", f"a known key ({', '.join(sorted(fields))})", "unknown key")
+            ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0) if key == "inertia_pct" \
+                else (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                                  and math.isfinite(x) and x > 0 for x in v) and v[0] <= v[1])
+            if not ok:
+                raise InputError(f"{src}: perturbation.{key}",
+                                 "a percentage >= 0" if key == "inertia_pct" else "[low, high] with 0 < low <= high", v)
+        pert = PerturbationRanges(**{k: (tuple(v) if isinstance(v, list) else float(v)) for k, v in p.items()})
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{src}: name", "a non-empty string", name)
+    return Comparison(name=name, description=str(doc.get("description", "")), controllers=tuple(ctl),
+                      scenarios=tuple(scs), samples=samples, seed=seed, perturbation=pert, source=src)
+
+
+def load_if_comparison(path: Path) -> Comparison | None:
+    """A comparison when the file says kind = "comparison", else None."""
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    return parse(str(path), doc) if doc.get("kind") == "comparison" else None
+
+
+def find(name_or_path: str) -> Comparison | None:
+    """The comparison named (or at the path), or None when it is a plain scenario."""
+    p = Path(name_or_path)
+    if not p.exists() and name_or_path in loader.names("comparison"):
+        p = loader.SCENARIO_DIR / f"{name_or_path}.toml"
+    return load_if_comparison(p) if p.exists() else None
+
+
+@dataclasses.dataclass(frozen=True)
+class Member:
+    """One run of a comparison."""
+
+    controller: str
+    scenario: str
+    sample: int
+    seed: int
+    perturbation: Perturbation | None
+    plan_changes: tuple[tuple[str, float], ...]
+    model_path: str
+
+
+def members(comp: Comparison, plan_changes: dict | None = None, model_path=MODEL_PATH) -> list[Member]:
+    """Every run, in a fixed order."""
+    out = []
+    for s in comp.scenarios:
+        for c in comp.controllers:
+            for i in range(comp.samples):
+                seed = comp.seed + i
+                pert = None if comp.perturbation is None else comp.perturbation.draw(np.random.default_rng(seed))
+                out.append(Member(c, s, i, seed, pert, tuple(sorted((plan_changes or {}).items())), str(model_path)))
+    return out
+
+
+def run_member(m: Member) -> dict:
+    """Run one member; a JSON-ready row."""
+    sc = loader.find(m.scenario)
+    changes = {"seed": m.seed, "record_poses": False, **dict(m.plan_changes)}
+    res = runner.run_scenario(sc, controller=m.controller, plan_changes=changes, model_path=m.model_path,
+                              perturbation=m.perturbation, warn=None)
+    met = res.summary["metrics"]
+    rmse = met["rmse_deg"]
+    return {"scenario": sc.name, "controller": m.controller, "sample": m.sample, "seed": m.seed,
+            "status": res.status, "rmse_deg": rmse,
+            "rmse_roll_pitch_deg": float(np.mean([rmse[a] for a in ("roll", "pitch") if a in rmse])),
+            "itse": met["itse"], "game_cost": met.get("game_cost"), "saturation_time_s": met["saturation_time_s"],
+            "perturbation": None if m.perturbation is None else dataclasses.asdict(m.perturbation)}
+
+
+def run(comp: Comparison, jobs: int = 1, plan_changes: dict | None = None, model_path=MODEL_PATH,
+        progress=None) -> list[dict]:
+    """Run every member, in `jobs` processes; rows in member order whatever the job count."""
+    ms = members(comp, plan_changes, model_path)
+    if jobs <= 1:
+        rows = []
+        for i, m in enumerate(ms):
+            rows.append(run_member(m))
+            if progress:
+                progress(i + 1, len(ms))
+        return rows
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+        rows = []
+        for i, row in enumerate(pool.map(run_member, ms, chunksize=max(1, len(ms) // (4 * jobs)))):
+            rows.append(row)
+            if progress:
+                progress(i + 1, len(ms))
+        return rows
+
+
+def table(rows: list[dict]) -> dict:
+    """Per scenario and controller: median, quartiles and mean of the roll/pitch RMSE, median
+    ITSE and game cost, and how many runs passed."""
+    out: dict = {}
+    for r in rows:
+        out.setdefault(r["scenario"], {}).setdefault(r["controller"], []).append(r)
+    result = {}
+    for s, by_c in out.items():
+        result[s] = {}
+        for c, rs in by_c.items():
+            v = np.array([r["rmse_roll_pitch_deg"] for r in rs])
+            result[s][c] = {"rmse_median_deg": float(np.median(v)), "rmse_q1_deg": float(np.percentile(v, 25)),
+                            "rmse_q3_deg": float(np.percentile(v, 75)), "rmse_mean_deg": float(v.mean()),
+                            "itse_median": float(np.median([r["itse"] for r in rs])),
+                            "game_cost_median": float(np.median([r["game_cost"] for r in rs])),
+                            "passed": sum(r["status"] == "passed" for r in rs), "runs": len(rs)}
+    return result
+
+
+def markdown(comp: Comparison, tab: dict) -> str:
+    """The table as Markdown: one block per scenario, controllers sorted by median RMSE."""
+    lines = [f"# {comp.name}: {comp.description}", "",
+             f"{comp.samples} samples per cell (seeds {comp.seed}..{comp.seed + comp.samples - 1}); RMSE is the mean "
+             "of roll and pitch RMSE [deg] over each run.", ""]
+    for s, by_c in tab.items():
+        lines += [f"## {s}", "", "| controller | median RMSE [deg] | IQR [deg] | median ITSE | median game cost | passed |",
+                  "|---|---|---|---|---|---|"]
+        for c, v in sorted(by_c.items(), key=lambda kv: kv[1]["rmse_median_deg"]):
+            lines.append(f"| {c} | {v['rmse_median_deg']:.3f} | {v['rmse_q1_deg']:.3f} - {v['rmse_q3_deg']:.3f} | "
+                         f"{v['itse_median']:.4g} | {v['game_cost_median']:.4g} | {v['passed']}/{v['runs']} |")
+        lines.append("")
+    return "\n".join(lines)
