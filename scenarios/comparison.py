@@ -166,7 +166,7 @@ def run_member(m: Member) -> dict:
     met = res.summary["metrics"]
     rmse = met["rmse_deg"]
     return {"scenario": sc.name, "controller": m.controller, "sample": m.sample, "seed": m.seed,
-            "status": res.status, "rmse_deg": rmse,
+            "status": res.status, "failures": res.summary["failures"], "rmse_deg": rmse,
             "rmse_roll_pitch_deg": float(np.mean([rmse[a] for a in ("roll", "pitch") if a in rmse])),
             "itse": met["itse"], "game_cost": met.get("game_cost"), "saturation_time_s": met["saturation_time_s"],
             "perturbation": None if m.perturbation is None else dataclasses.asdict(m.perturbation)}
