@@ -19,6 +19,8 @@ from quad3dof import __version__
 from quad3dof.twin.errors import InputError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: the shared real-rig manifest next to a checkout (shared/ beside the repository)
+REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent / "shared" / "rig-data" / "manifest.toml"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -246,6 +248,175 @@ def cmd_gains(args) -> int:
     return EXIT_OK
 
 
+def _read_logs(args, default_free=None):
+    """Logs from plain paths (CSV: all axes free) and/or a manifest selection."""
+    from quad3dof.identification import logs as logs_mod
+    from quad3dof.identification import manifest
+
+    out = []
+    if args.manifest:
+        out += manifest.read_all(args.manifest, kind=args.kind, pattern=args.match)
+    for path in args.logs:
+        p = Path(path)
+        if p.suffix.lower() == ".mat":
+            raise InputError(str(p), "a .mat log named through --manifest (its layout lives there)", "a bare .mat path")
+        out.append(logs_mod.read_csv(p) if default_free is None else logs_mod.read_csv(p, default_free))
+    if not out:
+        raise InputError("LOG", "one or more CSV logs or a --manifest", "none")
+    return out
+
+
+def _extras(text: str | None) -> tuple[str, ...]:
+    from quad3dof.identification.model import EXTRA_GROUPS
+
+    if not text:
+        return ()
+    items = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in items if s not in EXTRA_GROUPS]
+    if bad:
+        raise InputError("--extras", f"names from {', '.join(EXTRA_GROUPS)}", ",".join(bad))
+    return items
+
+
+def cmd_identify(args) -> int:
+    import time
+
+    from quad3dof.identification import fit, params, twin_runs
+    from quad3dof.identification import model as im
+    from quad3dof.twin import linear, model, outputs
+
+    extras = _extras(args.extras)
+    base_rig = model.build(args.variant or ("ideal" if args.twin else "nominal"))
+    gamma0 = linear.rig_gamma(base_rig)
+    values = im.default_values(gamma0)
+    values.update({"b": base_rig.rotors.b, "d": base_rig.rotors.d, "d_cg": base_rig.rotors.d_cg})
+    if args.params:
+        values = params.load(args.params, values)
+    if args.twin:
+        if args.logs or args.manifest:
+            raise InputError("--twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")
+        logs = twin_runs.run_table9(args.variant or "ideal")
+        # start away from the truth so that the recovery means something
+        start = {k: (v * 1.3 if k in ("G3", "G8", "G11") else v) for k, v in gamma0.as_dict().items()}
+        gamma_start = model_gamma = im.gamma_of({**values, **start})
+        del model_gamma
+    else:
+        logs = _read_logs(args)
+        gamma_start = im.gamma_of(values)
+    t0 = time.perf_counter()
+    try:
+        result = fit.identify(logs, gamma_start, extras=extras, constants=params.constants(values),
+                              initial={k: v for k, v in values.items() if k not in gamma0.as_dict()},
+                              b_source="the model file (paper Table 1)" if not args.params else str(args.params))
+    except fit.FitError as exc:
+        sys.stderr.write(f"quad3dof: identification failed: {exc}\n")
+        return EXIT_FAILED
+    elapsed = time.perf_counter() - t0
+    report = {"logs": [lg.source for lg in logs], "extras": list(extras), "elapsed_s": elapsed,
+              "nfev": result.nfev, "cost": result.cost, "message": result.message,
+              "b_fixed": {"value": result.b_fixed[0], "source": result.b_fixed[1]},
+              "parameters": {p.name: {"value": p.value, "ci95": p.ci95, "unit": p.unit, "at_bound": p.at_bound,
+                                      "identifiable": p.identifiable, "initial": p.initial} for p in result.parameters},
+              "per_log": result.per_log}
+    if args.twin:
+        report["truth"] = {n: getattr(gamma0, n) for n in ("G3", "G8", "G11")}
+    if args.out:
+        outputs.write_text(args.out, fit.to_toml(result, logs, extras))
+    if args.json:
+        from quad3dof.control.registry import json_ready
+        print(json.dumps(json_ready(report), indent=2, sort_keys=True))
+        return EXIT_OK
+    print(f"identified {len(result.parameters)} parameters from {len(logs)} logs in {elapsed:.2f} s "
+          f"({result.nfev} evaluations; b = {result.b_fixed[0]:.6g} held fixed, from {result.b_fixed[1]})")
+    for p in result.parameters:
+        flag = "" if p.identifiable else ("  (at a bound)" if p.at_bound else "  (not identifiable from these logs)")
+        truth = f"  [model {getattr(gamma0, p.name):.6g}]" if args.twin and p.name in ("G3", "G8", "G11") else ""
+        print(f"  {p.name:10s} {p.value:12.6g} +- {p.ci95:9.3g} {p.unit}{truth}{flag}")
+    for e in result.per_log:
+        fitp = ", ".join(f"{a} {v:.1f} %" for a, v in e["fit_percent"].items())
+        print(f"  {e['path']}: fit {fitp}")
+    if args.out:
+        print(f"-> {args.out}")
+    return EXIT_OK
+
+
+def cmd_compare(args) -> int:
+    from quad3dof.identification import compare, params
+    from quad3dof.identification import model as im
+    from quad3dof.twin import linear, model, outputs
+
+    if args.horizon is not None and not args.horizon > 0:
+        raise InputError("--horizon", "a positive prediction horizon [s]", args.horizon)
+    rig = model.build("nominal")
+    base = im.default_values(linear.rig_gamma(rig))
+    base.update({"b": rig.rotors.b, "d": rig.rotors.d, "d_cg": rig.rotors.d_cg})
+    values = params.load(args.params, base)
+    logs = _read_logs(args)
+    for lg in logs:
+        if lg.omega_rpm is None:
+            raise InputError(lg.source, "rotor commands to replay", "a log without them")
+    result = compare.compare(logs, values, args.model, args.horizon)
+    result["params"] = str(args.params)
+    if args.out:
+        out = Path(args.out)
+        outputs.write_json(out / "compare.json", _json(result))
+        if not args.no_record:
+            from quad3dof import recording
+
+            preds = (compare.predict_gamma if args.model == "gamma" else compare.predict_twin)(logs, values, None)
+            recording.write_compare(out / "compare.rrd", "compare", logs, preds, args.model)
+    if args.json:
+        print(json.dumps(_json(result), indent=2, sort_keys=True))
+        return EXIT_OK
+    print(f"open-loop replay on the {args.model} model with {args.params}:")
+    for key, title in (("logs", "open loop"), ("horizon_logs", f"{args.horizon:g} s ahead" if args.horizon else None)):
+        if key not in result:
+            continue
+        print(f"  {title}:")
+        for e in result[key]:
+            row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
+            print(f"    {e['path']}: {row}")
+    return EXIT_OK
+
+
+def _json(obj):
+    from quad3dof.control.registry import json_ready
+
+    return json_ready(obj)
+
+
+def cmd_convert(args) -> int:
+    from quad3dof.identification import manifest
+    from quad3dof.twin import outputs
+
+    describe = Path(args.describe) if args.describe else REPO_SHARED_MANIFEST
+    entries = manifest.load(describe)
+    if args.all:
+        out_dir = Path(args.out or "runs/converted")
+        done, skipped = 0, []
+        for e in entries:
+            log = manifest.read_entry(e, describe.parent, f"{describe}: {e['file']}")
+            if log.omega_rpm is None:
+                skipped.append(e["file"])
+                continue
+            outputs.write_text(out_dir / (Path(e["file"]).with_suffix(".csv")), log.to_csv_text())
+            done += 1
+        print(f"converted {done} logs -> {out_dir}/; skipped {len(skipped)} without rotor commands")
+        return EXIT_OK
+    if not args.log or not args.out:
+        raise InputError("convert", "LOG.mat --describe MANIFEST.toml --out LOG.csv (or --all)", "missing arguments")
+    target = Path(args.log).resolve()
+    match = [e for e in entries if (describe.parent / e["file"]).resolve() == target]
+    if not match:
+        raise InputError(f"{describe}", f"a [[log]] entry whose file is {args.log}", "none")
+    log = manifest.read_entry(match[0], describe.parent, f"{describe}: {match[0]['file']}")
+    if log.omega_rpm is None:
+        raise InputError(f"{args.log}", "rotor commands (the CSV schema needs omega1..4)", "a log without them")
+    outputs.write_text(args.out, log.to_csv_text())
+    print(f"{args.log} -> {args.out} ({len(log.t_s)} rows, free {','.join(log.free)})")
+    return EXIT_OK
+
+
 def cmd_list(args) -> int:
     from quad3dof.control.registry import CONTROLLERS
     from quad3dof.scenarios import loader
@@ -343,6 +514,36 @@ def build_parser() -> argparse.ArgumentParser:
                    help="read the weights as acceleration (the authors' code) or torque weights")
     g.add_argument("--json", action="store_true")
     g.set_defaults(func=cmd_gains)
+    idp = sub.add_parser("identify", help="fit the Gamma model (and extras) to logs or to the twin (TRR least squares)")
+    idp.add_argument("logs", nargs="*", metavar="LOG", help="CSV rig logs (all axes free)")
+    idp.add_argument("--manifest", help="a manifest of [[log]] descriptions (e.g. shared/rig-data/manifest.toml)")
+    idp.add_argument("--kind", choices=("open-loop", "closed-loop"), help="select manifest entries by kind")
+    idp.add_argument("--match", help="select manifest entries whose file matches this glob")
+    idp.add_argument("--extras", help="comma list from cg, viscous, coulomb, motor")
+    idp.add_argument("--params", help="initial values (a FIT.toml or a [values] table)")
+    idp.add_argument("--twin", action="store_true", help="fit the twin's own Table 9 runs")
+    idp.add_argument("--variant", choices=VARIANT_NAMES, help="with --twin (default ideal); the initial model otherwise")
+    idp.add_argument("--out", help="write the result TOML here")
+    idp.add_argument("--json", action="store_true")
+    idp.set_defaults(func=cmd_identify)
+    cp = sub.add_parser("compare", help="replay logs open loop on the identified model and score the match")
+    cp.add_argument("logs", nargs="*", metavar="LOG")
+    cp.add_argument("--manifest")
+    cp.add_argument("--kind", choices=("open-loop", "closed-loop"))
+    cp.add_argument("--match")
+    cp.add_argument("--params", required=True, help="a FIT.toml from quad3dof identify")
+    cp.add_argument("--model", choices=("gamma", "twin"), default="gamma")
+    cp.add_argument("--horizon", type=_finite_float("--horizon"), help="restart from the log's state every S seconds")
+    cp.add_argument("--out")
+    cp.add_argument("--no-record", action="store_true")
+    cp.add_argument("--json", action="store_true")
+    cp.set_defaults(func=cmd_compare)
+    cv = sub.add_parser("convert", help="write a described .mat log in the CSV rig-log schema")
+    cv.add_argument("log", nargs="?", help="the .mat file")
+    cv.add_argument("--describe", help="the manifest that describes it (default: shared/rig-data/manifest.toml)")
+    cv.add_argument("--out", help="the CSV file (with --all: the folder)")
+    cv.add_argument("--all", action="store_true", help="convert every described log that has rotor commands")
+    cv.set_defaults(func=cmd_convert)
     ls = sub.add_parser("list", help="scenarios, controllers, variants")
     ls.set_defaults(func=cmd_list)
     mo = sub.add_parser("model", parents=[model_opt], help="inertia, Gamma, A and B (analytic vs linearized)")

@@ -145,3 +145,24 @@ def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], p
             _scalars(rec, f"rmse/{s}/{c}", times, [r["rmse_roll_pitch_deg"] for r in rs])
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
+
+
+def write_compare(path: Path | str, name: str, logs, preds, which: str) -> None:
+    """Log and model angles overlaid, one group per log, on a per-log time axis [s]."""
+    rec = rr.RecordingStream("quad3dof", recording_id=recording_id(name, 0), send_properties=False)
+    with atomic_path(path) as tmp:
+        rec.save(str(tmp))
+        views = []
+        for k, (lg, pr) in enumerate(zip(logs, preds)):
+            a, b = lg.window
+            stem = f"log{k:02d}"
+            times = rr.TimeColumn("log_time", duration=lg.t_s[a:b])
+            for j, axis in enumerate(AXES):
+                if axis in lg.free:
+                    _scalars(rec, f"compare/{stem}/{axis}_log", times, lg.attitude[a:b, j] * DEG_PER_RAD)
+                    _scalars(rec, f"compare/{stem}/{axis}_{which}", times, pr[:, j] * DEG_PER_RAD)
+            rec.log(f"compare/{stem}", rr.TextDocument(lg.source), static=True)
+            views.append(rrb.TimeSeriesView(origin=f"compare/{stem}", name=lg.source.split("/")[-1]))
+        rec.send_blueprint(rrb.Blueprint(rrb.Grid(*views)))
+        rec.flush(timeout_sec=60.0)
+        rec.disconnect()

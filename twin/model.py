@@ -135,7 +135,7 @@ def _ideal(spec: mujoco.MjSpec) -> None:
         joint.frictionloss = 0.0
         joint.damping = [0.0, 0.0, 0.0]
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-    _set_motor_tau(spec, 0.0)
+    set_motor_tau(spec, 0.0)
 
 
 def _added_mass(spec: mujoco.MjSpec) -> None:
@@ -148,7 +148,7 @@ def _added_mass(spec: mujoco.MjSpec) -> None:
         child.explicitinertial = True
 
 
-def _set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
+def set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
     """Set the first-order motor lag of thrust and spin together.
 
     tau_s = 0 removes the lag: thrust follows the command at once and the spin servo
@@ -213,7 +213,7 @@ class Perturbation:
             if joint.name in AXES:
                 joint.frictionloss = joint.frictionloss * self.friction_scale
         if self.motor_tau_s is not None and spec.actuator("thrust1").dyntype != mujoco.mjtDyn.mjDYN_NONE:
-            _set_motor_tau(spec, self.motor_tau_s)
+            set_motor_tau(spec, self.motor_tau_s)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -305,7 +305,7 @@ def build(variant: str = "nominal", free: Sequence[str] | None = None, path: Pat
         model = spec.compile()
     except ValueError as exc:
         raise InputError(str(path), "an MJCF model that compiles", str(exc).splitlines()[0]) from None
-    return _rig_from_model(model, vs.name, free_axes)
+    return rig_from_model(model, vs.name, free_axes)
 
 
 def _numeric(model: mujoco.MjModel, name: str) -> np.ndarray:
@@ -316,7 +316,7 @@ def _numeric(model: mujoco.MjModel, name: str) -> np.ndarray:
     return np.array(model.numeric_data[adr:adr + size])
 
 
-def _rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -> Rig:
+def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -> Rig:
     qpos_adr, dof_adr, limits = [], [], []
     for axis in AXES:
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, axis)

@@ -1,0 +1,149 @@
+"""Twin against rig: replay each log's rotor commands open loop and score the match.
+
+Two models: the identified Gamma model (`gamma`) and the MuJoCo twin calibrated by the
+fit (`twin`: inertia, CG height, viscous and Coulomb friction and motor lag set from the
+fitted values through MjSpec edits).  The rig is open-loop unstable (a pendulum), so a
+long replay magnifies any error: with a horizon S the replay restarts from the log's
+measured state every S seconds and scores the S-second-ahead prediction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from quad3dof.identification import fit as fitmod
+from quad3dof.identification import model as im
+from quad3dof.identification.logs import Log, body_rates
+from quad3dof.twin import loop, model
+from quad3dof.twin.ahrs import AhrsConfig
+from quad3dof.twin.model import AXES
+
+MODELS = ("gamma", "twin")
+GRAVITY = 9.81  # [m/s^2]
+
+
+def _chunks(log: Log, horizon_s: float | None) -> list[Log]:
+    a, b = log.window
+    if horizon_s is None:
+        return [log]
+    n = max(2, int(round(horizon_s / log.sample_time_s)))
+    return [dataclasses.replace(log, window=(s, min(b, s + n))) for s in range(a, b - 1, n)]
+
+
+def _stitch(log: Log, parts: list[tuple[tuple[int, int], np.ndarray]]) -> np.ndarray:
+    a, b = log.window
+    out = np.empty((b - a, 6))
+    for (s, e), traj in parts:
+        out[s - a:e - a] = traj[: e - s]
+    return out
+
+
+def predict_gamma(logs: list[Log], values: dict[str, float], horizon_s: float | None = None) -> list[np.ndarray]:
+    """Gamma-model predictions (n_i, 6) over each log's window (rates as the log holds them)."""
+    pieces = [(i, c) for i, lg in enumerate(logs) for c in _chunks(lg, horizon_s)]
+    batch = im.Batch.pack([c for _, c in pieces])
+    params = {k: np.array([v]) for k, v in values.items() if k not in ("b", "d", "d_cg")}
+    traj = im.simulate(batch, params, im.Constants(values["b"], values["d"], values["d_cg"]))[0]
+    out = []
+    for i, lg in enumerate(logs):
+        parts = [(c.window, traj[j]) for j, (k, c) in enumerate(pieces) if k == i]
+        out.append(_stitch(lg, parts))
+    return out
+
+
+def calibrated_spec(values: dict[str, float], free: tuple[str, ...], variant: str = "nominal") -> mujoco.MjSpec:
+    """The twin with the fitted inertia (1/G3, 1/G8, 1/G11 about the pivot), CG height
+    (from k = G m g h), viscous damping (c / G) and Coulomb friction (f / G), and motor lag."""
+    spec, _, _ = model.build_spec(variant, free=free)
+    quad = spec.body("quad")
+    m = float(quad.mass)
+    g3, g8, g11 = values["G3"], values["G8"], values["G11"]
+    inv = {"roll": g3, "pitch": g8, "yaw": g11}
+    # heights from the pendulum terms (roll and pitch must agree; use their mean where both are known)
+    hs = [values[k] / (inv[a] * m * GRAVITY) for k, a in (("k_roll", "roll"), ("k_pitch", "pitch")) if values.get(k)]
+    h = float(np.mean(hs)) if hs else 0.0
+    ixx, iyy, izz = 1.0 / g3 - m * h * h, 1.0 / g8 - m * h * h, 1.0 / g11
+    quad.ipos = [0.0, 0.0, -h]
+    quad.fullinertia = [max(ixx, 1e-6), max(iyy, 1e-6), izz, 0.0, 0.0, 0.0]
+    for axis in AXES:
+        if axis not in free:
+            continue
+        j = spec.joint(axis)
+        j.damping = [values.get(f"c_{axis}", 0.0) / inv[axis], 0.0, 0.0]
+        j.frictionloss = values.get(f"f_{axis}", 0.0) / inv[axis]
+    tau = values.get("tau_motor", 0.0)
+    model.set_motor_tau(spec, tau)
+    return spec
+
+
+def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | None = None) -> list[np.ndarray]:
+    """MuJoCo predictions of the calibrated twin over each log's window."""
+    out = []
+    for lg in logs:
+        spec = calibrated_spec(values, lg.free)
+        rig = model.rig_from_model(spec.compile(), "calibrated", lg.free)
+        parts = []
+        for c in _chunks(lg, horizon_s):
+            a, b = c.window
+            rates = lg.rates[a:a + 1]
+            pqr = body_rates(lg.attitude[a:a + 1], rates)[0] if lg.rate_kind == "euler_rates" else rates[0]
+            x0 = [math.degrees(lg.attitude[a, i]) if ax in lg.free else 0.0 for i, ax in enumerate(AXES)]
+            w0 = [math.degrees(pqr[i]) if ax in lg.free else 0.0 for i, ax in enumerate(AXES)]
+            rate = 1.0 / lg.sample_time_s
+            plan = loop.RunPlan(duration_s=(b - a) / rate, rate_hz=rate, attitude0_deg=tuple(x0), rates0_dps=tuple(w0),
+                                omega0_rpm=tuple(lg.omega_rpm[a]), ahrs=AhrsConfig.noiseless(), record_poses=False)
+            try:
+                traj = loop.simulate(rig, plan, loop.Playback(lg.omega_rpm[a:b]))
+            except loop.DivergedRun as exc:
+                traj = exc.trajectory
+            pred = np.full((b - a, 6), np.nan)
+            k = len(traj.t_s)
+            pred[:k, :3] = traj.state[:, :3]
+            st = traj.state
+            pred[:k, 3:] = st[:, 3:]
+            if lg.rate_kind == "euler_rates":
+                phi, th = st[:, 0], st[:, 1]
+                p, q, r = st[:, 3], st[:, 4], st[:, 5]
+                s = q * np.sin(phi) + r * np.cos(phi)
+                pred[:k, 3:] = np.column_stack([p + s * np.tan(th), q * np.cos(phi) - r * np.sin(phi), s / np.cos(th)])
+            if k < b - a:  # diverged (stop, gimbal lock): hold the last state
+                pred[k:] = pred[k - 1] if k else 0.0
+            # locked axes: the model holds them at 0, the log reads a constant
+            for i, ax in enumerate(AXES):
+                if ax not in lg.free:
+                    pred[:, i] = lg.attitude[a, i]
+            parts.append(((a, b), pred))
+        out.append(_stitch(lg, parts))
+    return out
+
+
+def score(logs: list[Log], preds: list[np.ndarray]) -> list[dict]:
+    """Per log and free axis: NRMSE fit [%], RMSE and peak error [deg] of the angle."""
+    out = []
+    for lg, pr in zip(logs, preds):
+        a, b = lg.window
+        fit, rmse, peak = {}, {}, {}
+        for j, axis in enumerate(AXES):
+            if axis in lg.free:
+                y = lg.attitude[a:b, j]
+                e = y - pr[:, j]
+                fit[axis] = fitmod.nrmse_fit(y, pr[:, j])
+                rmse[axis] = float(np.degrees(np.sqrt(np.mean(e**2))))
+                peak[axis] = float(np.degrees(np.max(np.abs(e))))
+        out.append({"path": lg.source, "window_s": [float(lg.t_s[a]), float(lg.t_s[b - 1])],
+                    "fit_percent": fit, "rmse_deg": rmse, "peak_deg": peak})
+    return out
+
+
+def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", horizon_s: float | None = None) -> dict:
+    """Open-loop replay scores, and with a horizon the S-ahead prediction scores too."""
+    predict = predict_gamma if which == "gamma" else predict_twin
+    result = {"model": which, "logs": score(logs, predict(logs, values, None))}
+    if horizon_s is not None:
+        result["horizon_s"] = horizon_s
+        result["horizon_logs"] = score(logs, predict(logs, values, horizon_s))
+    return result

@@ -1,0 +1,340 @@
+"""Joint nonlinear least squares over logs (paper eq. 19), trust-region reflective.
+
+The residual stacks, for every log and free axis over its fit window, the angle error
+[rad] and the rate error weighted by RATE_WEIGHT_S [s].  The Jacobian comes from forward
+differences evaluated as one batch of simulations.  The result reports each parameter
+with a 95 % interval from the Jacobian, the correlations, whether it sits on a bound, and
+whether the logs identify it; an unconverged fit raises FitError.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from quad3dof.identification import model as im
+from quad3dof.identification.logs import Log
+from quad3dof.twin.gamma import Gamma
+from quad3dof.twin.model import AXES
+
+RATE_WEIGHT_S = 0.1  # rate residuals [rad/s] are worth 0.1 s of angle [rad]
+
+# which Gamma entries a set of free axes can inform (Table 9's scenarios)
+INFORMED = {
+    "roll": ("G3",), "pitch": ("G8",), "yaw": ("G11",),
+    ("roll", "pitch"): ("G1", "G5", "G7", "G9"),
+    ("roll", "pitch", "yaw"): ("G2", "G4", "G6", "G10"),
+}
+EXTRA_AXES = {"k_roll": "roll", "k_pitch": "pitch", "c_roll": "roll", "c_pitch": "pitch", "c_yaw": "yaw",
+              "f_roll": "roll", "f_pitch": "pitch", "f_yaw": "yaw", "tau_motor": None}
+
+
+INPUT_GAIN = {"roll": "G3", "pitch": "G8", "yaw": "G11"}
+INIT_ROWS = 15  # rows of a single-axis log used for the initial input-gain estimate
+
+
+def initial_input_gains(logs: list[Log], c: im.Constants) -> dict[str, float]:
+    """Initial G3, G8, G11 from single-axis logs: the early angular acceleration (a quadratic
+    fit over the first INIT_ROWS rows of the window) over the torque of the commands.
+
+    A start near the data keeps the first replays from running into gimbal lock, where the
+    residual is flat and the optimizer cannot move.
+    """
+    est: dict[str, list[float]] = {}
+    for lg in logs:
+        if len(lg.free) != 1 or lg.omega_rpm is None:
+            continue
+        axis = lg.free[0]
+        j = AXES.index(axis)
+        a, b = lg.window
+        n = min(INIT_ROWS, b - a)
+        if n < 5:
+            continue
+        t = lg.t_s[a:a + n] - lg.t_s[a]
+        acc = 2.0 * np.polyfit(t, lg.attitude[a:a + n, j], 2)[0]
+        w2 = (lg.omega_rpm[a] * np.pi / 30.0) ** 2
+        torque = {"roll": c.b * c.d_cg * (w2[1] - w2[3]), "pitch": c.b * c.d_cg * (w2[0] - w2[2]),
+                  "yaw": c.d * (w2[0] - w2[1] + w2[2] - w2[3])}[axis]
+        if abs(torque) > 0 and acc / torque > 0:
+            est.setdefault(INPUT_GAIN[axis], []).append(acc / torque)
+    return {k: float(np.median(v)) for k, v in est.items()}
+
+
+class FitError(RuntimeError):
+    """The fit did not converge, or nothing is identifiable."""
+
+
+MIN_WINDOW_ROWS = 10
+
+
+def usable(logs: list[Log]) -> list[Log]:
+    """Logs whose fit window holds free motion (at least MIN_WINDOW_ROWS rows between the stops)."""
+    ok = [lg for lg in logs if lg.window[1] - lg.window[0] >= MIN_WINDOW_ROWS]
+    if not ok:
+        raise FitError("no log has free motion to fit (every window is shorter than "
+                       f"{MIN_WINDOW_ROWS} rows: resting on or bouncing off a stop)")
+    return ok
+
+
+def parameters_for(logs: list[Log], extras: tuple[str, ...]) -> tuple[str, ...]:
+    """The parameters the logs can inform: Gamma entries by free axes, extras of free axes."""
+    names: list[str] = []
+    free_sets = {lg.free for lg in logs}
+    for fs in free_sets:
+        for a in fs:
+            names += INFORMED[a]
+        if {"roll", "pitch"} <= set(fs):
+            names += INFORMED[("roll", "pitch")]
+        if len(fs) == 3:
+            names += INFORMED[("roll", "pitch", "yaw")]
+    freed = set().union(*free_sets)
+    for group in extras:
+        for n in im.EXTRA_GROUPS[group]:
+            if EXTRA_AXES[n] is None or EXTRA_AXES[n] in freed:
+                names.append(n)
+    seen = []
+    for n in names:
+        if n not in seen:
+            seen.append(n)
+    return tuple(seen)
+
+
+def bounds_for(name: str, x0: float) -> tuple[float, float]:
+    """Search bounds: inverse inertias within x0/20..x0*20, small coefficients +-(10|x0| + 1)."""
+    if name in ("G3", "G8", "G11"):
+        return x0 / 20.0, x0 * 20.0
+    if name == "tau_motor":
+        return 0.0, 0.5
+    if name.startswith(("c_", "f_")):
+        return 0.0, 50.0
+    if name.startswith("k_"):
+        return -50.0, 50.0
+    span = 10.0 * abs(x0) + 1.0
+    return x0 - span, x0 + span
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """One fitted parameter."""
+
+    name: str
+    value: float
+    ci95: float
+    unit: str
+    at_bound: bool
+    identifiable: bool
+    initial: float
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """Attributes:
+        parameters: the fitted ones.
+        fixed: every other model value (the Gamma not informed, extras off, b, d, d_cg).
+        correlation: (P, P) correlation matrix of the estimates.
+        per_log: for each log, per free axis: NRMSE fit [%] and RMSE [deg] of the angle.
+        cost: final 0.5 * sum(residual^2).
+        nfev: residual evaluations; njev: Jacobian evaluations.
+        message: the optimizer's message.
+        b_fixed: the thrust factor held fixed [N s^2/rad^2] and where it came from.
+    """
+
+    parameters: tuple[Parameter, ...]
+    fixed: dict
+    correlation: np.ndarray
+    per_log: list[dict]
+    cost: float
+    nfev: int
+    njev: int
+    message: str
+    b_fixed: tuple[float, str]
+
+    def values(self) -> dict[str, float]:
+        """Every model value, fitted ones included."""
+        out = dict(self.fixed)
+        out.update({p.name: p.value for p in self.parameters})
+        return out
+
+
+def _residuals(batch: im.Batch, traj: np.ndarray) -> np.ndarray:
+    """(B, M) residuals for trajectories (B, L, N, 6)."""
+    parts = []
+    for i, lg in enumerate(batch.logs):
+        a, b = lg.window
+        n = b - a
+        for j, axis in enumerate(AXES):
+            if axis not in lg.free:
+                continue
+            parts.append(traj[:, i, 1:n, j] - lg.attitude[a + 1:b, j])
+            parts.append(RATE_WEIGHT_S * (traj[:, i, 1:n, 3 + j] - lg.rates[a + 1:b, j]))
+    return np.concatenate(parts, axis=1)
+
+
+def nrmse_fit(measured: np.ndarray, model: np.ndarray) -> float:
+    """The "compare" fit of system identification: 100 (1 - |y - y_hat| / |y - mean(y)|) [%]."""
+    den = np.linalg.norm(measured - measured.mean())
+    return float(100.0 * (1.0 - np.linalg.norm(measured - model) / den)) if den > 0 else float("nan")
+
+
+def per_log_fit(batch: im.Batch, traj: np.ndarray) -> list[dict]:
+    """NRMSE fit [%] and RMSE and peak error [deg] per log and free axis, for one trajectory (L, N, 6)."""
+    out = []
+    for i, lg in enumerate(batch.logs):
+        a, b = lg.window
+        n = b - a
+        fit, rmse, peak = {}, {}, {}
+        for j, axis in enumerate(AXES):
+            if axis in lg.free:
+                y, yh = lg.attitude[a:b, j], traj[i, :n, j]
+                fit[axis] = nrmse_fit(y, yh)
+                rmse[axis] = float(np.degrees(np.sqrt(np.mean((y - yh) ** 2))))
+                peak[axis] = float(np.degrees(np.max(np.abs(y - yh))))
+        out.append({"path": lg.source, "window_s": [float(lg.t_s[a]), float(lg.t_s[b - 1])],
+                    "fit_percent": fit, "rmse_deg": rmse, "peak_deg": peak})
+    return out
+
+
+def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), constants: im.Constants = im.Constants(),
+             names: tuple[str, ...] | None = None, initial: dict[str, float] | None = None,
+             b_source: str = "paper Table 1", max_nfev: int = 200) -> FitResult:
+    """Fit in stages: the single-axis logs first (their input gains, pendulum and friction),
+    then every log from there (a far-off start makes multi-axis replays diverge).
+
+    Arguments as `identify_once`.
+    """
+    logs = usable(logs)
+    single = [lg for lg in logs if len(lg.free) == 1]
+    if names is None and single and len(single) < len(logs):
+        first = identify_once(single, gamma0, extras, constants, None, initial, b_source, max_nfev)
+        vals = first.values()
+        gamma1 = im.gamma_of(vals)
+        init = {k: v for k, v in vals.items() if k not in gamma1.as_dict() and k not in ("b", "d", "d_cg")}
+        return identify_once(logs, gamma1, extras, constants, None, init, b_source, max_nfev)
+    return identify_once(logs, gamma0, extras, constants, names, initial, b_source, max_nfev)
+
+
+def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), constants: im.Constants = im.Constants(),
+             names: tuple[str, ...] | None = None, initial: dict[str, float] | None = None,
+             b_source: str = "paper Table 1", max_nfev: int = 200) -> FitResult:
+    """Fit the Gamma model (and extras) to logs jointly with least_squares(method='trf').
+
+    Args:
+        logs: logs with rotor commands and fit windows.
+        gamma0: initial Gamma (also the value of every Gamma entry not fitted).
+        extras: groups of im.EXTRA_GROUPS to switch on.
+        constants: b, d, d_cg held fixed.
+        names: parameters to fit (default: what the logs inform, `parameters_for`).
+        initial: initial values of extras (default 0, tau_motor 0.02 s).
+        b_source: where the fixed b comes from (reported).
+        max_nfev: iteration budget.
+
+    Raises:
+        FitError: no rotor commands, nothing to fit, or no convergence.
+    """
+    for lg in logs:
+        if lg.omega_rpm is None:
+            raise FitError(f"{lg.source}: the log has no rotor commands; it cannot be used for identification")
+    names = names or parameters_for(logs, extras)
+    if not names:
+        raise FitError("nothing to fit: the logs inform no parameter")
+    values = im.default_values(gamma0)
+    values.update({"tau_motor": 0.02 if "motor" in extras else 0.0})
+    for g in extras:
+        for n in im.EXTRA_GROUPS[g]:
+            if n.startswith(("c_", "f_")):
+                values[n] = 0.1
+    values.update({k: v for k, v in (initial or {}).items() if not (k in names and k.startswith(("c_", "f_", "tau")) and v == 0)})
+    if initial is None or not any(k in initial for k in INPUT_GAIN.values()):
+        for k, v in initial_input_gains(logs, constants).items():
+            if k in names:
+                values[k] = v
+    batch = im.Batch.pack(logs)
+    x0 = np.array([values[n] for n in names])
+    bounds = np.array([bounds_for(n, v if v != 0 else 1.0) if n in ("G3", "G8", "G11") else bounds_for(n, v)
+                       for n, v in zip(names, x0)])
+    x0 = np.clip(x0, bounds[:, 0], bounds[:, 1])
+    scale = np.maximum(np.abs(x0), 1e-3)
+
+    def params(xs: np.ndarray) -> dict[str, np.ndarray]:
+        out = {k: np.full(len(xs), v) for k, v in values.items()}
+        for j, n in enumerate(names):
+            out[n] = xs[:, j]
+        return out
+
+    def fun(x):
+        return np.nan_to_num(_residuals(batch, im.simulate(batch, params(x[None]), constants))[0], nan=10.0)
+
+    def jac(x):
+        h = 1e-6 * scale
+        xs = np.vstack([x[None], x[None] + np.diag(h)])
+        xs[1:] = np.minimum(xs[1:], bounds[:, 1])
+        steps = xs[1:].diagonal() - x
+        flip = steps == 0
+        if np.any(flip):  # at the upper bound: step down instead
+            xs[1:][flip, np.flatnonzero(flip)] = x[flip] - h[flip]
+            steps = xs[1:].diagonal() - x
+        res = np.nan_to_num(_residuals(batch, im.simulate(batch, params(xs), constants)), nan=10.0)
+        return ((res[1:] - res[0]) / steps[:, None]).T
+
+    sol = least_squares(fun, x0, jac=jac, bounds=(bounds[:, 0], bounds[:, 1]), method="trf", x_scale=scale,
+                        max_nfev=max_nfev)
+    if sol.status <= 0 or not np.all(np.isfinite(sol.x)):
+        raise FitError(f"the fit did not converge after {sol.nfev} evaluations: {sol.message}")
+    j = sol.jac
+    m, p = j.shape
+    dof = max(1, m - p)
+    sigma2 = 2.0 * sol.cost / dof
+    jtj = j.T @ j
+    try:
+        cov = sigma2 * np.linalg.pinv(jtj, rcond=1e-12)
+    except np.linalg.LinAlgError:
+        cov = np.full((p, p), np.inf)
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    corr = np.nan_to_num(corr)
+    s = np.linalg.svd(j * scale, compute_uv=False)
+    rank_ok = s[-1] > 1e-8 * s[0] if len(s) else False
+    params_out = []
+    for k, n in enumerate(names):
+        tol = 1e-6 * (bounds[k, 1] - bounds[k, 0])
+        at_bound = bool(sol.x[k] - bounds[k, 0] < tol or bounds[k, 1] - sol.x[k] < tol)
+        ci = 1.96 * sd[k]
+        others = np.abs(np.delete(corr[k], k)) if p > 1 else np.zeros(0)
+        ident = bool(rank_ok and not at_bound and np.isfinite(ci) and ci < 0.5 * max(abs(sol.x[k]), 1e-12)
+                     and (others.size == 0 or others.max() < 0.99))
+        params_out.append(Parameter(n, float(sol.x[k]), float(ci), im.UNITS[n], at_bound, ident, float(x0[k])))
+    best = im.simulate(batch, params(sol.x[None]), constants)[0]
+    fixed = {k: float(v) for k, v in values.items() if k not in names}
+    fixed.update(b=constants.b, d=constants.d, d_cg=constants.d_cg)
+    return FitResult(parameters=tuple(params_out), fixed=fixed, correlation=corr, per_log=per_log_fit(batch, best),
+                     cost=float(sol.cost), nfev=int(sol.nfev), njev=int(sol.njev or 0), message=str(sol.message),
+                     b_fixed=(constants.b, b_source))
+
+
+def to_toml(result: FitResult, logs: list[Log], extras: tuple[str, ...]) -> str:
+    """The result file: logs, fit per log and axis, parameters with intervals and units."""
+    def f(v: float) -> str:
+        return repr(float(v)) if math.isfinite(v) else '"nan"'
+
+    lines = ["# quad3dof identification result (quad3dof identify)", "[fit]",
+             'method = "scipy.optimize.least_squares, trf"',
+             f"cost = {f(result.cost)}", f"nfev = {result.nfev}", f'message = "{result.message}"',
+             f"b_fixed = {f(result.b_fixed[0])}", f'b_source = "{result.b_fixed[1]}"',
+             "extras = [" + ", ".join(f'"{e}"' for e in extras) + "]",
+             "logs = [" + ", ".join(f'"{lg.source}"' for lg in logs) + "]", "", "[values]"]
+    for k, v in result.values().items():
+        lines.append(f"{k} = {f(v)}")
+    for p in result.parameters:
+        lines += ["", f"[parameters.{p.name}]", f"value = {f(p.value)}", f"ci95 = {f(p.ci95)}", f'unit = "{p.unit}"',
+                  f"at_bound = {str(p.at_bound).lower()}", f"identifiable = {str(p.identifiable).lower()}",
+                  f"initial = {f(p.initial)}"]
+    for entry in result.per_log:
+        lines += ["", "[[per_log]]", f'path = "{entry["path"]}"',
+                  f"window_s = [{f(entry['window_s'][0])}, {f(entry['window_s'][1])}]"]
+        for key in ("fit_percent", "rmse_deg", "peak_deg"):
+            lines.append(f"{key} = {{ " + ", ".join(f"{a} = {f(v)}" for a, v in entry[key].items()) + " }")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,322 @@
+"""Rig logs in one in-memory type, read from CSV or from .mat files through a description.
+
+A .mat log is read through its `[[log]]` description in the schema of
+`shared/rig-data/manifest.toml` (variables, columns, units, signs, Euler or body rates,
+wrap periods, row spacing, motors-on time): no file needs code of its own.  Units and
+signs are converted once, here.  What the real logs need (rig-data README) is done here
+too: leading invalid rows dropped, rates folded at +-180 deg/s unfolded with the angle
+derivative as a guide, gyro bias estimated over the static second before the motors
+start and removed, yaw unwrapped, the row spacing the description gives (not the file's),
+and the window between leaving one mechanical stop and reaching the other found, so that
+fits leave the stops out.  Bad input is InputError naming the file, field or row.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+
+from quad3dof.twin import logio
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.model import AXES
+
+ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
+RATE_UNITS = {"deg/s": math.pi / 180.0, "rad/s": 1.0}
+OMEGA_UNITS = {"rad/s": 30.0 / math.pi, "rpm": 1.0}  # -> rpm
+RATE_QUANTITIES = ("euler_rates", "body_rates")
+ONSET_DEG = 0.5  # motion onset: the first change of a free angle by this much [deg]
+CONTACT_DEG = 1.0  # a stop is reached within this much of the angle's extreme [deg]
+STATIC_DEG = 0.3  # an axis whose angle spans less than this over the second before motors-on is at rest [deg]
+MIN_MOTION_DEG = 3.0  # a window whose free angles move less than this holds no free motion [deg]
+
+
+@dataclasses.dataclass(frozen=True)
+class Log:
+    """A rig log in SI units and physical signs.
+
+    Attributes:
+        source: the file (and the description entry it was read with).
+        t_s: times (n,) [s], strictly increasing.
+        attitude: (phi, theta, psi) (n, 3) [rad]; yaw unwrapped; locked axes as logged.
+        rates: rates (n, 3) [rad/s], gyro bias removed; see `rate_kind`.
+        rate_kind: "euler_rates" (phi_dot, theta_dot, psi_dot) or "body_rates" (p, q, r).
+        omega_rpm: rotor commands (n, 4) [rpm], or None when the log has none.
+        free: the free axes, roll-pitch-yaw order.
+        motors_on_s: when the rotor commands reach the ESCs [s] (0: from the start).
+        window: (start, stop) row range to fit: after leaving a stop, before reaching one.
+        rate_bias: the removed gyro bias per axis [rad/s].
+        ref: set-points (n, 3) [rad] or None.
+    """
+
+    source: str
+    t_s: np.ndarray
+    attitude: np.ndarray
+    rates: np.ndarray
+    rate_kind: str
+    omega_rpm: np.ndarray | None
+    free: tuple[str, ...]
+    motors_on_s: float
+    window: tuple[int, int]
+    rate_bias: np.ndarray
+    ref: np.ndarray | None = None
+
+    @property
+    def sample_time_s(self) -> float:
+        """Row spacing [s]."""
+        return float(self.t_s[1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
+
+    def to_csv_text(self) -> str:
+        """The log in the rig-log CSV schema (deg, deg/s, rpm; body rates)."""
+        body = body_rates(self.attitude, self.rates) if self.rate_kind == "euler_rates" else self.rates
+        om = self.omega_rpm if self.omega_rpm is not None else np.full((len(self.t_s), 4), np.nan)
+        yaw = (np.degrees(self.attitude[:, 2]) + 180.0) % 360.0 - 180.0
+        cols = [self.t_s[:, None], np.degrees(self.attitude[:, :2]), yaw[:, None], np.degrees(body), om]
+        header = list(logio.REQUIRED)
+        if self.ref is not None:
+            cols.append(np.degrees(self.ref))
+            header += list(logio.REFERENCE)
+        table = np.hstack(cols)
+        lines = [",".join(header)]
+        lines += [",".join(f"{v:.9g}" for v in row) for row in table]
+        return "\n".join(lines) + "\n"
+
+
+def body_rates(attitude: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
+    """(p, q, r) (n, 3) from Euler angles and Euler-angle rates (inverse of eq. 9)."""
+    phi, th = attitude[:, 0], attitude[:, 1]
+    dphi, dth, dpsi = euler_dot.T
+    return np.column_stack([dphi - dpsi * np.sin(th), dth * np.cos(phi) + dpsi * np.sin(phi) * np.cos(th),
+                            -dth * np.sin(phi) + dpsi * np.cos(phi) * np.cos(th)])
+
+
+def _get(mat: dict, var: str, src: str, field: str):
+    parts = var.split(".")
+    if parts[0] not in mat:
+        have = ", ".join(sorted(k for k in mat if not k.startswith("__")))
+        raise InputError(f"{src}: {field}.var", f"a variable of the file ({have})", var)
+    obj = mat[parts[0]]
+    for p in parts[1:]:
+        if not hasattr(obj, p):
+            raise InputError(f"{src}: {field}.var", f"a struct field path that exists in the file", var)
+        obj = getattr(obj, p)
+    arr = np.asarray(obj, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.size == 0:
+        raise InputError(f"{src}: {field}.var", "a non-empty 2-D numeric array", f"shape {arr.shape}")
+    return arr
+
+
+def _columns(arr: np.ndarray, table: dict, src: str, field: str) -> np.ndarray:
+    cols = table.get("columns")
+    if not isinstance(cols, list) or not cols or not all(isinstance(c, int) and not isinstance(c, bool) for c in cols):
+        raise InputError(f"{src}: {field}.columns", "a list of 0-based column indices", cols)
+    if max(cols) >= arr.shape[1] or min(cols) < 0:
+        raise InputError(f"{src}: {field}.columns", f"indices below {arr.shape[1]} (the variable's columns)", cols)
+    return arr[:, cols]
+
+
+def _unit(table: dict, units: dict, src: str, field: str) -> float:
+    u = table.get("unit")
+    if u not in units:
+        raise InputError(f"{src}: {field}.unit", f"one of {', '.join(units)}", u)
+    return units[u]
+
+
+def _sign(table: dict, src: str, field: str) -> float:
+    s = table.get("sign", 1)
+    if s not in (1, -1):
+        raise InputError(f"{src}: {field}.sign", "1 or -1", s)
+    return float(s)
+
+
+def _axes(table: dict, src: str, field: str, n: int) -> list[str]:
+    axes = table.get("axes", list(AXES[:n]))
+    if not isinstance(axes, list) or len(axes) != n or any(a not in AXES for a in axes) or len(set(axes)) != n:
+        raise InputError(f"{src}: {field}.axes", f"{n} distinct names from roll, pitch, yaw (one per column)", axes)
+    return axes
+
+
+def _full(values: np.ndarray, axes: list[str]) -> np.ndarray:
+    out = np.zeros((len(values), 3))
+    for j, a in enumerate(axes):
+        out[:, AXES.index(a)] = values[:, j]
+    return out
+
+
+def unfold_rates(rates: np.ndarray, angles: np.ndarray, dt: float, period: float) -> np.ndarray:
+    """Undo the parser's fold of rates into (-period/2, period/2].
+
+    For each sample the candidate rate + k period (k = -1, 0, 1) closest to the angle's
+    central-difference derivative is kept; samples below period/4 in magnitude are left
+    alone (a fold only happens near period/2, and impacts approach it).
+    """
+    deriv = np.gradient(angles, dt, axis=0)
+    out = rates.copy()
+    near = np.abs(rates) > period / 4
+    if not np.any(near):
+        return out
+    cands = rates[None] + period * np.array([-1.0, 0.0, 1.0])[:, None, None]
+    choice = np.argmin(np.abs(cands - deriv[None]), axis=0)
+    best = np.take_along_axis(cands, choice[None], axis=0)[0]
+    out[near] = best[near]
+    return out
+
+
+def fit_window(t_s: np.ndarray, attitude: np.ndarray, free: tuple[str, ...], motors_on_s: float) -> tuple[int, int]:
+    """Rows from motion onset (after the motors start) to the first contact with a stop.
+
+    Onset: the first row after motors-on where a free angle has moved ONSET_DEG from its
+    value at motors-on.  Contact: the first row after onset where a free roll or pitch angle
+    comes within CONTACT_DEG of its extreme after onset in the direction it moved (the
+    opposite stop, where the open-loop runs end).  Yaw has no stops.
+    """
+    idx = [AXES.index(a) for a in free]
+    on = int(np.searchsorted(t_s, motors_on_s))
+    on = min(on, len(t_s) - 1)
+    moved = np.abs(np.degrees(attitude[on:, idx] - attitude[on, idx])) > ONSET_DEG
+    rows = np.flatnonzero(moved.any(axis=1))
+    start = on + (int(rows[0]) - 1 if rows.size else 0)
+    start = max(on, start)
+    stop = len(t_s)
+    for i in idx:
+        if AXES[i] == "yaw":
+            continue
+        seg = np.degrees(attitude[start:, i])
+        if len(seg) < 3:
+            continue
+        direction = np.sign(seg[-1] - seg[0]) or 1.0
+        extreme = seg.max() if direction > 0 else seg.min()
+        hit = np.flatnonzero(np.abs(seg - extreme) < CONTACT_DEG)
+        if hit.size and abs(extreme - seg[0]) > 2 * CONTACT_DEG:
+            stop = min(stop, start + int(hit[0]))
+        # or the first reversal: after moving, the angle turns back by more than CONTACT_DEG
+        # (an impact, or the pendulum falling back before a stop)
+        run = np.maximum.accumulate(direction * (seg - seg[0]))
+        back = np.flatnonzero(run - direction * (seg - seg[0]) > CONTACT_DEG)
+        if back.size:
+            k = int(back[0])
+            peak = int(np.argmax(direction * seg[:k + 1]))
+            stop = min(stop, start + max(peak, 2))
+    stop = max(stop, start + 1)
+    if np.ptp(np.degrees(attitude[start:stop][:, idx]), axis=0).max() < MIN_MOTION_DEG:
+        return start, start + 1  # it never left the stop: nothing to fit
+    return start, stop
+
+
+def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log:
+    """Read a .mat log through its description (a `[[log]]` table of the manifest schema).
+
+    Args:
+        entry: the description: file, free, sample_time_s, motors_on_s, leading rows,
+            [angles], [rates], optional [omega] and [reference].
+        base_dir: folder the description's `file` is relative to.
+        where: how to name the entry in messages (default: its file).
+    """
+    file = entry.get("file")
+    if not isinstance(file, str):
+        raise InputError(f"{where or 'log description'}: file", "a path to a .mat file", file)
+    path = Path(base_dir) / file
+    src = where or str(path)
+    try:
+        mat = scipy.io.loadmat(str(path), squeeze_me=True, struct_as_record=False)
+    except FileNotFoundError:
+        raise InputError(f"{src}: file", "an existing .mat file", str(path)) from None
+    except (OSError, ValueError, TypeError, NotImplementedError) as exc:
+        raise InputError(str(path), "a readable MATLAB .mat file (v5/v7)", f"{type(exc).__name__}: {exc}") from None
+    free = entry.get("free")
+    if not isinstance(free, list) or not free or any(a not in AXES for a in free):
+        raise InputError(f"{src}: free", "a list of axes from roll, pitch, yaw", free)
+    free_t = tuple(a for a in AXES if a in free)
+    for key in ("angles", "rates"):
+        if not isinstance(entry.get(key), dict):
+            raise InputError(f"{src}: [{key}]", "a table describing the variable", "missing")
+    ang_t, rate_t = entry["angles"], entry["rates"]
+    ang = _columns(_get(mat, str(ang_t.get("var")), src, "angles"), ang_t, src, "angles")
+    rate = _columns(_get(mat, str(rate_t.get("var")), src, "rates"), rate_t, src, "rates")
+    if len(ang) != len(rate):
+        raise InputError(f"{src}: rates.var", f"as many rows as the angles ({len(ang)})", len(rate))
+    ang = ang * _unit(ang_t, ANGLE_UNITS, src, "angles") * _sign(ang_t, src, "angles")
+    rate_scale = _unit(rate_t, RATE_UNITS, src, "rates")
+    rate = rate * rate_scale * _sign(rate_t, src, "rates")
+    quantity = rate_t.get("quantity", "euler_rates")
+    if quantity not in RATE_QUANTITIES:
+        raise InputError(f"{src}: rates.quantity", f"one of {', '.join(RATE_QUANTITIES)}", quantity)
+    ang = _full(ang, _axes(ang_t, src, "angles", ang.shape[1]))
+    rate = _full(rate, _axes(rate_t, src, "rates", rate.shape[1]))
+    omega = None
+    if isinstance(entry.get("omega"), dict):
+        om_t = entry["omega"]
+        om = _columns(_get(mat, str(om_t.get("var")), src, "omega"), om_t, src, "omega")
+        if om.shape[1] != 4:
+            raise InputError(f"{src}: omega.columns", "4 columns (rotors 1-4)", om.shape[1])
+        if len(om) == 1 or (om_t.get("constant") and len(om) != len(ang)):
+            om = np.tile(om[:1], (len(ang), 1))
+        if len(om) != len(ang):
+            raise InputError(f"{src}: omega.var", f"as many rows as the angles ({len(ang)})", len(om))
+        omega = om * _unit(om_t, OMEGA_UNITS, src, "omega")
+    for name, arr in (("angles", ang), ("rates", rate), ("omega", omega)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            row = int(np.argmax(~np.isfinite(arr).all(axis=1)))
+            raise InputError(f"{src}: {name}, row {row}", "finite numbers", "NaN or Inf")
+    nominal = entry.get("sample_time_s", 0.02)
+    if not isinstance(nominal, (int, float)) or not nominal > 0:
+        raise InputError(f"{src}: sample_time_s", "a row spacing > 0 [s]", nominal)
+    dt = entry.get("effective_sample_time_s", nominal)
+    if not isinstance(dt, (int, float)) or not dt > 0:
+        raise InputError(f"{src}: effective_sample_time_s", "a row spacing > 0 [s]", dt)
+    drop = int(entry.get("leading_invalid_rows", 0)) if entry.get("drop_leading_invalid", True) else 0
+    if drop < 0 or drop >= len(ang) - 2:
+        raise InputError(f"{src}: leading_invalid_rows", f"0 to {len(ang) - 3}", drop)
+    rows = np.arange(len(ang))[drop:]
+    t = rows * float(dt)
+    ang, rate = ang[drop:], rate[drop:]
+    omega = None if omega is None else omega[drop:]
+    ang[:, 2] = np.unwrap(ang[:, 2])
+    period = rate_t.get("wrap_period")
+    if period is not None:
+        if not isinstance(period, (int, float)) or not period > 0:
+            raise InputError(f"{src}: rates.wrap_period", "a positive period in the rates' unit", period)
+        rate = unfold_rates(rate, ang, float(dt), float(period) * rate_scale)
+    motors_on = entry.get("motors_on_s", 0.0)
+    if not isinstance(motors_on, (int, float)) or motors_on < 0:
+        raise InputError(f"{src}: motors_on_s", "a time >= 0 [s]", motors_on)
+    motors_on_t = float(motors_on) / float(nominal) * float(dt)  # model-clock events happen at a row
+    static = (t >= motors_on_t - 1.0) & (t < motors_on_t)
+    # the bias is the mean rate over that second, where the angle did not move (resting)
+    still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if np.count_nonzero(static) >= 10 else np.zeros(3, bool)
+    bias = np.where(still, rate[static].mean(axis=0) if np.any(static) else 0.0, 0.0)
+    rate = rate - bias
+    window = fit_window(t, ang, free_t, motors_on_t)
+    ref = None
+    return Log(source=src, t_s=t, attitude=ang, rates=rate, rate_kind=quantity, omega_rpm=omega, free=free_t,
+               motors_on_s=motors_on_t, window=window, rate_bias=bias, ref=ref)
+
+
+def read_csv(path: Path | str, free: tuple[str, ...] = AXES, window_s: tuple[float, float] | None = None) -> Log:
+    """A CSV rig log (conventions.md schema: body rates, commanded rpm); all axes free by default."""
+    raw = logio.read_csv(path)
+    att = raw.attitude.copy()
+    att[:, 2] = np.unwrap(att[:, 2])
+    window = (0, len(raw.t_s)) if window_s is None else _window_rows(raw.t_s, window_s, str(path))
+    return Log(source=str(path), t_s=raw.t_s, attitude=att, rates=raw.rates, rate_kind="body_rates",
+               omega_rpm=raw.omega_rpm, free=free, motors_on_s=0.0, window=window, rate_bias=np.zeros(3), ref=raw.ref)
+
+
+def _window_rows(t_s: np.ndarray, window_s, src: str) -> tuple[int, int]:
+    if (not isinstance(window_s, (list, tuple)) or len(window_s) != 2
+            or not all(isinstance(v, (int, float)) for v in window_s) or not window_s[0] < window_s[1]):
+        raise InputError(f"{src}: window_s", "[t0, t1] with t0 < t1 [s]", window_s)
+    a, b = int(np.searchsorted(t_s, window_s[0])), int(np.searchsorted(t_s, window_s[1]))
+    if b - a < 3:
+        raise InputError(f"{src}: window_s", f"a window with at least 3 rows inside [{t_s[0]}, {t_s[-1]}] s", window_s)
+    return a, b
+
+
+def with_window(log: Log, window_s) -> Log:
+    """The log with an explicit fit window [t0, t1] [s]."""
+    return dataclasses.replace(log, window=_window_rows(log.t_s, window_s, log.source))

@@ -1,0 +1,175 @@
+"""Identification: readers, recovery of known truths, refusals."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+import scipy.io
+
+from quad3dof.cli import main
+from quad3dof.identification import fit, logs, manifest, twin_runs
+from quad3dof.twin import linear
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.gamma import TABLE1_INERTIA, TABLE1_ROTOR_INERTIA, Gamma
+
+from support import SHARED, rig
+
+SAMPLE = SHARED / "logs" / "sample"
+RIG = SHARED / "rig-data"
+FREE = {"I_roll": ("roll",), "I_pitch": ("pitch",), "I_yaw": ("yaw",), "II_roll_pitch": ("roll", "pitch"),
+        "III_all": ("roll", "pitch", "yaw")}
+
+
+def _offset(g: Gamma, factor: float) -> Gamma:
+    return Gamma(**{k: v * factor if k in ("G3", "G8", "G11") else v for k, v in g.as_dict().items()})
+
+
+def test_recovers_the_synthetic_truth():
+    """Sample logs (independent simulator, known truth.json): G3, G8, G11 and the motor lag."""
+    truth = json.loads((SAMPLE / "truth.json").read_text())
+    lgs = [logs.read_csv(SAMPLE / f"{n}.csv", free=f) for n, f in FREE.items()]
+    g0 = Gamma.from_inertia(TABLE1_INERTIA, TABLE1_ROTOR_INERTIA)
+    res = fit.identify(lgs, _offset(g0, 1.3), extras=("viscous", "motor"))
+    got = {p.name: p.value for p in res.parameters}
+    for name, tol in (("G3", 0.01), ("G11", 0.01), ("G8", 0.02)):
+        assert got[name] == pytest.approx(truth["gammas"][name], rel=tol), name
+    assert got["tau_motor"] == pytest.approx(truth["rig"]["tau_motor"], rel=0.25)
+    assert all(min(e["fit_percent"].values()) > 95 for e in res.per_log)
+
+
+def test_twin_ideal_recovers_its_analytic_gamma():
+    lgs = twin_runs.run_table9("ideal")
+    g = linear.rig_gamma(rig("ideal"))
+    res = fit.identify(lgs, _offset(g, 1.3))
+    got = {p.name: p.value for p in res.parameters}
+    for name in ("G3", "G8", "G11"):
+        assert got[name] == pytest.approx(getattr(g, name), rel=0.01), name
+
+
+def test_identify_twin_cli_json(capsys):
+    assert main(["identify", "--twin", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    for name in ("G3", "G8", "G11"):
+        assert rep["parameters"][name]["value"] == pytest.approx(rep["truth"][name], rel=0.01)
+    assert rep["b_fixed"]["value"] == pytest.approx(3.13e-5)
+
+
+def test_every_shared_log_reads_with_physical_units():
+    entries = manifest.load(RIG / "manifest.toml")
+    assert len(entries) == 54
+    read = manifest.read_all(RIG / "manifest.toml")
+    for lg in read:
+        assert np.all(np.isfinite(lg.attitude)) and np.all(np.diff(lg.t_s) > 0)
+        assert np.abs(np.degrees(lg.attitude[:, :2])).max() < 90  # rad vs deg and signs converted
+        if np.abs(np.degrees(lg.attitude[0, 1])) < 60:  # at -77 deg pitch tan(theta) = -4.3 mixes yaw bias in
+            assert np.abs(np.degrees(lg.rate_bias)).max() < 5  # README: within +-3 deg/s
+    film = [lg for lg in read if lg.source.endswith("data_film_1.mat")][0]
+    assert film.sample_time_s == pytest.approx(0.0225)
+
+
+def test_stops_are_left_out_of_the_window():
+    lg = manifest.read_all(RIG / "manifest.toml", pattern="*OpenLoop/Pitch/Scenario_I.mat")[0]
+    a, b = lg.window
+    theta = np.degrees(lg.attitude[:, 1])
+    assert theta[:a].max() < -55  # resting on the - stop before the motion (-56.8 deg)
+    assert theta[a:b].max() < 44.8 - 0.5  # the window ends before the + stop (+44.8 deg)
+    assert lg.t_s[a] > 5.0 and lg.t_s[b - 1] < 7.6  # first contact at 7.5 s (manifest note)
+
+
+def test_rates_are_unfolded_near_the_parser_wrap():
+    t = np.arange(200) * 0.02
+    true_rate = np.radians(200.0) * np.ones((200, 3))  # 200 deg/s, beyond the +-180 fold
+    angles = np.cumsum(true_rate, axis=0) * 0.02
+    folded = (true_rate + np.pi) % (2 * np.pi) - np.pi
+    out = logs.unfold_rates(folded, angles, 0.02, 2 * np.pi)
+    np.testing.assert_allclose(out, true_rate)
+    assert t.size == 200
+
+
+def test_mat_to_csv_round_trip(tmp_path):
+    src = RIG / "data" / "RCP" / "OpenLoop" / "Roll" / "Scenario_I.mat"
+    out = tmp_path / "roll.csv"
+    assert main(["convert", str(src), "--describe", str(RIG / "manifest.toml"), "--out", str(out)]) == 0
+    via_csv = logs.read_csv(out, free=("roll",))
+    direct = manifest.read_all(RIG / "manifest.toml", pattern="*OpenLoop/Roll/Scenario_I.mat")[0]
+    np.testing.assert_allclose(via_csv.attitude[:, :2], direct.attitude[:, :2], atol=1e-8)
+    np.testing.assert_allclose(via_csv.omega_rpm, direct.omega_rpm, rtol=1e-8)
+    np.testing.assert_allclose(via_csv.t_s, direct.t_s)
+
+
+def _one_entry_manifest(tmp_path, mat: dict, **over) -> object:
+    scipy.io.savemat(tmp_path / "x.mat", mat)
+    entry = {"file": "x.mat", "free": ["roll"], "sample_time_s": 0.02, "motors_on_s": 0.0,
+             "angles": {"var": "A", "columns": [0, 1, 2], "unit": "deg", "sign": 1},
+             "rates": {"var": "R", "columns": [0, 1, 2], "unit": "deg/s", "sign": 1},
+             "omega": {"var": "W", "columns": [0, 1, 2, 3], "unit": "rad/s"}}
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(entry.get(k), dict):
+            entry[k] = {**entry[k], **v}
+        else:
+            entry[k] = v
+    return entry
+
+
+GOOD = {"A": np.zeros((50, 3)), "R": np.zeros((50, 3)), "W": np.full((50, 4), 200.0)}
+
+
+@pytest.mark.parametrize("mat,over,needle", [
+    ({"R": GOOD["R"], "W": GOOD["W"]}, {}, "angles.var"),
+    (GOOD, {"angles": {"unit": "grad"}}, "angles.unit"),
+    (GOOD, {"rates": {"columns": [0, 1, 7]}}, "rates.columns"),
+    (GOOD, {"omega": {"columns": [0, 1]}}, "omega.columns"),
+    ({**GOOD, "A": np.vstack([np.zeros((10, 3)), np.full((1, 3), np.nan), np.zeros((39, 3))])}, {}, "row 10"),
+    ({**GOOD, "R": np.zeros((40, 3))}, {}, "rates.var"),
+    (GOOD, {"angles": {"sign": 2}}, "angles.sign"),
+    (GOOD, {"free": ["rol"]}, "free"),
+    (GOOD, {"rates": {"quantity": "quaternions"}}, "rates.quantity"),
+    (GOOD, {"sample_time_s": -0.02}, "sample_time_s"),
+])
+def test_bad_mat_logs_name_the_field(tmp_path, mat, over, needle):
+    entry = _one_entry_manifest(tmp_path, mat, **over)
+    with pytest.raises(InputError) as err:
+        logs.read_mat(entry, tmp_path)
+    assert needle in str(err.value)
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("", "empty"),
+    ("t_s,phi_deg\n0,1\n", "theta_deg"),
+    ("t_s,phi_deg,theta_deg,psi_deg,p_dps,q_dps,r_dps,omega1_rpm,omega2_rpm,omega3_rpm,omega4_rpm\n", "data row"),
+    ("t_s,phi_deg,theta_deg,psi_deg,p_dps,q_dps,r_dps,omega1_rpm,omega2_rpm,omega3_rpm,omega4_rpm\n"
+     "0,1,2,3,4,5,6,7,8,9,10\n0,1,2,3,4,5,6,7,8,9,10\n", "row 3"),
+    ("t_s,phi_deg,theta_deg,psi_deg,p_dps,q_dps,r_dps,omega1_rpm,omega2_rpm,omega3_rpm,omega4_rpm\n"
+     "0,1,2,3,4,5,6,7,8,9,nan\n", "omega4_rpm"),
+    ("t_s,phi_deg,theta_deg,psi_deg,p_dps,q_dps,r_dps,omega1_rpm,omega2_rpm,omega3_rpm,omega4_rpm\n"
+     "0,1,2,3,4,5,6,7,8,9\n", "row 2"),
+])
+def test_bad_csv_logs_exit_2_naming_the_row_or_column(tmp_path, text, needle, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text(text)
+    assert main(["identify", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and "bad.csv" in err[0]
+
+
+def test_unconverged_fit_is_an_error(capsys):
+    lg = logs.read_csv(SAMPLE / "I_roll.csv", free=("roll",))
+    g0 = Gamma.from_inertia(TABLE1_INERTIA, TABLE1_ROTOR_INERTIA)
+    with pytest.raises(fit.FitError):
+        fit.identify([lg], g0, max_nfev=1)
+
+
+def test_fit_file_loads_back(tmp_path, capsys):
+    out = tmp_path / "fit.toml"
+    args = ["identify", *(str(SAMPLE / f"{n}.csv") for n in ("I_roll", "I_pitch", "I_yaw")), "--out", str(out)]
+    assert main(args) == 0
+    capsys.readouterr()
+    doc = tomllib.loads(out.read_text())
+    assert {"G3", "G8", "G11"} <= set(doc["parameters"]) and doc["fit"]["b_fixed"] == pytest.approx(3.13e-5)
+    assert main(["compare", str(SAMPLE / "VAL_all.csv"), "--params", str(out), "--horizon", "0.5", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert set(rep["logs"][0]["fit_percent"]) == {"roll", "pitch", "yaw"}
+    assert rep["horizon_logs"][0]["fit_percent"]["roll"] > rep["logs"][0]["fit_percent"]["roll"] - 1e-9
