@@ -56,27 +56,48 @@ def predict_gamma(logs: list[Log], values: dict[str, float], horizon_s: float | 
 
 
 def calibrated_spec(values: dict[str, float], free: tuple[str, ...], variant: str = "nominal") -> mujoco.MjSpec:
-    """The twin with the fitted inertia (1/G3, 1/G8, 1/G11 about the pivot), CG height
-    (from k = G m g h), viscous damping (c / G) and Coulomb friction (f / G), and motor lag."""
+    """The twin calibrated by a fit.
+
+    Attitude data fix input gain over inertia only (the fit holds b fixed), so the twin
+    keeps its inertia and takes the identified input gains as effective thrust and drag
+    factors: b' = b G3_fit / G3_twin (roll and pitch averaged), d' = d G11_fit / G11_twin.
+    The pendulum terms give the CG height (k = G m g h), viscous and Coulomb terms the joint
+    damping and friction (c / G, f / G), and tau_motor the motor lag.
+    """
+    from quad3dof.twin import linear
+
     spec, _, _ = model.build_spec(variant, free=free)
+    full = model.build(variant)
+    g = linear.rig_gamma(full)
+    inv = {"roll": g.G3, "pitch": g.G8, "yaw": g.G11}
+    ratios = [values[k] / getattr(g, k) for k in ("G3", "G8") if k in values]
+    b_ratio = float(np.mean(ratios)) if ratios else 1.0
+    d_ratio = values["G11"] / g.G11 if "G11" in values else 1.0
+    b = float(spec.numeric("thrust_factor_b").data[0]) * b_ratio
+    d = float(spec.numeric("drag_factor_d").data[0]) * d_ratio
+    spec.numeric("thrust_factor_b").data = [b]
+    spec.numeric("drag_factor_d").data = [d]
+    for i in range(1, 5):
+        act = spec.actuator(f"thrust{i}")
+        act.gear[5] = math.copysign(d / b, act.gear[5])
     quad = spec.body("quad")
-    m = float(quad.mass)
-    g3, g8, g11 = values["G3"], values["G8"], values["G11"]
-    inv = {"roll": g3, "pitch": g8, "yaw": g11}
-    # heights from the pendulum terms (roll and pitch must agree; use their mean where both are known)
+    m = float(full.model.body_subtreemass[full.quad_body])
     hs = [values[k] / (inv[a] * m * GRAVITY) for k, a in (("k_roll", "roll"), ("k_pitch", "pitch")) if values.get(k)]
-    h = float(np.mean(hs)) if hs else 0.0
-    ixx, iyy, izz = 1.0 / g3 - m * h * h, 1.0 / g8 - m * h * h, 1.0 / g11
-    quad.ipos = [0.0, 0.0, -h]
-    quad.fullinertia = [max(ixx, 1e-6), max(iyy, 1e-6), izz, 0.0, 0.0, 0.0]
+    if hs:
+        h = float(np.mean(hs))
+        h_old = -float(quad.ipos[2])
+        fi = list(quad.fullinertia)  # keep the inertia about the pivot: shift by m (h_old^2 - h^2)
+        shift = float(quad.mass) * (h_old**2 - h**2)
+        quad.fullinertia = [fi[0] + shift, fi[1] + shift, fi[2], fi[3], fi[4], fi[5]]
+        quad.ipos = [0.0, 0.0, -h]
     for axis in AXES:
         if axis not in free:
             continue
         j = spec.joint(axis)
         j.damping = [values.get(f"c_{axis}", 0.0) / inv[axis], 0.0, 0.0]
         j.frictionloss = values.get(f"f_{axis}", 0.0) / inv[axis]
-    tau = values.get("tau_motor", 0.0)
-    model.set_motor_tau(spec, tau)
+    if values.get("tau_motor", 0.0) > 0:
+        model.set_motor_tau(spec, values["tau_motor"])
     return spec
 
 
@@ -140,9 +161,14 @@ def score(logs: list[Log], preds: list[np.ndarray]) -> list[dict]:
 
 
 def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", horizon_s: float | None = None) -> dict:
-    """Open-loop replay scores, and with a horizon the S-ahead prediction scores too."""
+    """Open-loop replay scores, and with a horizon the S-ahead prediction scores too.
+
+    Logs without free motion between the stops are left out and listed under "skipped".
+    """
+    skipped = [lg.source for lg in logs if lg.window[1] - lg.window[0] < fitmod.MIN_WINDOW_ROWS]
+    logs = [lg for lg in logs if lg.source not in skipped]
     predict = predict_gamma if which == "gamma" else predict_twin
-    result = {"model": which, "logs": score(logs, predict(logs, values, None))}
+    result = {"model": which, "logs": score(logs, predict(logs, values, None)), "skipped": skipped}
     if horizon_s is not None:
         result["horizon_s"] = horizon_s
         result["horizon_logs"] = score(logs, predict(logs, values, horizon_s))
