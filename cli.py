@@ -305,7 +305,9 @@ def cmd_identify(args) -> int:
         gamma_start = im.gamma_of(values)
     t0 = time.perf_counter()
     try:
-        result = fit.identify(logs, gamma_start, extras=extras, constants=params.constants(values),
+        if args.horizon is not None and not args.horizon > 0:
+            raise InputError("--horizon", "a positive prediction horizon [s]", args.horizon)
+        result = fit.identify(logs, gamma_start, extras=extras, constants=params.constants(values), horizon_s=args.horizon,
                               initial={k: v for k, v in values.items() if k not in gamma0.as_dict()},
                               b_source="the model file (paper Table 1)" if not args.params else str(args.params))
     except fit.FitError as exc:
@@ -350,7 +352,8 @@ def cmd_compare(args) -> int:
     rig = model.build("nominal")
     base = im.default_values(linear.rig_gamma(rig))
     base.update({"b": rig.rotors.b, "d": rig.rotors.d, "d_cg": rig.rotors.d_cg})
-    values = params.load(args.params, base)
+    named = {"paper": params.paper_set, "authors": params.authors_set}
+    values = named[args.params](base) if args.params in named else params.load(args.params, base)
     logs = _read_logs(args)
     for lg in logs:
         if lg.omega_rpm is None:
@@ -475,7 +478,7 @@ def cmd_model(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quad3dof.control.registry import CONTROLLERS, GAMMA_SOURCES, INPUT_UNITS, PRESETS
+    from quad3dof.control.registry import CONTROLLERS, INPUT_UNITS, PRESETS
     from quad3dof.twin.model import MODEL_PATH, VARIANT_NAMES
 
     p = _Parser(prog="quad3dof", description="MuJoCo digital twin of a 3-DoF gimballed quadrotor rig")
@@ -487,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a shipped scenario name (see `quad3dof list`) or a .toml path")
     r.add_argument("--controller")
     r.add_argument("--preset", choices=PRESETS, default="twin")
-    r.add_argument("--gammas", choices=GAMMA_SOURCES, default="model", help="design model: the variant's Gamma or Table 10")
+    r.add_argument("--gammas", default="model", help="design model: model (the variant's Gamma), paper (Table 10) or a FIT.toml")
     r.add_argument("--variant", choices=VARIANT_NAMES)
     r.add_argument("--rate", type=_finite_float("--rate"), help="controller rate [Hz]; must divide the physics rate")
     r.add_argument("--duration", type=_finite_float("--duration"), help="simulated time [s]")
@@ -506,7 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("gains", parents=[model_opt], help="print a controller design: gains, poles, spectral radius, margins")
     g.add_argument("--controller", required=True, choices=tuple(CONTROLLERS))
     g.add_argument("--preset", choices=PRESETS, default="twin")
-    g.add_argument("--gammas", choices=GAMMA_SOURCES, default="model")
+    g.add_argument("--gammas", default="model", help="model, paper or an identified FIT.toml")
     g.add_argument("--variant", choices=VARIANT_NAMES, default="nominal")
     g.add_argument("--rate", type=_finite_float("--rate"), default=50.0, help="controller rate [Hz]")
     g.add_argument("--rd", type=_finite_float("--rd"), help="override R_d of the game (lqir-dg)")
@@ -522,6 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument("--extras", help="comma list from cg, viscous, coulomb, motor")
     idp.add_argument("--params", help="initial values (a FIT.toml or a [values] table)")
     idp.add_argument("--twin", action="store_true", help="fit the twin's own Table 9 runs")
+    idp.add_argument("--horizon", type=_finite_float("--horizon"),
+                     help="fit the S-second-ahead prediction from the measured state (multiple shooting) "
+                          "instead of whole-window replays")
     idp.add_argument("--variant", choices=VARIANT_NAMES, help="with --twin (default ideal); the initial model otherwise")
     idp.add_argument("--out", help="write the result TOML here")
     idp.add_argument("--json", action="store_true")
@@ -531,7 +537,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--manifest")
     cp.add_argument("--kind", choices=("open-loop", "closed-loop"))
     cp.add_argument("--match")
-    cp.add_argument("--params", required=True, help="a FIT.toml from quad3dof identify")
+    cp.add_argument("--params", required=True,
+                    help="a FIT.toml from quad3dof identify, or `paper` (Table 10) or `authors` (their A/B/C constants)")
     cp.add_argument("--model", choices=("gamma", "twin"), default="gamma")
     cp.add_argument("--horizon", type=_finite_float("--horizon"), help="restart from the log's state every S seconds")
     cp.add_argument("--out")

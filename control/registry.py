@@ -116,9 +116,25 @@ class DesignModel:
 
 
 def design_model(rig: Rig, gammas: str = "model") -> DesignModel:
-    """The design model of a rig; locked-axis variants use the same rig with all axes free."""
+    """The design model of a rig; locked-axis variants use the same rig with all axes free.
+
+    `gammas` may also be an identified parameter file (quad3dof identify --out): its Gamma,
+    and its pendulum (k_roll, k_pitch) and viscous (c_*) terms, which are already in the
+    channels' acceleration units.
+    """
     if gammas not in GAMMA_SOURCES:
-        raise InputError("--gammas", f"one of {', '.join(GAMMA_SOURCES)}", gammas)
+        from pathlib import Path
+
+        if not Path(gammas).is_file():
+            raise InputError("--gammas", f"one of {', '.join(GAMMA_SOURCES)} or an identified parameter file", gammas)
+        from quad3dof.identification import model as im
+        from quad3dof.identification import params
+
+        vals = params.load(gammas, im.default_values(rig_gamma(build("nominal"))))
+        g = im.gamma_of(vals)
+        chans = tuple(ChannelModel(a=np.array([[-vals[f"c_{ax}"], vals.get(f"k_{ax}", 0.0)], [1.0, 0.0]]),
+                                   b=np.array([[1.0], [0.0]])) for ax in CHANNELS)
+        return DesignModel(g, chans, str(gammas))
     if gammas == "paper":
         return DesignModel(TABLE10, channel_models(TABLE10), "paper")
     full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass") else "nominal")

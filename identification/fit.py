@@ -83,7 +83,7 @@ def parameters_for(logs: list[Log], extras: tuple[str, ...]) -> tuple[str, ...]:
     """The parameters the logs can inform: Gamma entries by free axes, extras of free axes."""
     names: list[str] = []
     free_sets = {lg.free for lg in logs}
-    for fs in free_sets:
+    for fs in sorted(free_sets, key=len):
         for a in fs:
             names += INFORMED[a]
         if {"roll", "pitch"} <= set(fs):
@@ -197,15 +197,41 @@ def per_log_fit(batch: im.Batch, traj: np.ndarray) -> list[dict]:
     return out
 
 
+def split(logs: list[Log], horizon_s: float | None) -> list[Log]:
+    """Each log's window cut into pieces of horizon_s, each started from the measured state
+    (multiple shooting: an open-loop unstable rig cannot be fitted over long replays)."""
+    if horizon_s is None:
+        return logs
+    out = []
+    for lg in logs:
+        a, b = lg.window
+        n = max(MIN_WINDOW_ROWS, int(round(horizon_s / lg.sample_time_s)))
+        for s in range(a, b, n):
+            e = min(b, s + n)
+            if e - s >= max(3, n // 2):
+                out.append(dataclasses.replace(lg, window=(s, e)))
+    return out
+
+
 def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), constants: im.Constants = im.Constants(),
              names: tuple[str, ...] | None = None, initial: dict[str, float] | None = None,
-             b_source: str = "paper Table 1", max_nfev: int = 200) -> FitResult:
+             b_source: str = "paper Table 1", max_nfev: int = 200, horizon_s: float | None = None) -> FitResult:
     """Fit in stages: the single-axis logs first (their input gains, pendulum and friction),
     then every log from there (a far-off start makes multi-axis replays diverge).
 
-    Arguments as `identify_once`.
+    With horizon_s, the residual is the horizon_s-ahead prediction error from the measured
+    state (the windows split by `split`); per-log fits are still reported over the whole
+    window.  Other arguments as `identify_once`.
     """
     logs = usable(logs)
+    if horizon_s is not None:
+        whole = logs
+        res = identify(split(logs, horizon_s), gamma0, extras, constants, names, initial, b_source, max_nfev)
+        batch = im.Batch.pack(whole)
+        vals = res.values()
+        params = {k: np.array([v]) for k, v in vals.items() if k not in ("b", "d", "d_cg")}
+        best = im.simulate(batch, params, constants)[0]
+        return dataclasses.replace(res, per_log=per_log_fit(batch, best))
     single = [lg for lg in logs if len(lg.free) == 1]
     if names is None and single and len(single) < len(logs):
         first = identify_once(single, gamma0, extras, constants, None, initial, b_source, max_nfev)

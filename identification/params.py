@@ -46,3 +46,38 @@ def constants(values: dict[str, float]) -> im.Constants:
     """b, d, d_cg of a value set."""
     return im.Constants(b=values.get("b", im.Constants.b), d=values.get("d", im.Constants.d),
                         d_cg=values.get("d_cg", im.Constants.d_cg))
+
+
+def paper_set(base: dict[str, float]) -> dict[str, float]:
+    """The paper's parameters: Table 10's Gamma with Table 1's b, d, d_cg; no extras."""
+    from quad3dof.twin.gamma import TABLE10
+
+    out = dict(base)
+    out.update(TABLE10.as_dict())
+    out.update(b=3.13e-5, d=3.2e-6, d_cg=0.2)
+    for names in im.EXTRA_GROUPS.values():
+        for n in names:
+            out[n] = 0.0
+    return out
+
+
+#: The authors' identified constants used by every controller (rig-data README table).
+AUTHORS_CONSTANTS = {"A1": 6.52173, "A2": -1.56517, "A3": 5.18692e-5, "A4": 2.49994e-3, "A5": -0.259646,
+                     "A6": 1.37409, "B1": 4.36027, "B2": 1.57069, "B3": 6.9083e-5, "B4": -2.74842e-3,
+                     "B5": 0.595980, "B6": 4.42876, "C1": 0.0856557, "C2": 1.26916e-6, "C3": 0.178563}
+
+
+def authors_set(base: dict[str, float]) -> dict[str, float]:
+    """The authors' controller model in this model's terms, with b, d, d_cg of Table 1:
+    input gains G3 = A3 / (b d_cg), G8 = B3 / (b d_cg), G11 = C2 / d; pendulum k = A1, B1;
+    Coulomb f = A5, B5, C3 (A5 < 0 as they fitted it); coupling -G2 = A2, G6 = B2, G10 = C1;
+    gyroscopic G5 = A4, G9 = -B4 (their s4 is this model's O_r).  Their constant A6, B6
+    cosine terms have no counterpart here and are left out.
+    """
+    a = AUTHORS_CONSTANTS
+    out = paper_set(base)
+    b, d, dcg = out["b"], out["d"], out["d_cg"]
+    out.update(G3=a["A3"] / (b * dcg), G8=a["B3"] / (b * dcg), G11=a["C2"] / d, G2=-a["A2"], G6=a["B2"],
+               G10=a["C1"], G5=a["A4"], G9=-a["B4"], G1=0.0, G4=0.0, G7=0.0, k_roll=a["A1"], k_pitch=a["B1"],
+               f_roll=a["A5"], f_pitch=a["B5"], f_yaw=a["C3"])
+    return out

@@ -173,3 +173,29 @@ def test_fit_file_loads_back(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     assert set(rep["logs"][0]["fit_percent"]) == {"roll", "pitch", "yaw"}
     assert rep["horizon_logs"][0]["fit_percent"]["roll"] > rep["logs"][0]["fit_percent"]["roll"] - 1e-9
+
+
+def test_controllers_design_from_an_identified_file(tmp_path, capsys):
+    """A fit's Gamma and pendulum term reach the design: the roll channel's A holds k_roll."""
+    from quad3dof.control import registry
+
+    out = tmp_path / "fit.toml"
+    assert main(["identify", str(SAMPLE / "I_roll.csv"), str(SAMPLE / "I_pitch.csv"), "--extras", "cg",
+                 "--out", str(out)]) == 0
+    vals = tomllib.loads(out.read_text())["values"]
+    dm = registry.design_model(rig("nominal"), str(out))
+    assert dm.gamma.G3 == pytest.approx(vals["G3"]) and dm.channels[0].a[0, 1] == pytest.approx(vals["k_roll"])
+    capsys.readouterr()
+    assert main(["gains", "--controller", "lqir-dg", "--gammas", str(out), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["gammas"] == str(out) and rep["stable"]
+
+
+def test_horizon_fit_recovers_the_synthetic_truth_too():
+    truth = json.loads((SAMPLE / "truth.json").read_text())
+    lgs = [logs.read_csv(SAMPLE / f"{n}.csv", free=f) for n, f in FREE.items()]
+    g0 = Gamma.from_inertia(TABLE1_INERTIA, TABLE1_ROTOR_INERTIA)
+    res = fit.identify(lgs, _offset(g0, 1.3), extras=("viscous", "motor"), horizon_s=0.5)
+    got = {p.name: p.value for p in res.parameters}
+    for name in ("G3", "G8", "G11"):
+        assert got[name] == pytest.approx(truth["gammas"][name], rel=0.03), name
