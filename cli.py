@@ -355,10 +355,16 @@ def cmd_compare(args) -> int:
     named = {"paper": params.paper_set, "authors": params.authors_set}
     values = named[args.params](base) if args.params in named else params.load(args.params, base)
     logs = _read_logs(args)
+    closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
+    logs = [lg for lg in logs if lg not in closed]
     for lg in logs:
         if lg.omega_rpm is None:
             raise InputError(lg.source, "rotor commands to replay", "a log without them")
-    result = compare.compare(logs, values, args.model, args.horizon)
+    result = compare.compare(logs, values, args.model, args.horizon) if logs else {"model": args.model, "logs": []}
+    if closed:
+        cl_values = None if args.params in ("paper", "authors") and args.model == "twin" else values
+        result["closed_loop"], result["closed_loop_skipped"] = compare.closed_loop(
+            closed, cl_values if args.model == "twin" else values)
     result["params"] = str(args.params)
     if args.out:
         out = Path(args.out)
@@ -370,6 +376,13 @@ def cmd_compare(args) -> int:
             recording.write_compare(out / "compare.rrd", "compare", logs, preds, args.model)
     if args.json:
         print(json.dumps(_json(result), indent=2, sort_keys=True))
+        return EXIT_OK
+    for e in result.get("closed_loop", []):
+        row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
+        print(f"  closed loop on the calibrated twin: {e['path']} ({e['status']}): {row}")
+    for e in result.get("closed_loop_skipped", []):
+        print(f"  not re-run: {e['path']}: {e['reason']}")
+    if not result["logs"]:
         return EXIT_OK
     print(f"open-loop replay on the {args.model} model with {args.params}:")
     for key, title in (("logs", "open loop"), ("horizon_logs", f"{args.horizon:g} s ahead" if args.horizon else None)):

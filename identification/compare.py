@@ -20,6 +20,7 @@ from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log, body_rates
 from quad3dof.twin import loop, model
 from quad3dof.twin.ahrs import AhrsConfig
+from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import AXES
 
 MODELS = ("gamma", "twin")
@@ -173,3 +174,82 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
         result["horizon_s"] = horizon_s
         result["horizon_logs"] = score(logs, predict(logs, values, horizon_s))
     return result
+
+
+def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[dict], list[dict]]:
+    """Re-run closed-loop rig logs on the twin with the rig's own controller chain.
+
+    The twin is the calibrated one (values from a fit) or `nominal` (values None); each run
+    starts from the log's first row and lasts as long as the log; the AHRS streams
+    Euler-angle rates like the UM7, with the gyro bias the reader measured on the log.  Scores cover the rows after the motors start.
+
+    Returns:
+        (scores, skipped): one score per re-run log; the logs that could not be re-run, with why.
+    """
+    from quad3dof.identification import rig_chain
+
+    scores, skipped = [], []
+    for lg in logs:
+        why = rig_chain.supported(lg.description)
+        if why is not None:
+            skipped.append({"path": lg.source, "reason": why})
+            continue
+        if values is None:
+            rig = model.build("nominal", free=lg.free)
+        else:
+            rig = model.rig_from_model(calibrated_spec(values, lg.free).compile(), "calibrated", lg.free)
+        rate = 1.0 / lg.sample_time_s
+        try:
+            loop.steps_per_tick(rig.timestep_s, rate)
+        except InputError as exc:
+            skipped.append({"path": lg.source, "reason": f"its row spacing {lg.sample_time_s:g} s: {exc}"})
+            continue
+        x0 = tuple(math.degrees(lg.attitude[0, i]) if a in lg.free else 0.0 for i, a in enumerate(AXES))
+        for i, a in enumerate(AXES):  # the twin's stops: a log that starts beyond one starts on it
+            lim = rig.limits_rad[i]
+            if lim is not None and a in lg.free:
+                x0 = tuple(min(max(v, math.degrees(lim[0]) + 0.1), math.degrees(lim[1]) - 0.1) if j == i else v
+                           for j, v in enumerate(x0))
+        t_rel = lg.t_s - lg.t_s[0]
+        ref = rig_chain.reference_rad(lg.description, lg.t_s)
+        from quad3dof.twin.schedule import Setpoint
+
+        plan = loop.RunPlan(duration_s=len(lg.t_s) / rate, rate_hz=rate, attitude0_deg=x0,
+                            ahrs=AhrsConfig(angle_noise_deg=0.0, rate_noise_dps=0.0, rates="euler",
+                                            rate_bias_dps=tuple(float(v) for v in np.degrees(lg.rate_bias))),
+                            record_poses=False, setpoint=Setpoint())
+        commander = _WithReference(rig_chain.RigChain(lg.description, lg.sample_time_s, lg.motors_on_s - lg.t_s[0]), ref)
+        try:
+            traj = loop.simulate(rig, plan, commander)
+            status = "completed"
+        except loop.DivergedRun as exc:
+            traj, status = exc.trajectory, f"diverged: {exc.reason}"
+        n = len(traj.t_s)
+        sel = t_rel[:n] >= lg.motors_on_s - lg.t_s[0]
+        fit, rmse, peak = {}, {}, {}
+        for j, axis in enumerate(AXES):
+            if axis in lg.free and np.any(sel):
+                y, yh = lg.attitude[:n][sel, j], traj.state[sel, j]
+                fit[axis] = fitmod.nrmse_fit(y, yh)
+                rmse[axis] = float(np.degrees(np.sqrt(np.mean((y - yh) ** 2))))
+                peak[axis] = float(np.degrees(np.max(np.abs(y - yh))))
+        scores.append({"path": lg.source, "status": status, "fit_percent": fit, "rmse_deg": rmse, "peak_deg": peak,
+                       "rms_log_deg": {a: float(np.degrees(np.sqrt(np.mean(lg.attitude[:n][sel, j] ** 2))))
+                                       for j, a in enumerate(AXES) if a in lg.free and np.any(sel)},
+                       "rms_twin_deg": {a: float(np.degrees(np.sqrt(np.mean(traj.state[sel, j] ** 2))))
+                                        for j, a in enumerate(AXES) if a in lg.free and np.any(sel)}})
+    return scores, skipped
+
+
+class _WithReference:
+    """Feeds a precomputed set-point series to a commander (the log's, not the plan's)."""
+
+    def __init__(self, inner, ref: np.ndarray) -> None:
+        self.inner = inner
+        self.ref = ref
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def command(self, k, y, ref):
+        return self.inner.command(k, y, self.ref[min(k, len(self.ref) - 1)])

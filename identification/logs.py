@@ -50,6 +50,7 @@ class Log:
         window: (start, stop) row range to fit: after leaving a stop, before reaching one.
         rate_bias: the removed gyro bias per axis [rad/s].
         ref: set-points (n, 3) [rad] or None.
+        description: the manifest entry it was read with (controller, reference, ...), or None.
     """
 
     source: str
@@ -63,6 +64,7 @@ class Log:
     window: tuple[int, int]
     rate_bias: np.ndarray
     ref: np.ndarray | None = None
+    description: dict | None = None
 
     @property
     def sample_time_s(self) -> float:
@@ -294,7 +296,7 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
     window = fit_window(t, ang, free_t, motors_on_t)
     ref = None
     return Log(source=src, t_s=t, attitude=ang, rates=rate, rate_kind=quantity, omega_rpm=omega, free=free_t,
-               motors_on_s=motors_on_t, window=window, rate_bias=bias, ref=ref)
+               motors_on_s=motors_on_t, window=window, rate_bias=bias, ref=ref, description=dict(entry))
 
 
 def read_csv(path: Path | str, free: tuple[str, ...] = AXES, window_s: tuple[float, float] | None = None) -> Log:

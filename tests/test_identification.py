@@ -199,3 +199,32 @@ def test_horizon_fit_recovers_the_synthetic_truth_too():
     got = {p.name: p.value for p in res.parameters}
     for name in ("G3", "G8", "G11"):
         assert got[name] == pytest.approx(truth["gammas"][name], rel=0.03), name
+
+
+@pytest.mark.parametrize("pattern", ["*pitch_LIDG.mat", "*pitch_LQR1.mat"])
+def test_rig_chain_reproduces_the_logged_rotor_commands(pattern):
+    """Fed the logged attitude and (biased) Euler rates, the rig's controller chain built from
+    the manifest gives the rotor commands the rig logged (the runs that pin the chain down)."""
+    from quad3dof.identification import rig_chain
+
+    lg = manifest.read_all(RIG / "manifest.toml", pattern=pattern)[0]
+    assert rig_chain.supported(lg.description) is None
+    chain = rig_chain.RigChain(lg.description, lg.sample_time_s, lg.motors_on_s)
+    ref = rig_chain.reference_rad(lg.description, lg.t_s)
+    cmds = np.array([chain.command(k, np.concatenate([lg.attitude[k], lg.rates[k] + lg.rate_bias]), ref[k])[0]
+                     for k in range(len(lg.t_s))])
+    on = lg.t_s > lg.motors_on_s + 0.5
+    assert np.percentile(np.abs(cmds[on] - lg.omega_rpm[on]), 99) < 1.0  # rpm
+
+
+def test_closed_loop_rerun_tracks_the_logged_square_wave():
+    """test4.mat logs its +-20 deg square reference; the nominal twin under the rig's chain
+    follows the same plateaus (RMS of both within 40 % of each other)."""
+    from quad3dof.identification import compare
+
+    lg = manifest.read_all(RIG / "manifest.toml", pattern="*Roll_Pitch/test4.mat")[0]
+    scores, skipped = compare.closed_loop([lg], None)
+    assert not skipped and scores[0]["status"] == "completed"
+    for axis in ("roll", "pitch"):
+        assert scores[0]["rms_twin_deg"][axis] == pytest.approx(scores[0]["rms_log_deg"][axis], rel=0.4)
+        assert scores[0]["rms_log_deg"][axis] > 10.0
