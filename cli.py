@@ -84,6 +84,20 @@ def _progress(done: int, total: int) -> None:
         sys.stderr.flush()
 
 
+def _plan_changes(args) -> dict:
+    """--rate and --duration as RunPlan fields, refused when not positive."""
+    changes = {}
+    if args.rate is not None:
+        if args.rate <= 0:
+            raise InputError("--rate", "a positive controller rate [Hz]", args.rate)
+        changes["rate_hz"] = args.rate
+    if args.duration is not None:
+        if args.duration <= 0:
+            raise InputError("--duration", "a positive duration [s]", args.duration)
+        changes["duration_s"] = args.duration
+    return changes
+
+
 def cmd_comparison(comp, args) -> int:
     import csv
     import io
@@ -94,13 +108,7 @@ def cmd_comparison(comp, args) -> int:
 
     if args.jobs < 1:
         raise InputError("--jobs", "an integer >= 1", args.jobs)
-    changes = {}
-    if args.duration is not None:
-        if args.duration <= 0:
-            raise InputError("--duration", "a positive duration [s]", args.duration)
-        changes["duration_s"] = args.duration
-    if args.rate is not None:
-        changes["rate_hz"] = args.rate
+    changes = _plan_changes(args)
     rows = comparison.run(comp, jobs=args.jobs, plan_changes=changes, model_path=args.model, progress=_progress)
     tab = comparison.table(rows)
     out = Path(args.out) if args.out else Path("runs") / comp.name
@@ -142,15 +150,7 @@ def cmd_run(args) -> int:
     if args.jobs != 1:
         raise InputError("--jobs", "1 for a single scenario (processes are for comparisons)", args.jobs)
     sc = loader.find(args.scenario)
-    changes = {"record_poses": not args.no_record}
-    if args.rate is not None:
-        if args.rate <= 0:
-            raise InputError("--rate", "a positive controller rate [Hz]", args.rate)
-        changes["rate_hz"] = args.rate
-    if args.duration is not None:
-        if args.duration <= 0:
-            raise InputError("--duration", "a positive duration [s]", args.duration)
-        changes["duration_s"] = args.duration
+    changes = {"record_poses": not args.no_record, **_plan_changes(args)}
     if args.seed is not None:
         changes["seed"] = args.seed
     res = runner.run_scenario(sc, variant=args.variant, controller=args.controller, preset=args.preset,

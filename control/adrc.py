@@ -16,7 +16,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from quad3dof.control.linalg import matrix, positive
+from quad3dof.control.linalg import matrix, positive, three
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,10 +37,7 @@ class AdrcGains:
 
     def __post_init__(self) -> None:
         for name in ("omega_c", "omega_o"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
-                raise ValueError(f"AdrcGains.{name} must be 3 numbers > 0, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, three(getattr(self, name), f"AdrcGains.{name}", strict=True))
         positive(self.b0, "AdrcGains.b0")
         if self.u_max is not None:
             positive(self.u_max, "AdrcGains.u_max")

@@ -135,14 +135,7 @@ def lqir_dg(a, b, q, r, r_d, b_d=None) -> GameDesign:
     Raises:
         InfeasibleGame: R_d <= R (B_d = B), P not PSD, not stabilizable, no stable saddle.
     """
-    a, b, b_d, q, r, r_d, same = _check(a, b, q, r, r_d, b_d)
-    bb = np.hstack([b, b_d])
-    lam = scipy.linalg.block_diag(r, -r_d)
-    try:
-        p = scipy.linalg.solve_continuous_are(a, bb, q, lam)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise InfeasibleGame(f"the game Riccati equation has no stabilizing solution ({exc})") from None
-    return _finish(a, b, b_d, r, r_d, p, False, same)
+    return _solve(a, b, q, r, r_d, b_d, discrete=False)
 
 
 def dlqir_dg(a, b, q, r, r_d, b_d=None) -> GameDesign:
@@ -151,14 +144,21 @@ def dlqir_dg(a, b, q, r, r_d, b_d=None) -> GameDesign:
     x[k+1] = A x + B u + B_d d, cost sum x'Qx + u'Ru - d'R_d d; arguments as `lqir_dg`
     with the discrete (A, B, B_d).
     """
+    return _solve(a, b, q, r, r_d, b_d, discrete=True)
+
+
+def _solve(a, b, q, r, r_d, b_d, discrete: bool) -> GameDesign:
+    """Both games: the ARE with stacked inputs [B, B_d] and weight diag(R, -R_d)."""
     a, b, b_d, q, r, r_d, same = _check(a, b, q, r, r_d, b_d)
     bb = np.hstack([b, b_d])
     lam = scipy.linalg.block_diag(r, -r_d)
+    solver = scipy.linalg.solve_discrete_are if discrete else scipy.linalg.solve_continuous_are
     try:
-        p = scipy.linalg.solve_discrete_are(a, bb, q, lam)
+        p = solver(a, bb, q, lam)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise InfeasibleGame(f"the sampled game Riccati equation has no stabilizing solution ({exc})") from None
-    return _finish(a, b, b_d, r, r_d, p, True, same)
+        kind = "sampled game" if discrete else "game"
+        raise InfeasibleGame(f"the {kind} Riccati equation has no stabilizing solution ({exc})") from None
+    return _finish(a, b, b_d, r, r_d, p, discrete, same)
 
 
 def four_state_augmentation(channel_a, channel_b) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,14 @@ def weight(value, n: int, name: str, definite: bool = False) -> np.ndarray:
     return q
 
 
+def three(values, name: str, strict: bool) -> tuple[float, float, float]:
+    """Three finite numbers, each > 0 (strict) or >= 0, for (roll, pitch, yaw)."""
+    v = tuple(float(x) for x in values)
+    if len(v) != 3 or not all(math.isfinite(x) and (x > 0 if strict else x >= 0) for x in v):
+        raise ValueError(f"{name} must be 3 finite numbers {'>' if strict else '>='} 0, got {values!r}")
+    return v
+
+
 def positive(value: float, name: str) -> float:
     """A finite positive scalar."""
     v = float(value)

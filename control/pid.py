@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from quad3dof.control.linalg import matrix, positive
+from quad3dof.control.linalg import matrix, positive, three
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,10 +35,7 @@ class PidGains:
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
-                raise ValueError(f"PidGains.{name} must be 3 finite numbers >= 0, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, three(getattr(self, name), f"PidGains.{name}", strict=False))
         if not (math.isfinite(self.tau_d_s) and self.tau_d_s >= 0):
             raise ValueError(f"PidGains.tau_d_s must be >= 0, got {self.tau_d_s!r}")
         if self.u_max is not None:

@@ -103,7 +103,7 @@ def _get(mat: dict, var: str, src: str, field: str):
     obj = mat[parts[0]]
     for p in parts[1:]:
         if not hasattr(obj, p):
-            raise InputError(f"{src}: {field}.var", f"a struct field path that exists in the file", var)
+            raise InputError(f"{src}: {field}.var", "a struct field path that exists in the file", var)
         obj = getattr(obj, p)
     arr = np.asarray(obj, dtype=float)
     if arr.ndim == 1:

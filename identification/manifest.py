@@ -8,10 +8,10 @@ Each entry names a `file` relative to the manifest, its `free` axes, an optional
 from __future__ import annotations
 
 import fnmatch
-import tomllib
 from pathlib import Path
 
 from quad3dof.identification import logs
+from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import AXES
 
@@ -24,12 +24,7 @@ KINDS = ("open-loop", "closed-loop")
 def load(path: Path | str) -> list[dict]:
     """The `[[log]]` entries of a manifest, validated at the top level."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), "a readable manifest TOML file", type(exc).__name__) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), "valid TOML", str(exc)) from None
+    doc = tomlfile.read(path, "manifest TOML file")
     entries = doc.get("log")
     if not isinstance(entries, list) or not entries:
         raise InputError(f"{path}: log", "one or more [[log]] tables", "none")

@@ -8,10 +8,10 @@ A file holds `[values]` (every model value: Gamma G1..G11, extras, b, d, d_cg) a
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 from quad3dof.identification import model as im
+from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 
@@ -21,12 +21,7 @@ KNOWN = set(GAMMA_NAMES) | {n for g in im.EXTRA_GROUPS.values() for n in g} | {"
 def load(path: Path | str, base: dict[str, float]) -> dict[str, float]:
     """Values from a parameter file over `base`; unknown names and non-numbers are InputError."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), "a readable parameter TOML file", type(exc).__name__) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), "valid TOML", str(exc)) from None
+    doc = tomlfile.read(path, "parameter TOML file")
     table = doc.get("values", {k: v for k, v in doc.items() if not isinstance(v, dict)})
     out = dict(base)
     for k, v in table.items():

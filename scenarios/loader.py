@@ -14,6 +14,7 @@ from pathlib import Path
 
 from quad3dof.control.registry import CONTROLLERS
 from quad3dof.twin.ahrs import RATE_KINDS, AhrsConfig
+from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import RunPlan
 from quad3dof.twin.schedule import SETPOINT_TYPES, RotorSpeedStep, Setpoint, TorquePulse
@@ -206,15 +207,7 @@ def parse(src: str, doc: dict) -> Scenario:
 def load(path: Path | str) -> Scenario:
     """Read and validate one scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), "a readable scenario TOML file", type(exc).__name__) from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), "valid TOML", str(exc)) from None
-    return parse(str(path), doc)
+    return parse(str(path), tomlfile.read(path, "scenario TOML file"))
 
 
 def _kind(path: Path) -> str:
