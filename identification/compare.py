@@ -111,10 +111,17 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
         parts = []
         for c in _chunks(lg, horizon_s):
             a, b = c.window
+            free = np.array([ax in lg.free for ax in AXES])
+            att = np.where(free, lg.attitude[a], 0.0)[None]
             rates = lg.rates[a:a + 1]
-            pqr = body_rates(lg.attitude[a:a + 1], rates)[0] if lg.rate_kind == "euler_rates" else rates[0]
-            x0 = [math.degrees(lg.attitude[a, i]) if ax in lg.free else 0.0 for i, ax in enumerate(AXES)]
-            w0 = [math.degrees(pqr[i]) if ax in lg.free else 0.0 for i, ax in enumerate(AXES)]
+            if lg.rate_kind != "euler_rates":  # to Euler rates, so that locked axes get exactly 0
+                phi, th = lg.attitude[a, 0], lg.attitude[a, 1]
+                p, q, r = rates[0]
+                s = q * math.sin(phi) + r * math.cos(phi)
+                rates = np.array([[p + s * math.tan(th), q * math.cos(phi) - r * math.sin(phi), s / math.cos(th)]])
+            pqr = body_rates(att, np.where(free, rates, 0.0))[0]
+            x0 = [math.degrees(v) for v in att[0]]
+            w0 = [math.degrees(v) for v in pqr]
             rate = 1.0 / lg.sample_time_s
             plan = loop.RunPlan(duration_s=(b - a) / rate, rate_hz=rate, attitude0_deg=tuple(x0), rates0_dps=tuple(w0),
                                 omega0_rpm=tuple(lg.omega_rpm[a]), ahrs=AhrsConfig.noiseless(), record_poses=False)
