@@ -154,7 +154,8 @@ def cmd_run(args) -> int:
     if args.seed is not None:
         changes["seed"] = args.seed
     res = runner.run_scenario(sc, variant=args.variant, controller=args.controller, preset=args.preset,
-                              gammas=args.gammas, plan_changes=changes, model_path=args.model, versions=_versions())
+                              gammas=args.gammas, plan_changes=changes, model_path=args.model, versions=_versions(),
+                              units=args.units)
     out = Path(args.out) if args.out else Path("runs") / sc.name
     st = res.summary["settings"]
     _write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
@@ -503,6 +504,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a shipped scenario name (see `quad3dof list`) or a .toml path")
     r.add_argument("--controller")
     r.add_argument("--preset", choices=PRESETS, default="twin")
+    r.add_argument("--units", choices=("acceleration", "torque"), default="acceleration",
+                   help="read the preset's weights as acceleration (the authors' code) or torque weights")
     r.add_argument("--gammas", default="model", help="design model: model (the variant's Gamma), paper (Table 10) or a FIT.toml")
     r.add_argument("--variant", choices=VARIANT_NAMES)
     r.add_argument("--rate", type=_finite_float("--rate"), help="controller rate [Hz]; must divide the physics rate")

@@ -56,7 +56,7 @@ def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
 def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | None = None, preset: str = "twin",
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
                  versions: dict | None = None, warn=sys.stderr,
-                 perturbation: model.Perturbation | None = None) -> RunResult:
+                 perturbation: model.Perturbation | None = None, units: str = "acceleration") -> RunResult:
     """Run a scenario with optional overrides (variant, controller, plan fields).
 
     With a perturbation, the rig that runs is perturbed and the controller is designed for
@@ -71,12 +71,12 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         design_rig = model.build(sc.design_variant, path=model_path)
     else:
         design_rig = rig if perturbation is None else model.build(variant, path=model_path)
-    design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas)
+    design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas, units=units)
     if not design.stable and warn is not None:
         print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
               "design model; running it anyway", file=warn)
     settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant, "design_variant": design_rig.variant,
-                "controller": name, "preset": preset, "gammas": gammas, "rate_hz": plan.rate_hz,
+                "controller": name, "preset": preset, "gammas": gammas, "units": units, "rate_hz": plan.rate_hz,
                 "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks, "seed": plan.seed,
                 "physics_timestep_s": rig.timestep_s, "free": list(rig.free),
                 "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}

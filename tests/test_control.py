@@ -186,3 +186,14 @@ def test_comparison_is_the_same_with_any_job_count(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('kind = "comparison"\nname = "x"\ncontrollers = ["nope"]\nscenarios = ["regulation"]\n')
     assert main(["run", str(bad)]) == 2
+
+
+def test_run_says_up_front_when_the_sampled_loop_is_unstable(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "quad3dof", "run", "regulation", "--preset", "paper", "--gammas", "paper",
+                          "--units", "torque", "--duration", "2", "--no-record", "--out", str(tmp_path)],
+                         capture_output=True, text=True)
+    assert out.returncode == 1
+    assert "unstable sampled loop at 50 Hz" in out.stderr
