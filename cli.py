@@ -153,9 +153,18 @@ def cmd_run(args) -> int:
     changes = {"record_poses": not args.no_record, **_plan_changes(args)}
     if args.seed is not None:
         changes["seed"] = args.seed
-    res = runner.run_scenario(sc, variant=args.variant, controller=args.controller, preset=args.preset,
+    controller, weights = args.controller, None
+    if args.gains:
+        from quad3dof.identification import tune
+
+        controller, weights = tune.load_gains(args.gains)
+        if args.controller and args.controller != controller:
+            raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
+    res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
                               gammas=args.gammas, plan_changes=changes, model_path=args.model, versions=_versions(),
-                              units=args.units)
+                              units=args.units, weights=weights)
+    if args.gains:
+        res.summary["settings"].update(preset="tuned", gains=str(args.gains))
     out = Path(args.out) if args.out else Path("runs") / sc.name
     st = res.summary["settings"]
     _write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
@@ -222,8 +231,15 @@ def cmd_gains(args) -> int:
     from quad3dof.twin import model
 
     rig = model.build(args.variant, path=args.model)
+    weights = None
+    if args.gains:
+        from quad3dof.identification import tune
+
+        controller, weights = tune.load_gains(args.gains)
+        if controller != args.controller:
+            raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
     d = registry.design(args.controller, rig, args.rate, preset=args.preset, gammas=args.gammas, r_d=args.rd,
-                        units=args.units)
+                        units=args.units, weights=weights)
     if args.json:
         print(json.dumps(d.report, indent=2, sort_keys=True))
         return EXIT_OK
@@ -434,6 +450,42 @@ def cmd_convert(args) -> int:
     return EXIT_OK
 
 
+def cmd_tune(args) -> int:
+    import time
+
+    from quad3dof.identification import tune
+    from quad3dof.scenarios import loader
+    from quad3dof.twin import outputs
+
+    scenarios = tuple(args.scenario or ["regulation"])
+    for s in scenarios:
+        loader.find(s)
+    if args.cost not in tune.COSTS:
+        raise InputError("--cost", f"one of {', '.join(tune.COSTS)}", args.cost)
+    for name, v, low in (("--ants", args.ants, 2), ("--iterations", args.iterations, 1), ("--jobs", args.jobs, 1)):
+        if v < low:
+            raise InputError(name, f"an integer >= {low}", v)
+    if not args.tol > 0:
+        raise InputError("--tol", "a tolerance > 0", args.tol)
+    from quad3dof.twin import loop, model
+
+    loop.steps_per_tick(model.build("nominal").timestep_s, args.rate)
+    tune.space(args.controller)
+    task = tune.Task(args.controller, scenarios, args.rate, args.cost, args.duration)
+    t0 = time.perf_counter()
+    result, history = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
+                                jobs=args.jobs, progress=_progress)
+    elapsed = time.perf_counter() - t0
+    settings = {"seed": args.seed, "ants": args.ants, "iterations": args.iterations, "tol": args.tol}
+    text = tune.gains_toml(task, result, history, settings)
+    out = Path(args.out) if args.out else Path("runs") / "tune" / f"{args.controller}_gains.toml"
+    outputs.write_text(out, text)
+    print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "
+          f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, {args.jobs} jobs); "
+          f"{result.message} -> {out}")
+    return EXIT_OK
+
+
 def cmd_list(args) -> int:
     from quad3dof.control.registry import CONTROLLERS
     from quad3dof.scenarios import loader
@@ -514,6 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default runs/NAME/)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
     r.add_argument("--jobs", type=int, default=1, help="processes for a comparison")
+    r.add_argument("--gains", help="a gains file from quad3dof tune (sets the controller)")
     r.set_defaults(func=cmd_run)
     rp = sub.add_parser("replay", parents=[model_opt], help="drive the twin open loop with a log's rotor commands")
     rp.add_argument("log", help="a CSV rig log (conventions.md schema)")
@@ -531,6 +584,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--rd", type=_finite_float("--rd"), help="override R_d of the game (lqir-dg)")
     g.add_argument("--units", choices=INPUT_UNITS, default="acceleration",
                    help="read the weights as acceleration (the authors' code) or torque weights")
+    g.add_argument("--gains", help="a gains file from quad3dof tune")
     g.add_argument("--json", action="store_true")
     g.set_defaults(func=cmd_gains)
     idp = sub.add_parser("identify", help="fit the Gamma model (and extras) to logs or to the twin (TRR least squares)")
@@ -567,6 +621,19 @@ def build_parser() -> argparse.ArgumentParser:
     cv.add_argument("--out", help="the CSV file (with --all: the folder)")
     cv.add_argument("--all", action="store_true", help="convert every described log that has rotor commands")
     cv.set_defaults(func=cmd_convert)
+    tu = sub.add_parser("tune", help="tune a controller's weights with TCACS on the twin")
+    tu.add_argument("--controller", required=True, choices=("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc"))
+    tu.add_argument("--scenario", action="append", help="scenario(s) of the cost (default regulation); repeatable")
+    tu.add_argument("--rate", type=_finite_float("--rate"), default=50.0)
+    tu.add_argument("--ants", type=int, default=15)
+    tu.add_argument("--iterations", type=int, default=20)
+    tu.add_argument("--tol", type=_finite_float("--tol"), default=1e-4)
+    tu.add_argument("--seed", type=_seed, default=0)
+    tu.add_argument("--jobs", type=int, default=1)
+    tu.add_argument("--cost", default="itse", help="itse (eq. 28) or itae (the authors' weighted ITAE)")
+    tu.add_argument("--duration", type=_finite_float("--duration"), help="override the scenarios' duration [s]")
+    tu.add_argument("--out", help="the gains file (default runs/tune/CONTROLLER_gains.toml)")
+    tu.set_defaults(func=cmd_tune)
     ls = sub.add_parser("list", help="scenarios, controllers, variants")
     ls.set_defaults(func=cmd_list)
     mo = sub.add_parser("model", parents=[model_opt], help="inertia, Gamma, A and B (analytic vs linearized)")

@@ -333,7 +333,7 @@ def _linear_check(ctl: Controller, dm: DesignModel, period_s: float) -> float:
 
 
 def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: str = "model",
-           r_d: float | None = None, units: str = "acceleration") -> Design:
+           r_d: float | None = None, units: str = "acceleration", weights=None) -> Design:
     """Design the named controller.
 
     Args:
@@ -344,6 +344,8 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
         gammas: "model" or "paper".
         r_d: override of the game's R_d (LQIR-DG only).
         units: read the weights as acceleration (the authors' reading) or torque weights.
+        weights: weights or gains replacing the preset's (a StateWeights, PidGains,
+            AdrcGains or DobcGains, e.g. from a tuned gains file); designed like `twin`.
 
     Raises:
         InputError: unknown name, preset, source or units; infeasible game weights.
@@ -362,20 +364,25 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
     if r_d is not None and name not in ("lqir-dg", "lqir-dg-mimo"):
         raise InputError("--rd", "only with --controller lqir-dg or lqir-dg-mimo", r_d)
     try:
+        table = dict(PAPER if preset == "paper" else TWIN)
+        if weights is not None:
+            table[name] = weights
+            table["lqir-dg"] = weights if name == "lqir-dg-mimo" else table["lqir-dg"]
         if name in ("lqr", "lqir", "lqir-dg"):
-            w = (PAPER if preset == "paper" else TWIN)[name]
+            w = table[name]
             if r_d is not None:
                 w = dataclasses.replace(w, r_d=float(r_d))
-            d = _state_feedback(name, w, dm, period, sampled=preset == "twin", units=units, u_max=u_max)
+            d = _state_feedback(name, w, dm, period, sampled=preset == "twin" or weights is not None, units=units,
+                                u_max=u_max)
         elif name == "lqir-dg-mimo":
-            w = (PAPER if preset == "paper" else TWIN)["lqir-dg"]
+            w = table["lqir-dg"]
             if r_d is not None:
                 w = dataclasses.replace(w, r_d=float(r_d))
             d = _mimo(w, dm, period, sampled=preset == "twin")
         elif name == "lqir-dg-authors":
             d = _authors(dm, period, u_max, pendulum=False)
         else:
-            g = (PAPER if preset == "paper" else TWIN)[name]
+            g = table[name]
             cls = {"pid": Pid, "adrc": Adrc, "dobc": Dobc}[name]
             ctl = cls(g, dm.to_torque, period)
             rho = _linear_check(ctl, dm, period)

@@ -72,6 +72,9 @@ def _frame(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
 def _weights(f: np.ndarray, d: np.ndarray, s: Settings) -> np.ndarray:
     if len(f) == 0:
         return f
+    finite = np.isfinite(f)
+    if not np.all(finite):  # infeasible points (infinite cost) weigh as the worst feasible one, or uniformly
+        f = np.where(finite, f, f[finite].max() if np.any(finite) else 0.0)
     if s.weighting == "rank":
         u = len(f) - np.argsort(np.argsort(f))  # best (lowest f) highest
         v = np.argsort(np.argsort(d)) + 1.0  # farthest highest
@@ -165,7 +168,7 @@ def minimize(fun: Callable, bounds: Sequence[tuple[float, float]], *, n_ants: in
         nfev += k_ants
         nit += 1
         j = int(np.argmin(vals))
-        if vals[j] < f_best:
+        if vals[j] < f_best or x_best is None:
             x_best, f_best = ants[j].copy(), float(vals[j])
         if nit >= SEED_ITERATIONS:
             pool_x = np.vstack([ants, p_x, t_x])

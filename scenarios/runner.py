@@ -56,7 +56,8 @@ def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
 def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | None = None, preset: str = "twin",
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
                  versions: dict | None = None, warn=sys.stderr,
-                 perturbation: model.Perturbation | None = None, units: str = "acceleration") -> RunResult:
+                 perturbation: model.Perturbation | None = None, units: str = "acceleration",
+                 weights=None) -> RunResult:
     """Run a scenario with optional overrides (variant, controller, plan fields).
 
     With a perturbation, the rig that runs is perturbed and the controller is designed for
@@ -71,7 +72,8 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         design_rig = model.build(sc.design_variant, path=model_path)
     else:
         design_rig = rig if perturbation is None else model.build(variant, path=model_path)
-    design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas, units=units)
+    design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas, units=units,
+                             weights=weights)
     if not design.stable and warn is not None:
         print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
               "design model; running it anyway", file=warn)

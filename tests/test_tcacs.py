@@ -51,3 +51,16 @@ def test_budget_callback_and_bounds():
         tcacs.minimize(f, [(1, 0)], seed=0)
     with pytest.raises(ValueError, match="max_iter"):
         tcacs.minimize(f, bounds, max_iter=0)
+
+
+def test_infeasible_points_are_survived():
+    """Infinite costs (unstable designs in tuning) never turn into NaN samples."""
+    f, bounds, f_star = tf.FUNCTIONS["zakharov5"]
+
+    def g(x):
+        return np.inf if x[0] > 2.0 else f(x)
+
+    r = tcacs.minimize(g, bounds, seed=1, max_nfev=6000, tol=1e-6)
+    assert np.all(np.isfinite(r.x)) and tf.success(r.fun, f_star)
+    r = tcacs.minimize(lambda x: np.inf, bounds, seed=1, max_nfev=100)
+    assert r.fun == np.inf and np.all(np.isfinite(r.x))

@@ -1,0 +1,198 @@
+"""Tuning controller weights with TCACS on the twin (paper section 4.3, Table 7).
+
+The search variables are log10 of the design weights (R = 1): for LQIR-DG the three Q
+entries of each channel on (rate, angle, integral) and R_d (kept above R); for LQIR and LQR
+their Q; for PID its gains; for ADRC and DOBC their bandwidths.  Bounds follow the authors'
+scripts (tcacs.md): roll and pitch Q in [1e-4, 1e4], yaw Q in [1e-6, 1e3], R_d in
+(1, 1e3].  The cost of a candidate is the ITSE of eq. (28) (or the authors' weighted ITAE)
+summed over the chosen scenarios on the MuJoCo twin, plus a penalty per second of rotor
+saturation; a candidate whose sampled loop is unstable, or whose game has no saddle point,
+costs infinity and is never run.
+
+Each candidate is one closed-loop MuJoCo run per scenario.  Candidates of an iteration
+are evaluated together, in `jobs` processes; results do not depend on the job count.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+
+import numpy as np
+
+from quad3dof.control import registry
+from quad3dof.control.adrc import AdrcGains
+from quad3dof.control.dobc import DobcGains
+from quad3dof.control.pid import PidGains
+from quad3dof.identification import tcacs
+from quad3dof.scenarios import loader, runner
+from quad3dof.twin.errors import InputError
+
+COSTS = ("itse", "itae")
+SATURATION_PENALTY = 10.0  # cost per second of rotor saturation
+ITAE_WEIGHTS = (10.0, 2.0, 10.0, 2.0, 2.0, 1.0)  # authors' cost block: (phi, p, theta, q, psi, r)
+TUNABLE = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc")
+
+
+def space(controller: str) -> tuple[list[str], list[tuple[float, float]]]:
+    """Names and bounds of the search variables (log10 of weights, or of gains)."""
+    if controller not in TUNABLE:
+        raise InputError("--controller", f"one of {', '.join(TUNABLE)} (the others have no weights to tune)", controller)
+    names, bounds = [], []
+    if controller in ("lqir-dg", "lqir", "lqr"):
+        states = ("rate", "angle", "int") if controller != "lqr" else ("rate", "angle")
+        for axis, b in (("roll", (-4.0, 4.0)), ("pitch", (-4.0, 4.0)), ("yaw", (-6.0, 3.0))):
+            for st in states:
+                names.append(f"log10_q_{axis}_{st}")
+                bounds.append(b)
+        if controller == "lqir-dg":
+            names.append("log10_r_d")
+            bounds.append((1e-3, 3.0))  # R_d > R = 1
+    elif controller in ("pid", "dobc"):
+        for axis in ("roll", "pitch", "yaw"):
+            for g, b in (("kp", (-1.0, 2.5)), ("ki", (-2.0, 2.0)), ("kd", (-1.0, 2.0))):
+                names.append(f"log10_{g}_{axis}")
+                bounds.append(b)
+        if controller == "dobc":
+            names.append("log10_omega_q")
+            bounds.append((0.0, 2.0))
+    else:
+        for axis in ("roll", "pitch", "yaw"):
+            for g, b in (("omega_c", (-0.5, 1.5)), ("omega_o", (0.0, 2.0))):
+                names.append(f"log10_{g}_{axis}")
+                bounds.append(b)
+    return names, bounds
+
+
+def preset_from(controller: str, x: np.ndarray):
+    """The weights (or gains) a search point stands for, in the registry's preset types."""
+    v = 10.0 ** np.asarray(x, dtype=float)
+    if controller in ("lqir-dg", "lqir", "lqr"):
+        k = 3 if controller != "lqr" else 2
+        w = registry.StateWeights(tuple(v[0:k]), tuple(v[k:2 * k]), tuple(v[2 * k:3 * k]), r=1.0,
+                                  r_d=float(v[3 * k]) if controller == "lqir-dg" else None)
+        return w
+    if controller in ("pid", "dobc"):
+        g = v[:9].reshape(3, 3)
+        pid = PidGains(kp=tuple(g[:, 0]), ki=tuple(g[:, 1]), kd=tuple(g[:, 2]), tau_d_s=0.02)
+        return pid if controller == "pid" else DobcGains(pid, omega_q=float(v[9]))
+    g = v.reshape(3, 2)
+    return AdrcGains(omega_c=tuple(g[:, 0]), omega_o=tuple(g[:, 1]))
+
+
+def _itae(traj) -> float:
+    from quad3dof.twin.metrics import angle_error_rad
+
+    e = np.abs(angle_error_rad(traj))
+    r = np.abs(traj.state[:, 3:])
+    w = ITAE_WEIGHTS
+    y = traj.t_s * 10.0 * (w[0] * e[:, 0] + w[1] * r[:, 0] + w[2] * e[:, 1] + w[3] * r[:, 1] + w[4] * e[:, 2]
+                          + w[5] * r[:, 2])
+    return float(np.sum((y[1:] + y[:-1]) * np.diff(traj.t_s)) / 2.0) if len(y) > 1 else 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """Everything one candidate evaluation needs (picklable for worker processes)."""
+
+    controller: str
+    scenarios: tuple[str, ...]
+    rate_hz: float
+    cost: str
+    duration_s: float | None
+
+
+def evaluate(task: Task, x: np.ndarray) -> float:
+    """Cost of one candidate: sum over scenarios of ITSE (or ITAE) + saturation penalty."""
+    weights = preset_from(task.controller, x)
+    total = 0.0
+    for name in task.scenarios:
+        sc = loader.find(name)
+        changes = {"record_poses": False, "rate_hz": task.rate_hz}
+        if task.duration_s is not None:
+            changes["duration_s"] = task.duration_s
+        try:
+            res = runner.run_scenario(sc, controller=task.controller, plan_changes=changes, warn=None,
+                                      weights=weights)
+        except InputError:  # infeasible game
+            return math.inf
+        if not res.summary["design"].get("stable", False) or res.status == "diverged":
+            return math.inf
+        m = res.summary["metrics"]
+        total += (m["itse"] if task.cost == "itse" else _itae(res.trajectory))
+        total += SATURATION_PENALTY * m["saturation_time_s"]
+    return total
+
+
+def _evaluate_many(args):
+    task, xs = args
+    return [evaluate(task, x) for x in xs]
+
+
+def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4, seed: int = 0, jobs: int = 1,
+         progress=None) -> tuple[object, list[float]]:
+    """Run TCACS; returns the optimizer result and the best cost after each iteration."""
+    names, bounds = space(task.controller)
+    history: list[float] = []
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+
+    def fun(xs: np.ndarray) -> np.ndarray:
+        if pool is None:
+            return np.array([evaluate(task, x) for x in xs])
+        chunks = np.array_split(xs, min(jobs, len(xs)))
+        out = list(pool.map(_evaluate_many, [(task, c) for c in chunks]))
+        return np.concatenate([np.asarray(o, dtype=float) for o in out])
+
+    def callback(res) -> None:
+        history.append(float(res.fun))
+        if progress:
+            progress(res.nit, iterations)
+
+    try:
+        result = tcacs.minimize(fun, bounds, n_ants=ants, max_iter=iterations, tol=tol, seed=seed, callback=callback,
+                                vectorized=True)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return result, history
+
+
+def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
+    """The tuned gains file: settings, seed, cost, evaluations and the weights found."""
+    names, bounds = space(task.controller)
+    preset = preset_from(task.controller, result.x)
+    lines = ["# quad3dof tune result: load with --gains FILE (run, gains)", "[tune]",
+             f'controller = "{task.controller}"', f'cost = "{task.cost}"',
+             "scenarios = [" + ", ".join(f'"{s}"' for s in task.scenarios) + "]", f"rate_hz = {task.rate_hz!r}",
+             f"seed = {settings['seed']}", f"ants = {settings['ants']}", f"iterations = {settings['iterations']}",
+             f"tol = {settings['tol']!r}", f"best_cost = {float(result.fun)!r}", f"nfev = {int(result.nfev)}",
+             f"nit = {int(result.nit)}", f'message = "{result.message}"', "", "[search]"]
+    for n, v, b in zip(names, result.x, bounds):
+        lines.append(f"{n} = {float(v)!r}  # bounds [{b[0]}, {b[1]}]")
+    lines += ["", "[weights]"]
+    for k, v in dataclasses.asdict(preset).items():
+        if isinstance(v, dict):
+            continue
+        val = "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (list, tuple)) else repr(v)
+        lines.append(f"{k} = {val}" if v is not None else f"# {k} = none")
+    if isinstance(preset, DobcGains):
+        lines += ["", "[weights.pid]"] + [f"{k} = " + ("[" + ", ".join(repr(float(x)) for x in v) + "]"
+                                                      if isinstance(v, (list, tuple)) else repr(v))
+                                         for k, v in dataclasses.asdict(preset.pid).items() if v is not None]
+    lines += ["", "[history]", "best_cost = [" + ", ".join(repr(float(h)) for h in history) + "]"]
+    return "\n".join(lines) + "\n"
+
+
+def load_gains(path) -> tuple[str, object]:
+    """(controller, preset object) from a tuned gains file."""
+    from quad3dof.twin import tomlfile
+
+    doc = tomlfile.read(path, "gains TOML file")
+    try:
+        controller = doc["tune"]["controller"]
+        names, _ = space(controller)
+        x = np.array([float(doc["search"][n]) for n in names])
+    except KeyError as exc:
+        raise InputError(f"{path}: {exc.args[0]}", "a gains file written by quad3dof tune", "missing") from None
+    return controller, preset_from(controller, x)

@@ -1,0 +1,46 @@
+"""quad3dof tune: TCACS over the twin, reproducible, and its gains file loads everywhere."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from quad3dof.cli import main
+from quad3dof.identification import tune
+
+
+def test_tune_same_seed_same_file_with_any_jobs_and_it_loads(tmp_path, capsys):
+    args = ["tune", "--controller", "lqir-dg", "--ants", "4", "--iterations", "3", "--duration", "4", "--seed", "2"]
+    assert main([*args, "--out", str(tmp_path / "a.toml")]) == 0
+    assert main([*args, "--jobs", "2", "--out", str(tmp_path / "b.toml")]) == 0
+    a = (tmp_path / "a.toml").read_bytes()
+    assert a == (tmp_path / "b.toml").read_bytes()
+    doc = tomllib.loads(a.decode())
+    assert doc["tune"]["nfev"] == 12 and doc["tune"]["seed"] == 2
+    hist = doc["history"]["best_cost"]
+    assert len(hist) == 3 and all(x >= y for x, y in zip(hist, hist[1:]))  # the best never gets worse
+    assert doc["weights"]["r_d"] > 1.0  # R_d > R enforced by the bounds
+    # the best cost is what a run with those gains measures (ITSE over the same 4 s)
+    capsys.readouterr()
+    out = tmp_path / "run"
+    main(["run", "regulation", "--gains", str(tmp_path / "a.toml"), "--duration", "4", "--no-record", "--out", str(out)])
+    m = json.loads((out / "regulation.json").read_text())["metrics"]
+    assert m["itse"] + tune.SATURATION_PENALTY * m["saturation_time_s"] == pytest.approx(doc["tune"]["best_cost"], rel=1e-9)
+    assert main(["gains", "--controller", "lqir-dg", "--gains", str(tmp_path / "a.toml"), "--json"]) == 0
+
+
+def test_search_space_and_refusals(tmp_path):
+    names, bounds = tune.space("lqir-dg")
+    assert len(names) == 10 and bounds[-1][0] > 0  # 9 Q entries + log10 R_d > 0
+    w = tune.preset_from("lqir-dg", np.zeros(10))
+    assert w.roll == (1.0, 1.0, 1.0) and w.r_d == 1.0
+    assert main(["tune", "--controller", "lqir-dg", "--ants", "1"]) == 2
+    assert main(["tune", "--controller", "lqir-dg", "--cost", "mse"]) == 2
+    assert main(["tune", "--controller", "lqir-dg", "--rate", "30"]) == 2
+    assert main(["tune", "--controller", "lqir-dg", "--scenario", "nope"]) == 2
+    bad = tmp_path / "g.toml"
+    bad.write_text("[tune]\ncontroller = 'lqir-dg'\n")
+    assert main(["run", "regulation", "--gains", str(bad)]) == 2
