@@ -471,12 +471,22 @@ def cmd_tune(args) -> int:
 
     loop.steps_per_tick(model.build("nominal").timestep_s, args.rate)
     tune.space(args.controller)
-    task = tune.Task(args.controller, scenarios, args.rate, args.cost, args.duration)
+    model_kind = args.model or ("fast" if args.controller in tune.FAST_CONTROLLERS and args.cost == "itse" else "twin")
+    if model_kind == "fast" and (args.controller not in tune.FAST_CONTROLLERS or args.cost != "itse"):
+        raise InputError("--model", f"twin for {args.controller} with --cost {args.cost} "
+                         f"(the fast model covers {', '.join(tune.FAST_CONTROLLERS)} with itse)", "fast")
+    task = tune.Task(args.controller, scenarios, args.rate, args.cost, args.duration, model_kind)
     t0 = time.perf_counter()
     result, history = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
                                 jobs=args.jobs, progress=_progress)
     elapsed = time.perf_counter() - t0
     settings = {"seed": args.seed, "ants": args.ants, "iterations": args.iterations, "tol": args.tol}
+    if model_kind == "fast":  # confirm the winner and a sample of the searched points on MuJoCo
+        rng = np.random.default_rng(args.seed)
+        names, bounds = tune.space(args.controller)
+        lo, hi = np.array(bounds).T
+        sample = [result.x] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(args.confirm)]
+        settings["confirm"] = tune.confirm(task, sample)
     text = tune.gains_toml(task, result, history, settings)
     out = Path(args.out) if args.out else Path("runs") / "tune" / f"{args.controller}_gains.toml"
     outputs.write_text(out, text)
@@ -633,6 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--cost", default="itse", help="itse (eq. 28) or itae (the authors' weighted ITAE)")
     tu.add_argument("--duration", type=_finite_float("--duration"), help="override the scenarios' duration [s]")
     tu.add_argument("--out", help="the gains file (default runs/tune/CONTROLLER_gains.toml)")
+    tu.add_argument("--model", choices=("fast", "twin"), help="search on the compiled loop (default for lqir-dg, "
+                    "lqir, lqr with itse) or on MuJoCo")
+    tu.add_argument("--confirm", type=int, default=8, help="random candidates re-run on MuJoCo besides the winner")
     tu.set_defaults(func=cmd_tune)
     ls = sub.add_parser("list", help="scenarios, controllers, variants")
     ls.set_defaults(func=cmd_list)

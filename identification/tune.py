@@ -92,15 +92,89 @@ def _itae(traj) -> float:
     return float(np.sum((y[1:] + y[:-1]) * np.diff(traj.t_s)) / 2.0) if len(y) > 1 else 0.0
 
 
+MODELS = ("fast", "twin")
+FAST_CONTROLLERS = ("lqir-dg", "lqir", "lqr")
+
+
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """Everything one candidate evaluation needs (picklable for worker processes)."""
+    """Everything one candidate evaluation needs (picklable for worker processes).
+
+    Attributes:
+        model: "fast" (the compiled Gamma-model loop, `identification.fastloop`; ITSE only,
+            state-feedback controllers) or "twin" (a MuJoCo run per scenario).
+    """
 
     controller: str
     scenarios: tuple[str, ...]
     rate_hz: float
     cost: str
     duration_s: float | None
+    model: str = "twin"
+
+
+_PLANTS: dict = {}
+
+
+def _plants(task: Task):
+    """Per process: the fast plants of the task's scenarios and the design model."""
+    key = (task.scenarios, task.rate_hz, task.duration_s)
+    if key not in _PLANTS:
+        from quad3dof.identification import fastloop
+        from quad3dof.twin import model
+
+        out = []
+        for name in task.scenarios:
+            sc = loader.find(name)
+            changes = {"record_poses": False, "rate_hz": task.rate_hz}
+            if task.duration_s is not None:
+                changes["duration_s"] = task.duration_s
+            rig = model.build(sc.design_variant or sc.variant if len(model.variant_spec(sc.variant).free) == 3
+                              else "nominal")
+            run_rig = model.build(sc.variant) if len(model.variant_spec(sc.variant).free) == 3 else rig
+            plant = fastloop.FastPlant.build(run_rig, dataclasses.replace(sc.plan, **changes))
+            out.append((plant, registry.design_model(rig)))
+        _PLANTS[key] = out
+    return _PLANTS[key]
+
+
+def _fast_gains(controller: str, w, dm, period: float) -> np.ndarray | None:
+    """Sampled-loop gains (3, 3) of a state-feedback design, or None when infeasible/unstable."""
+    from quad3dof.control import game, lqr
+
+    rows = []
+    for axis, ch in zip(("roll", "pitch", "yaw"), dm.channels):
+        q = getattr(w, axis)
+        try:
+            if controller == "lqir-dg":
+                ad, bd = lqr.augmented_discrete(ch, period)
+                k = game.dlqir_dg(ad, bd, q, w.r, w.r_d).K[0]
+            elif controller == "lqir":
+                ad, bd = lqr.augmented_discrete(ch, period)
+                k = lqr.dlqir(ch, q, w.r, period)[0][0]
+            else:
+                ad, bd = lqr.discrete(ch, period)
+                k = lqr.dlqr(ch, q, w.r, period)[0][0]
+        except (game.InfeasibleGame, ValueError, np.linalg.LinAlgError):
+            return None
+        if np.max(np.abs(np.linalg.eigvals(ad - bd @ k[None, :]))) >= 1.0:
+            return None
+        rows.append(k if len(k) == 3 else np.concatenate([k, [0.0]]))
+    return np.array(rows)
+
+
+def evaluate_fast(task: Task, x: np.ndarray) -> float:
+    """Cost of one candidate on the compiled loop (ITSE + saturation penalty, summed)."""
+    from quad3dof.identification import fastloop
+
+    w = preset_from(task.controller, x)
+    total = 0.0
+    for plant, dm in _plants(task):
+        gains = _fast_gains(task.controller, w, dm, 1.0 / task.rate_hz)
+        if gains is None:
+            return math.inf
+        total += fastloop.cost(plant, gains, dm.to_torque, SATURATION_PENALTY)
+    return total
 
 
 def evaluate(task: Task, x: np.ndarray) -> float:
@@ -127,7 +201,8 @@ def evaluate(task: Task, x: np.ndarray) -> float:
 
 def _evaluate_many(args):
     task, xs = args
-    return [evaluate(task, x) for x in xs]
+    f = evaluate_fast if task.model == "fast" else evaluate
+    return [f(task, x) for x in xs]
 
 
 def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4, seed: int = 0, jobs: int = 1,
@@ -139,7 +214,7 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
 
     def fun(xs: np.ndarray) -> np.ndarray:
         if pool is None:
-            return np.array([evaluate(task, x) for x in xs])
+            return np.asarray(_evaluate_many((task, xs)), dtype=float)
         chunks = np.array_split(xs, min(jobs, len(xs)))
         out = list(pool.map(_evaluate_many, [(task, c) for c in chunks]))
         return np.concatenate([np.asarray(o, dtype=float) for o in out])
@@ -158,6 +233,12 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
     return result, history
 
 
+def confirm(task: Task, points: list[np.ndarray]) -> list[tuple[float, float]]:
+    """(fast cost, MuJoCo cost) of search points: how closely the fast model tracks the twin."""
+    twin = dataclasses.replace(task, model="twin")
+    return [(evaluate_fast(task, x), evaluate(twin, x)) for x in points]
+
+
 def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
     """The tuned gains file: settings, seed, cost, evaluations and the weights found."""
     names, bounds = space(task.controller)
@@ -166,7 +247,8 @@ def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
              f'controller = "{task.controller}"', f'cost = "{task.cost}"',
              "scenarios = [" + ", ".join(f'"{s}"' for s in task.scenarios) + "]", f"rate_hz = {task.rate_hz!r}",
              f"seed = {settings['seed']}", f"ants = {settings['ants']}", f"iterations = {settings['iterations']}",
-             f"tol = {settings['tol']!r}", f"best_cost = {float(result.fun)!r}", f"nfev = {int(result.nfev)}",
+             f"tol = {settings['tol']!r}", f'model = "{task.model}"', f"best_cost = {float(result.fun)!r}",
+             f"nfev = {int(result.nfev)}",
              f"nit = {int(result.nit)}", f'message = "{result.message}"', "", "[search]"]
     for n, v, b in zip(names, result.x, bounds):
         lines.append(f"{n} = {float(v)!r}  # bounds [{b[0]}, {b[1]}]")
@@ -180,6 +262,12 @@ def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
         lines += ["", "[weights.pid]"] + [f"{k} = " + ("[" + ", ".join(repr(float(x)) for x in v) + "]"
                                                       if isinstance(v, (list, tuple)) else repr(v))
                                          for k, v in dataclasses.asdict(preset.pid).items() if v is not None]
+    if settings.get("confirm"):
+        pairs = settings["confirm"]
+        lines += ["", "[confirm]  # the fast model's cost against a MuJoCo run of the same candidate",
+                  "fast = [" + ", ".join(repr(float(a)) for a, _ in pairs) + "]",
+                  "twin = [" + ", ".join(repr(float(b)) for _, b in pairs) + "]",
+                  f"max_relative_difference = {max(abs(a / b - 1) for a, b in pairs if math.isfinite(a + b) and b):.6g}"]
     lines += ["", "[history]", "best_cost = [" + ", ".join(repr(float(h)) for h in history) + "]"]
     return "\n".join(lines) + "\n"
 

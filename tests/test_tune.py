@@ -13,7 +13,8 @@ from quad3dof.identification import tune
 
 
 def test_tune_same_seed_same_file_with_any_jobs_and_it_loads(tmp_path, capsys):
-    args = ["tune", "--controller", "lqir-dg", "--ants", "4", "--iterations", "3", "--duration", "4", "--seed", "2"]
+    args = ["tune", "--controller", "lqir-dg", "--ants", "4", "--iterations", "3", "--duration", "4", "--seed", "2",
+            "--model", "twin"]
     assert main([*args, "--out", str(tmp_path / "a.toml")]) == 0
     assert main([*args, "--jobs", "2", "--out", str(tmp_path / "b.toml")]) == 0
     a = (tmp_path / "a.toml").read_bytes()
@@ -44,3 +45,17 @@ def test_search_space_and_refusals(tmp_path):
     bad = tmp_path / "g.toml"
     bad.write_text("[tune]\ncontroller = 'lqir-dg'\n")
     assert main(["run", "regulation", "--gains", str(bad)]) == 2
+
+
+def test_fast_model_search_is_reproducible_and_tracks_mujoco(tmp_path):
+    """The compiled loop's cost of the winner agrees with the MuJoCo run of the same gains."""
+    args = ["tune", "--controller", "lqir-dg", "--ants", "8", "--iterations", "6", "--duration", "10", "--seed", "5",
+            "--confirm", "3"]
+    assert main([*args, "--out", str(tmp_path / "a.toml")]) == 0
+    assert main([*args, "--jobs", "2", "--out", str(tmp_path / "b.toml")]) == 0
+    assert (tmp_path / "a.toml").read_bytes() == (tmp_path / "b.toml").read_bytes()
+    doc = tomllib.loads((tmp_path / "a.toml").read_text())
+    assert doc["tune"]["model"] == "fast"
+    fast, twin = doc["confirm"]["fast"][0], doc["confirm"]["twin"][0]
+    assert fast == pytest.approx(doc["tune"]["best_cost"]) and twin == pytest.approx(fast, rel=0.05)
+    assert main(["tune", "--controller", "pid", "--model", "fast"]) == 2  # the fast model is state feedback only

@@ -1,0 +1,65 @@
+"""Cost-evaluation speed for the tuner: the compiled loop against the MuJoCo twin.
+
+    python bench/tune_speed.py [--duration 60] [--repeats 20]
+
+One LQIR-DG candidate on the regulation scenario: the compiled Gamma-model loop
+(`identification.fastloop`, physics steps per second), the same with the per-candidate
+sampled-loop design, and a MuJoCo closed-loop run; then the paper's budget
+(15 ants x 10 000 iterations) extrapolated for one and two processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+from quad3dof.control import registry
+from quad3dof.identification import fastloop, tune
+from quad3dof.scenarios import loader, runner
+from quad3dof.twin import model
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--repeats", type=int, default=20)
+    args = ap.parse_args()
+    sc = loader.find("regulation")
+    rig = model.build("nominal")
+    plan = dataclasses.replace(sc.plan, duration_s=args.duration, record_poses=False)
+    plant = fastloop.FastPlant.build(rig, plan)
+    d = registry.design("lqir-dg", rig, plan.rate_hz)
+    fastloop.cost(plant, d.controller.gains, d.controller._to_torque, 10.0)  # compile
+    t0 = time.perf_counter()
+    for _ in range(args.repeats):
+        c_fast = fastloop.cost(plant, d.controller.gains, d.controller._to_torque, 10.0)
+    t_sim = (time.perf_counter() - t0) / args.repeats
+    task = tune.Task("lqir-dg", ("regulation",), plan.rate_hz, "itse", args.duration, "fast")
+    x = np.array([0.0, 2.3, 2.3, 0.0, 2.3, 2.3, 0.0, 1.6, 1.0, 0.3])
+    tune.evaluate_fast(task, x)
+    t0 = time.perf_counter()
+    for _ in range(args.repeats):
+        tune.evaluate_fast(task, x)
+    t_eval = (time.perf_counter() - t0) / args.repeats
+    t0 = time.perf_counter()
+    res = runner.run_scenario(sc, controller="lqir-dg", plan_changes={"duration_s": args.duration, "record_poses": False},
+                              warn=None)
+    t_mj = time.perf_counter() - t0
+    m = res.summary["metrics"]
+    c_mj = m["itse"] + 10.0 * m["saturation_time_s"]
+    steps = plan.n_ticks() * 20
+    budget = 15 * 10000
+    print(f"{args.duration:g} s regulation, LQIR-DG twin preset")
+    print(f"  compiled loop      {t_sim * 1e3:7.2f} ms per run  ({steps / t_sim / 1e6:.1f} M physics steps/s)  cost {c_fast:.5g}")
+    print(f"  + sampled design   {t_eval * 1e3:7.2f} ms per candidate ({1 / t_eval:.0f} candidates/s)")
+    print(f"  MuJoCo closed loop {t_mj * 1e3:7.1f} ms per run  cost {c_mj:.5g}  "
+          f"(fast/MuJoCo - 1 = {c_fast / c_mj - 1:+.2%})")
+    print(f"  paper budget {budget} candidates: {budget * t_eval / 60:.1f} min on one core, "
+          f"{budget * t_eval / 120:.1f} min on two; MuJoCo alone {budget * t_mj / 3600:.1f} h on one core")
+
+
+if __name__ == "__main__":
+    main()

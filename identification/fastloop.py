@@ -1,0 +1,165 @@
+"""A compiled fixed-step model of the twin's closed loop, for the tuner's search.
+
+The same loop as `twin.loop.simulate` with a state-feedback controller, but on the
+corrected Gamma model instead of MuJoCo: the variant's Gamma (from its MuJoCo inertia),
+its pendulum moments, its Coulomb joint friction (a steep tanh), the first-order motor
+lag, the rotors' gyroscopic terms, the mixer of eq. (5-8) with the ESC clip, the
+zero-order hold at the controller rate, the same AHRS noise (same seed) and the same
+rotor-speed disturbances; semi-implicit Euler at the physics step, like MuJoCo's.  It has
+no stops and no ring dynamics beyond their share of the inertia at zero attitude, so its
+costs track the MuJoCo twin's closely but not exactly (the tuner confirms on MuJoCo).
+
+Compiled with numba; `cost` returns ITSE (eq. 28) plus the saturation penalty.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numba
+import numpy as np
+
+from quad3dof.twin import linear
+from quad3dof.twin.loop import RunPlan, steps_per_tick
+from quad3dof.twin.mixer import Mixer
+from quad3dof.twin.model import Rig
+from quad3dof.twin.schedule import rotor_disturbance_rpm
+
+FRICTION_SMOOTH = 1e-3  # [rad/s], tanh regularization of Coulomb friction
+
+
+@dataclasses.dataclass(frozen=True)
+class FastPlant:
+    """What the compiled loop needs of a rig and a plan, as arrays."""
+
+    gamma: np.ndarray  # (11,)
+    mgh: np.ndarray  # (2,) [N m]
+    friction: np.ndarray  # (3,) [N m]
+    rotor: np.ndarray  # b, d, d_cg, I_r, tau, lo_rpm, hi_rpm, hover_rpm
+    mixer: np.ndarray  # (4, 3)
+    x0: np.ndarray  # (6,) phi theta psi p q r
+    ref: np.ndarray  # (n, 3)
+    noise: np.ndarray  # (n, 6)
+    rotor_dist: np.ndarray  # (n, 4) [rpm]
+    dt: float
+    nstep: int
+    period: float
+    euler_rates: bool
+
+    @classmethod
+    def build(cls, rig: Rig, plan: RunPlan) -> FastPlant:
+        """From a rig variant (all axes free) and a run plan."""
+        g = linear.rig_gamma(rig)
+        hp = linear.hover_physics(rig)
+        r = rig.rotors
+        fr = np.array([rig.model.dof_frictionloss[a] if a >= 0 else 0.0 for a in rig.dof_adr])
+        n = plan.n_ticks()
+        t = np.arange(n) / plan.rate_hz
+        from quad3dof.twin.gamma import GAMMA_NAMES
+
+        return cls(gamma=np.array([getattr(g, k) for k in GAMMA_NAMES]), mgh=np.array(hp.mgh_nm), friction=fr,
+                   rotor=np.array([r.b, r.d, r.d_cg, r.inertia, r.tau_s, r.omega_min_rpm, r.omega_max_rpm,
+                                   r.omega_mean_rpm]),
+                   mixer=Mixer(r).matrix.copy(), x0=np.concatenate([np.radians(plan.attitude0_deg), np.radians(
+                       linear_body_rates(plan))]),
+                   ref=plan.setpoint.evaluate_rad(t), noise=plan.ahrs.noise(n, np.random.default_rng(plan.seed)),
+                   rotor_dist=rotor_disturbance_rpm(plan.rotor_steps, t), dt=rig.timestep_s,
+                   nstep=steps_per_tick(rig.timestep_s, plan.rate_hz), period=1.0 / plan.rate_hz,
+                   euler_rates=plan.ahrs.rates == "euler")
+
+
+def linear_body_rates(plan: RunPlan) -> np.ndarray:
+    """The plan's initial body rates [deg/s]."""
+    return np.asarray(plan.rates0_dps, dtype=float)
+
+
+@numba.njit(cache=False)
+def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nstep, period, gains, to_torque,
+         penalty):
+    g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11 = gamma
+    b, d, dcg, ir, tau, lo, hi, hover = rotor
+    to_rad = math.pi / 30.0
+    phi, th, psi, p, q, r = x0
+    om = np.full(4, hover * to_rad)
+    z = np.zeros(3)
+    n = ref.shape[0]
+    itse = 0.0
+    prev = 0.0
+    sat = 0
+    alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
+    hover2 = (hover * to_rad) ** 2
+    for k in range(n):
+        t = k * period
+        # measurement
+        y0 = phi + noise[k, 0]
+        y1 = th + noise[k, 1]
+        y2 = psi + noise[k, 2]
+        y2 = (y2 + math.pi) % (2.0 * math.pi) - math.pi
+        y3, y4, y5 = p + noise[k, 3], q + noise[k, 4], r + noise[k, 5]
+        # cost of the true state at the tick (trapezoid in t)
+        e0 = ref[k, 0] - phi
+        e1 = ref[k, 1] - th
+        e2 = ((ref[k, 2] - psi) + math.pi) % (2.0 * math.pi) - math.pi
+        val = t * (e0 * e0 + e1 * e1 + e2 * e2 + p * p + q * q + r * r)
+        if k > 0:
+            itse += 0.5 * (val + prev) * period
+        prev = val
+        # controller: acc = -K (rate, angle - ref, integral)
+        ea = y0 - ref[k, 0]
+        eb = y1 - ref[k, 1]
+        ec = ((y2 - ref[k, 2]) + math.pi) % (2.0 * math.pi) - math.pi
+        a0 = -(gains[0, 0] * y3 + gains[0, 1] * ea + gains[0, 2] * z[0])
+        a1 = -(gains[1, 0] * y4 + gains[1, 1] * eb + gains[1, 2] * z[1])
+        a2 = -(gains[2, 0] * y5 + gains[2, 1] * ec + gains[2, 2] * z[2])
+        z[0] += period * ea
+        z[1] += period * eb
+        z[2] += period * ec
+        u0 = to_torque[0, 0] * a0 + to_torque[0, 1] * a1 + to_torque[0, 2] * a2
+        u1 = to_torque[1, 0] * a0 + to_torque[1, 1] * a1 + to_torque[1, 2] * a2
+        u2 = to_torque[2, 0] * a0 + to_torque[2, 1] * a1 + to_torque[2, 2] * a2
+        cmd = np.empty(4)
+        clipped = False
+        for i in range(4):
+            w2 = hover2 + mixer[i, 0] * u0 + mixer[i, 1] * u1 + mixer[i, 2] * u2
+            rpm = math.sqrt(w2) / to_rad if w2 > 0 else 0.0
+            rpm += rotor_dist[k, i]
+            if rpm < lo:
+                rpm = lo
+                clipped = True
+            elif rpm > hi:
+                rpm = hi
+                clipped = True
+            cmd[i] = rpm * to_rad
+        if clipped:
+            sat += 1
+        for _ in range(nstep):
+            for i in range(4):
+                om[i] += alpha * (cmd[i] - om[i])
+            w1, w2_, w3, w4 = om[0] * om[0], om[1] * om[1], om[2] * om[2], om[3] * om[3]
+            o_r = om[0] - om[1] + om[2] - om[3]
+            sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
+            L = b * dcg * (w2_ - w4) + mgh[0] * sp * ct - friction[0] * math.tanh(p / FRICTION_SMOOTH)
+            M = b * dcg * (w1 - w3) + mgh[1] * st - friction[1] * math.tanh(q / FRICTION_SMOOTH)
+            N = d * (w1 - w2_ + w3 - w4) - friction[2] * math.tanh(r / FRICTION_SMOOTH)
+            pd = g1 * p * q - g2 * q * r + g3 * L + g4 * N + g5 * q * o_r
+            qd = g6 * p * r - g7 * (p * p - r * r) + g8 * M - g9 * p * o_r
+            rd = g10 * p * q - g1 * q * r + g4 * L + g11 * N
+            p += dt * pd
+            q += dt * qd
+            r += dt * rd
+            s = q * sp + r * cp
+            phi += dt * (p + s * st / ct)
+            th += dt * (q * cp - r * sp)
+            psi += dt * (s / ct)
+        if not (abs(th) < 1.48 and math.isfinite(phi + p + q + r)):
+            return math.inf
+    return itse + penalty * sat * period
+
+
+def cost(plant: FastPlant, gains: np.ndarray, to_torque: np.ndarray, penalty: float) -> float:
+    """ITSE of eq. (28) plus penalty per second of rotor saturation; inf when it diverges."""
+    return float(_run(plant.gamma, plant.mgh, plant.friction, plant.rotor, plant.mixer, plant.x0, plant.ref,
+                      plant.noise, plant.rotor_dist, plant.dt, plant.nstep, plant.period,
+                      np.ascontiguousarray(gains[:, :3], dtype=float), np.ascontiguousarray(to_torque, dtype=float),
+                      penalty))
