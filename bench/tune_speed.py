@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from quad3dof.control import registry
-from quad3dof.identification import fastloop, tune
+from quad3dof.control import game, lqr, registry
+from quad3dof.identification import fastdesign, fastloop, tune
 from quad3dof.scenarios import loader, runner
 from quad3dof.twin import model
 
@@ -44,6 +44,21 @@ def main() -> None:
     for _ in range(args.repeats):
         tune.evaluate_fast(task, x)
     t_eval = (time.perf_counter() - t0) / args.repeats
+    # the per-candidate design: compiled SDA against the scipy designs, interleaved
+    w = tune.preset_from("lqir-dg", x)
+    dm = registry.design_model(rig)
+    chans = [lqr.augmented_discrete(ch, 1.0 / plan.rate_hz) for ch in dm.channels]
+    t_c, t_s = [], []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        fastdesign.gains(chans, [w.roll, w.pitch, w.yaw], w.r, w.r_d)
+        t_c.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for ch, q in zip(dm.channels, (w.roll, w.pitch, w.yaw)):
+            ad, bd = lqr.augmented_discrete(ch, 1.0 / plan.rate_hz)
+            game.dlqir_dg(ad, bd, q, w.r, w.r_d)
+        t_s.append(time.perf_counter() - t0)
+    t_design_c, t_design_s = min(t_c), min(t_s)
     t0 = time.perf_counter()
     res = runner.run_scenario(sc, controller="lqir-dg", plan_changes={"duration_s": args.duration, "record_poses": False},
                               warn=None)
@@ -54,6 +69,8 @@ def main() -> None:
     budget = 15 * 10000
     print(f"{args.duration:g} s regulation, LQIR-DG twin preset")
     print(f"  compiled loop      {t_sim * 1e3:7.2f} ms per run  ({steps / t_sim / 1e6:.1f} M physics steps/s)  cost {c_fast:.5g}")
+    print(f"  design, 3 channels {t_design_c * 1e6:7.1f} us compiled SDA, {t_design_s * 1e6:.0f} us scipy "
+          f"(ratio {t_design_s / t_design_c:.0f}x)")
     print(f"  + sampled design   {t_eval * 1e3:7.2f} ms per candidate ({1 / t_eval:.0f} candidates/s)")
     print(f"  MuJoCo closed loop {t_mj * 1e3:7.1f} ms per run  cost {c_mj:.5g}  "
           f"(fast/MuJoCo - 1 = {c_fast / c_mj - 1:+.2%})")

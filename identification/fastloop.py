@@ -2,7 +2,7 @@
 
 The same loop as `twin.loop.simulate` with a state-feedback controller, but on the
 corrected Gamma model instead of MuJoCo: the variant's Gamma (from its MuJoCo inertia),
-its pendulum moments, its Coulomb joint friction (a steep tanh), the first-order motor
+its pendulum moments, its Coulomb joint friction (saturated linear near zero rate), the first-order motor
 lag, the rotors' gyroscopic terms, the mixer of eq. (5-8) with the ESC clip, the
 zero-order hold at the controller rate, the same AHRS noise (same seed) and the same
 rotor-speed disturbances; semi-implicit Euler at the physics step, like MuJoCo's.  It has
@@ -26,7 +26,17 @@ from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import Rig
 from quad3dof.twin.schedule import rotor_disturbance_rpm
 
-FRICTION_SMOOTH = 1e-3  # [rad/s], tanh regularization of Coulomb friction
+FRICTION_SMOOTH = 1e-3  # [rad/s], below it Coulomb friction is linear in the rate
+# Reassociation and fused multiply-add, but not the no-NaN/no-Inf flags: the divergence
+# check must still see a non-finite state.
+FASTMATH = {"reassoc", "contract", "nsz", "arcp", "afn"}
+
+
+@numba.njit(inline="always")
+def _clip1(v):
+    """v clipped to [-1, 1]: Coulomb friction regularized like MuJoCo's frictionloss
+    constraint (linear near zero rate, saturated beyond), 2.5x cheaper than tanh."""
+    return 1.0 if v > 1.0 else -1.0 if v < -1.0 else v
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +84,7 @@ def linear_body_rates(plan: RunPlan) -> np.ndarray:
     return np.asarray(plan.rates0_dps, dtype=float)
 
 
-@numba.njit(cache=False)
+@numba.njit(cache=True, fastmath=FASTMATH)
 def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nstep, period, gains, to_torque,
          penalty):
     g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11 = gamma
@@ -139,9 +149,9 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
             w1, w2_, w3, w4 = om[0] * om[0], om[1] * om[1], om[2] * om[2], om[3] * om[3]
             o_r = om[0] - om[1] + om[2] - om[3]
             sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
-            L = b * dcg * (w2_ - w4) + mgh[0] * sp * ct - friction[0] * math.tanh(p / FRICTION_SMOOTH)
-            M = b * dcg * (w1 - w3) + mgh[1] * st - friction[1] * math.tanh(q / FRICTION_SMOOTH)
-            N = d * (w1 - w2_ + w3 - w4) - friction[2] * math.tanh(r / FRICTION_SMOOTH)
+            L = b * dcg * (w2_ - w4) + mgh[0] * sp * ct - friction[0] * _clip1(p / FRICTION_SMOOTH)
+            M = b * dcg * (w1 - w3) + mgh[1] * st - friction[1] * _clip1(q / FRICTION_SMOOTH)
+            N = d * (w1 - w2_ + w3 - w4) - friction[2] * _clip1(r / FRICTION_SMOOTH)
             pd = g1 * p * q - g2 * q * r + g3 * L + g4 * N + g5 * q * o_r
             qd = g6 * p * r - g7 * (p * p - r * r) + g8 * M - g9 * p * o_r
             rd = g10 * p * q - g1 * q * r + g4 * L + g11 * N

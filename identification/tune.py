@@ -117,9 +117,11 @@ _PLANTS: dict = {}
 
 
 def _plants(task: Task):
-    """Per process: the fast plants of the task's scenarios and the design model."""
-    key = (task.scenarios, task.rate_hz, task.duration_s)
+    """Per process: the fast plants of the task's scenarios, the design model and its
+    discrete channels (which do not depend on the weights)."""
+    key = (task.controller, task.scenarios, task.rate_hz, task.duration_s)
     if key not in _PLANTS:
+        from quad3dof.control import lqr
         from quad3dof.identification import fastloop
         from quad3dof.twin import model
 
@@ -133,34 +135,26 @@ def _plants(task: Task):
                               else "nominal")
             run_rig = model.build(sc.variant) if len(model.variant_spec(sc.variant).free) == 3 else rig
             plant = fastloop.FastPlant.build(run_rig, dataclasses.replace(sc.plan, **changes))
-            out.append((plant, registry.design_model(rig)))
+            dm = registry.design_model(rig)
+            period = 1.0 / task.rate_hz
+            disc = lqr.discrete if task.controller == "lqr" else lqr.augmented_discrete
+            out.append((plant, dm, [disc(ch, period) for ch in dm.channels]))
         _PLANTS[key] = out
     return _PLANTS[key]
 
 
-def _fast_gains(controller: str, w, dm, period: float) -> np.ndarray | None:
-    """Sampled-loop gains (3, 3) of a state-feedback design, or None when infeasible/unstable."""
-    from quad3dof.control import game, lqr
+def _fast_gains(controller: str, w, channels) -> np.ndarray | None:
+    """Sampled-loop gains (3, 3) of a state-feedback design, or None when infeasible/unstable.
 
-    rows = []
-    for axis, ch in zip(("roll", "pitch", "yaw"), dm.channels):
-        q = getattr(w, axis)
-        try:
-            if controller == "lqir-dg":
-                ad, bd = lqr.augmented_discrete(ch, period)
-                k = game.dlqir_dg(ad, bd, q, w.r, w.r_d).K[0]
-            elif controller == "lqir":
-                ad, bd = lqr.augmented_discrete(ch, period)
-                k = lqr.dlqir(ch, q, w.r, period)[0][0]
-            else:
-                ad, bd = lqr.discrete(ch, period)
-                k = lqr.dlqr(ch, q, w.r, period)[0][0]
-        except (game.InfeasibleGame, ValueError, np.linalg.LinAlgError):
-            return None
-        if np.max(np.abs(np.linalg.eigvals(ad - bd @ k[None, :]))) >= 1.0:
-            return None
-        rows.append(k if len(k) == 3 else np.concatenate([k, [0.0]]))
-    return np.array(rows)
+    Compiled (`identification.fastdesign`); the same gains as `control.game.dlqir_dg` and
+    `control.lqr.dlqir`/`dlqr` to 1e-10 (tests/test_tune.py).
+    """
+    from quad3dof.identification import fastdesign
+
+    k = fastdesign.gains(channels, [w.roll, w.pitch, w.yaw], w.r, w.r_d if controller == "lqir-dg" else None)
+    if k is None:
+        return None
+    return k if k.shape[1] == 3 else np.hstack([k, np.zeros((3, 1))])
 
 
 def evaluate_fast(task: Task, x: np.ndarray) -> float:
@@ -169,8 +163,8 @@ def evaluate_fast(task: Task, x: np.ndarray) -> float:
 
     w = preset_from(task.controller, x)
     total = 0.0
-    for plant, dm in _plants(task):
-        gains = _fast_gains(task.controller, w, dm, 1.0 / task.rate_hz)
+    for plant, dm, channels in _plants(task):
+        gains = _fast_gains(task.controller, w, channels)
         if gains is None:
             return math.inf
         total += fastloop.cost(plant, gains, dm.to_torque, SATURATION_PENALTY)

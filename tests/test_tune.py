@@ -59,3 +59,52 @@ def test_fast_model_search_is_reproducible_and_tracks_mujoco(tmp_path):
     fast, twin = doc["confirm"]["fast"][0], doc["confirm"]["twin"][0]
     assert fast == pytest.approx(doc["tune"]["best_cost"]) and twin == pytest.approx(fast, rel=0.05)
     assert main(["tune", "--controller", "pid", "--model", "fast"]) == 2  # the fast model is state feedback only
+
+
+@pytest.mark.parametrize("controller", ["lqir-dg", "lqir", "lqr"])
+def test_compiled_design_matches_the_scipy_designs(controller):
+    """fastdesign (SDA, closed-form saddle gains) against control.game / control.lqr (scipy DARE)."""
+    from quad3dof.control import game, lqr, registry
+    from quad3dof.identification import fastdesign
+    from quad3dof.twin import model
+
+    dm = registry.design_model(model.build("nominal"))
+    period = 0.02
+    disc = lqr.discrete if controller == "lqr" else lqr.augmented_discrete
+    chans = [disc(ch, period) for ch in dm.channels]
+    _, bounds = tune.space(controller)
+    lo, hi = np.array(bounds).T
+    rng = np.random.default_rng(7)
+    feasible = infeasible = 0
+    for i in range(120):
+        x = lo + (hi - lo) * rng.random(len(lo))
+        if controller == "lqir-dg" and i % 3 == 0:
+            x[-1] = rng.uniform(1e-3, 0.15)  # R_d just above R: where the games turn infeasible
+        w = tune.preset_from(controller, x)
+        ref = []
+        for (a, b), ch, q in zip(chans, dm.channels, (w.roll, w.pitch, w.yaw)):
+            try:
+                if controller == "lqir-dg":
+                    k = game.dlqir_dg(a, b, q, w.r, w.r_d).K[0]
+                elif controller == "lqir":
+                    k = lqr.dlqir(ch, q, w.r, period)[0][0]
+                else:
+                    k = lqr.dlqr(ch, q, w.r, period)[0][0]
+            except game.InfeasibleGame:
+                ref = None
+                break
+            if np.max(np.abs(np.linalg.eigvals(a - b @ k[None, :]))) >= 1.0:
+                ref = None
+                break
+            ref.append(k)
+        got = fastdesign.gains(chans, [w.roll, w.pitch, w.yaw], w.r, w.r_d if controller == "lqir-dg" else None)
+        assert (got is None) == (ref is None), (i, x)
+        if ref is None:
+            infeasible += 1
+            continue
+        feasible += 1
+        ref = np.array(ref)
+        assert np.max(np.abs(got - ref)) <= 1e-8 * np.max(np.abs(ref)), (i, x)
+    assert feasible > 60
+    if controller == "lqir-dg":
+        assert infeasible > 5  # the refusals were exercised
