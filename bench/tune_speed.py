@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import time
 
+import quad3dof  # noqa: F401  first: one BLAS thread, as the CLI runs
 import numpy as np
 
 from quad3dof.control import game, lqr, registry

@@ -1,5 +1,7 @@
 """Fixtures (helpers live in support.py, importable through pytest's pythonpath)."""
 
+import quad3dof  # noqa: F401  first, so that its one-BLAS-thread default precedes numpy
+
 import pytest
 
 from support import rig
