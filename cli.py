@@ -19,6 +19,8 @@ from quad3dof import __version__
 from quad3dof.twin.errors import InputError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: runs at least this long [s, simulated] say on stderr that they started and how to stop them
+LONG_RUN_S = 60.0
 #: the shared real-rig manifest next to a checkout (shared/ beside the repository)
 REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent / "shared" / "rig-data" / "manifest.toml"
 
@@ -36,9 +38,17 @@ def _versions() -> dict:
     import mujoco
     import rerun
 
-    return {"quad3dof": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+    import scipy
+
+    return {"quad3dof": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
             "python-control": ct.__version__, "rerun-sdk": rerun.__version__,
             "python": platform.python_version()}
+
+
+def _versions_toml() -> str:
+    """A [versions] table for TOML results (readers ignore it)."""
+    return "\n[versions]  # the software that wrote this file\n" + "".join(
+        f'{k} = "{v}"\n' for k, v in sorted(_versions().items()))
 
 
 def _finite_float(name: str):
@@ -66,10 +76,11 @@ def _seed(text: str) -> int:
 def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, seed: int, **overlay) -> None:
     from quad3dof.twin import logio, outputs
 
-    if record:
+    if record:  # .rrd, then CSV, then the JSON summary: a summary on disk means the set is written
         from quad3dof import recording
 
-        recording.write(out / f"{name}.rrd", rig, traj, name, seed, **overlay)
+        summary["recording_id"] = recording.write(out / f"{name}.rrd", rig, traj, name, seed,
+                                                  settings=summary["settings"], **overlay)
     outputs.write_text(out / f"{name}.csv", logio.trajectory_csv(traj))
     outputs.write_json(out / f"{name}.json", summary)
 
@@ -127,14 +138,15 @@ def cmd_comparison(comp, args) -> int:
                       f"{r['saturation_time_s']:.9g}"])
     outputs.write_text(out / f"{comp.name}.csv", buf.getvalue())
     outputs.write_text(out / f"{comp.name}.md", comparison.markdown(comp, tab) + "\n")
-    if not args.no_record:
-        from quad3dof import recording
-
-        recording.write_comparison(out / f"{comp.name}.rrd", comp.name, comp.seed, rows, pngs)
     summary = {"settings": {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
                             "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,
                             "plan_changes": changes},
-               "versions": _versions(), "table": tab, "runs": rows}
+               "versions": _versions(), "table": tab, "runs": rows, "complete": True}
+    if not args.no_record:
+        from quad3dof import recording
+
+        recording.write_comparison(out / f"{comp.name}.rrd", comp.name, comp.seed, rows, pngs,
+                                   settings=summary["settings"])
     outputs.write_json(out / f"{comp.name}.json", summary)
     print(comparison.markdown(comp, tab))
     print(f"-> {out}/")
@@ -160,14 +172,24 @@ def cmd_run(args) -> int:
         controller, weights = tune.load_gains(args.gains)
         if args.controller and args.controller != controller:
             raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
-    res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
-                              gammas=args.gammas, plan_changes=changes, model_path=args.model, versions=_versions(),
-                              units=args.units, weights=weights)
-    if args.gains:
-        res.summary["settings"].update(preset="tuned", gains=str(args.gains))
+    from quad3dof.interrupt import StopRequest
+
     out = Path(args.out) if args.out else Path("runs") / sc.name
-    st = res.summary["settings"]
-    _write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
+    duration = changes.get("duration_s", sc.plan.duration_s)
+    stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "
+                       f"the run so far to {out}/" if duration >= LONG_RUN_S else None)
+    with stop.installed():  # SIGINT/SIGTERM: stop at the next tick, write the partial run, exit 128 + signal
+        res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
+                                  gammas=args.gammas, plan_changes=changes, model_path=args.model,
+                                  versions=_versions(), units=args.units, weights=weights, should_stop=stop)
+        if args.gains:
+            res.summary["settings"].update(preset="tuned", gains=str(args.gains))
+        st = res.summary["settings"]
+        _write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
+    if res.status == "interrupted":
+        sys.stderr.write(f"quad3dof: {sc.name} stopped by {stop.name} after {len(res.trajectory.t_s)} of "
+                         f"{int(round(duration * st['rate_hz']))} ticks; partial run (complete: false) -> {out}/\n")
+        return stop.exit_code
     m = res.summary["metrics"]
     rmse = ", ".join(f"{a} {v:.3f}" for a, v in m["rmse_deg"].items())
     final = ", ".join(f"{a} {v:.3f}" for a, v in m["final_error_deg"].items())
@@ -176,6 +198,8 @@ def cmd_run(args) -> int:
           f"saturated {m['saturation_time_s']:.2f} s -> {out}/")
     for f in res.summary["failures"]:
         print(f"  {f}")
+    if stop():  # the signal came after the last tick: the outputs are complete, the exit says it came
+        return stop.exit_code
     return EXIT_OK if res.status == "passed" else EXIT_FAILED
 
 
@@ -217,7 +241,7 @@ def cmd_replay(args) -> int:
             err[axis] = float(np.sqrt(np.mean(e**2)) * DEG_PER_RAD)
     summary = {"settings": {"log": str(args.log), "variant": variant, "free": list(rig.free), "rate_hz": rate,
                             "physics_timestep_s": rig.timestep_s, "seed": 0},
-               "versions": _versions(), "status": status, "failures": [reason] if reason else [],
+               "versions": _versions(), "status": status, "complete": True, "failures": [reason] if reason else [],
                "metrics": {"rmse_twin_vs_log_deg": err, "rows": n}}
     _write_outputs(out, name, rig, traj, summary, not args.no_record, 0,
                    log_attitude_rad=log.attitude[:n], log_rates_rad_s=log.rates[:n])
@@ -340,7 +364,7 @@ def cmd_identify(args) -> int:
     if args.twin:
         report["truth"] = {n: getattr(gamma0, n) for n in ("G3", "G8", "G11")}
     if args.out:
-        outputs.write_text(args.out, fit.to_toml(result, logs, extras))
+        outputs.write_text(args.out, fit.to_toml(result, logs, extras) + _versions_toml())
     if args.json:
         from quad3dof.control.registry import json_ready
         print(json.dumps(json_ready(report), indent=2, sort_keys=True))
@@ -383,14 +407,18 @@ def cmd_compare(args) -> int:
         result["closed_loop"], result["closed_loop_skipped"] = compare.closed_loop(
             closed, cl_values if args.model == "twin" else values)
     result["params"] = str(args.params)
+    result["versions"] = _versions()
     if args.out:
         out = Path(args.out)
-        outputs.write_json(out / "compare.json", _json(result))
-        if not args.no_record:
+        if not args.no_record:  # the recording first: the JSON on disk means both are written
             from quad3dof import recording
 
             preds = (compare.predict_gamma if args.model == "gamma" else compare.predict_twin)(logs, values, None)
-            recording.write_compare(out / "compare.rrd", "compare", logs, preds, args.model)
+            result["recording_id"] = recording.write_compare(
+                out / "compare.rrd", "compare", logs, preds, args.model,
+                settings={"params": str(args.params), "model": args.model, "logs": [lg.source for lg in logs],
+                          "horizon_s": args.horizon})
+        outputs.write_json(out / "compare.json", _json(result))
     if args.json:
         print(json.dumps(_json(result), indent=2, sort_keys=True))
         return EXIT_OK
@@ -487,7 +515,7 @@ def cmd_tune(args) -> int:
         lo, hi = np.array(bounds).T
         sample = [result.x] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(args.confirm)]
         settings["confirm"] = tune.confirm(task, sample)
-    text = tune.gains_toml(task, result, history, settings)
+    text = tune.gains_toml(task, result, history, settings) + _versions_toml()
     out = Path(args.out) if args.out else Path("runs") / "tune" / f"{args.controller}_gains.toml"
     outputs.write_text(out, text)
     print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "

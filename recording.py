@@ -9,10 +9,19 @@ Rerun is a sink: the run is simulated first, then whole series are sent with
     rates/<p|q|r>[ _measured | _log ]          [deg/s]
     rotors/omega<i>_cmd, rotors/omega<i>_actual [rpm]
     torques/u_<axis> [N m], disturbance/... [N m, rpm]
+
+Reproducible content: the recording id is derived from the run's name, seed and settings
+(equal runs, equal ids; runs that differ in anything, e.g. two cells of a comparison run
+in parallel, different ids); Rerun's wall-clock `log_time` timeline is switched off, so
+the data holds only sim-time; blueprint views get ids derived from the recording id.
+What still differs between two equal runs is Rerun's own bookkeeping: chunk and row ids
+(time-based TUIDs), the blueprint store's id and the blueprint's `log_time`.
+`tests/test_reproducible.py` compares the content with those excluded.
 """
 
 from __future__ import annotations
 
+import json
 import uuid
 from pathlib import Path
 
@@ -60,13 +69,40 @@ def _log_meshes(rec: rr.RecordingStream, rig: Rig, root: str, bodies, alpha: flo
                           albedo_factor=(rgba * 255).astype(np.uint8)), static=True)
 
 
-def recording_id(name: str, seed: int) -> str:
-    """A deterministic recording id for a run (same inputs, same id)."""
-    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"quad3dof/{name}/{seed}"))
+def recording_id(name: str, seed: int, settings: dict | None = None) -> str:
+    """A deterministic recording id for a run: same name, seed and settings, same id; any
+    difference in the settings (controller, variant, duration, perturbation, ...) another id."""
+    key = f"quad3dof/{name}/{seed}"
+    if settings is not None:
+        key += "/" + json.dumps(settings, sort_keys=True, default=str)
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, key))
+
+
+def _stream(rid: str) -> rr.RecordingStream:
+    """A recording stream with the given id and no wall-clock timeline."""
+    rec = rr.RecordingStream("quad3dof", recording_id=rid, send_properties=False)
+    rec.set_log_time_enabled(False)
+    rec.set_log_tick_enabled(False)
+    return rec
+
+
+def _send_blueprint(rec: rr.RecordingStream, rid: str, bp: rrb.Blueprint) -> None:
+    """Send a blueprint whose container and view ids follow from the recording id (Rerun
+    draws them at random)."""
+    def fix(part, where: str) -> None:
+        part.id = uuid.uuid5(uuid.UUID(rid), where)
+        for i, sub in enumerate(getattr(part, "contents", None) or ()):
+            if hasattr(sub, "id"):
+                fix(sub, f"{where}/{i}")
+
+    if hasattr(bp, "root_container"):
+        fix(bp.root_container, "root")
+    rec.send_blueprint(bp)
 
 
 def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
-          log_attitude_rad: np.ndarray | None = None, log_rates_rad_s: np.ndarray | None = None) -> None:
+          log_attitude_rad: np.ndarray | None = None, log_rates_rad_s: np.ndarray | None = None,
+          settings: dict | None = None) -> str:
     """Write the recording of one run atomically.
 
     Args:
@@ -77,11 +113,16 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
         seed: the run's seed.
         log_attitude_rad: for replays, the logged (phi, theta, psi) (n, 3) to overlay.
         log_rates_rad_s: for replays, the logged rates (n, 3) to overlay.
+        settings: the run's settings (part of the recording id).
+
+    Returns:
+        The recording id.
     """
-    rec = rr.RecordingStream("quad3dof", recording_id=recording_id(name, seed), send_properties=False)
+    rid = recording_id(name, seed, settings)
+    rec = _stream(rid)
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
-        rec.send_blueprint(_blueprint(log_attitude_rad is not None))
+        _send_blueprint(rec, rid, _blueprint(log_attitude_rad is not None))
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
         _log_meshes(rec, rig, "rig", RECORDED_BODIES)
@@ -124,17 +165,20 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
                 translation=pivot, quaternion=q))
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
+    return rid
 
 
-def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], pngs: dict[str, bytes]) -> None:
+def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], pngs: dict[str, bytes],
+                     settings: dict | None = None) -> str:
     """A comparison's recording: the box plots as images and every run's RMSE on a
-    "sample" sequence timeline, per scenario and controller."""
-    rec = rr.RecordingStream("quad3dof", recording_id=recording_id(name, seed), send_properties=False)
+    "sample" sequence timeline, per scenario and controller.  Returns the recording id."""
+    rid = recording_id(name, seed, settings)
+    rec = _stream(rid)
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
         views = [rrb.Spatial2DView(origin=f"plots/{s}", name=s) for s in pngs]
         series = [rrb.TimeSeriesView(origin=f"rmse/{s}", name=f"{s} RMSE [deg]") for s in pngs]
-        rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views), rrb.Vertical(*series))))
+        _send_blueprint(rec, rid, rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views), rrb.Vertical(*series))))
         for s, png in pngs.items():
             rec.log(f"plots/{s}", rr.EncodedImage(contents=png, media_type="image/png"), static=True)
         groups: dict[tuple[str, str], list[dict]] = {}
@@ -145,24 +189,28 @@ def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], p
             _scalars(rec, f"rmse/{s}/{c}", times, [r["rmse_roll_pitch_deg"] for r in rs])
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
+    return rid
 
 
-def write_compare(path: Path | str, name: str, logs, preds, which: str) -> None:
-    """Log and model angles overlaid, one group per log, on a per-log time axis [s]."""
-    rec = rr.RecordingStream("quad3dof", recording_id=recording_id(name, 0), send_properties=False)
+def write_compare(path: Path | str, name: str, logs, preds, which: str, settings: dict | None = None) -> str:
+    """Log and model angles overlaid, one group per log, on a per-log time axis [s] (the
+    "rig_log_time" timeline: "log_time" is Rerun's wall clock).  Returns the recording id."""
+    rid = recording_id(name, 0, settings)
+    rec = _stream(rid)
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
         views = []
         for k, (lg, pr) in enumerate(zip(logs, preds)):
             a, b = lg.window
             stem = f"log{k:02d}"
-            times = rr.TimeColumn("log_time", duration=lg.t_s[a:b])
+            times = rr.TimeColumn("rig_log_time", duration=lg.t_s[a:b])
             for j, axis in enumerate(AXES):
                 if axis in lg.free:
                     _scalars(rec, f"compare/{stem}/{axis}_log", times, lg.attitude[a:b, j] * DEG_PER_RAD)
                     _scalars(rec, f"compare/{stem}/{axis}_{which}", times, pr[:, j] * DEG_PER_RAD)
             rec.log(f"compare/{stem}", rr.TextDocument(lg.source), static=True)
             views.append(rrb.TimeSeriesView(origin=f"compare/{stem}", name=lg.source.split("/")[-1]))
-        rec.send_blueprint(rrb.Blueprint(rrb.Grid(*views)))
+        _send_blueprint(rec, rid, rrb.Blueprint(rrb.Grid(*views)))
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
+    return rid

@@ -25,7 +25,8 @@ class RunResult:
         rig: the variant that ran.
         trajectory: the run (up to the failure when it diverged).
         summary: settings, design, metrics, status, failures (JSON-ready).
-        status: "passed", "failed" or "diverged".
+        status: "passed", "failed", "diverged" or "interrupted" (should_stop said so; the
+            trajectory and metrics cover the run up to there, summary["complete"] is False).
     """
 
     rig: Rig
@@ -57,11 +58,12 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
                  versions: dict | None = None, warn=sys.stderr,
                  perturbation: model.Perturbation | None = None, units: str = "acceleration",
-                 weights=None) -> RunResult:
+                 weights=None, should_stop=None) -> RunResult:
     """Run a scenario with optional overrides (variant, controller, plan fields).
 
     With a perturbation, the rig that runs is perturbed and the controller is designed for
-    the unperturbed variant (model error, as on a real rig).
+    the unperturbed variant (model error, as on a real rig).  `should_stop` is passed to
+    loop.simulate (asked every tick; True ends the run as "interrupted").
     """
     variant = variant or sc.variant
     name = controller or sc.controller
@@ -84,14 +86,17 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
                 "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}
     summary = {"settings": settings, "versions": versions or {}, "design": design.report}
     try:
-        traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)))
-        reason = None
+        traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)), should_stop=should_stop)
+        reason, interrupted = None, False
     except loop.DivergedRun as exc:
-        traj, reason = exc.trajectory, str(exc)
+        traj, reason, interrupted = exc.trajectory, str(exc), False
+    except loop.InterruptedRun as exc:
+        traj, reason, interrupted = exc.trajectory, str(exc), True
     summary["metrics"] = registry.json_ready(metrics.summary(
         traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig), disturbance_torque(rig, traj)))
     fails = sc.expect.for_controller(name).check(summary["metrics"]) if reason is None else [reason]
-    status = "diverged" if reason else ("passed" if not fails else "failed")
+    status = "interrupted" if interrupted else "diverged" if reason else ("passed" if not fails else "failed")
     summary["status"] = status
+    summary["complete"] = not interrupted
     summary["failures"] = fails
     return RunResult(rig, traj, summary, status)

@@ -184,4 +184,6 @@ def test_recording_has_a_blueprint_and_a_fixed_id(tmp_path):
     reader = RrdReader(str(tmp_path / "regulation.rrd"))
     assert reader.blueprints()
     from quad3dof.recording import recording_id
-    assert reader.recordings()[0].recording_id == recording_id("regulation", 1)
+    summary = json.loads((tmp_path / "regulation.json").read_text())
+    assert reader.recordings()[0].recording_id == recording_id("regulation", 1, summary["settings"])
+    assert summary["recording_id"] == reader.recordings()[0].recording_id

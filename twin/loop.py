@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import mujoco
@@ -152,6 +152,17 @@ class DivergedRun(DivergenceError):
         self.trajectory = trajectory
 
 
+class InterruptedRun(Exception):
+    """A run stopped from outside (``should_stop`` answered True, e.g. after SIGINT or SIGTERM),
+    with the trajectory up to (excluding) the tick it stopped at."""
+
+    def __init__(self, t_s: float, reason: str, trajectory: Trajectory) -> None:
+        super().__init__(f"interrupted at t = {t_s:.3f} s: {reason}")
+        self.t_s = float(t_s)
+        self.reason = reason
+        self.trajectory = trajectory
+
+
 def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
     """MjData at the plan's initial attitude, rotors spinning at omega0 (no spin-up transient)."""
     data = mujoco.MjData(rig.model)
@@ -185,7 +196,8 @@ def _apply_rotors(rig: Rig, data: mujoco.MjData, omega_rad_s: np.ndarray) -> Non
         ctrl[rig.spin_act[i]] = w
 
 
-def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | None = None) -> Trajectory:
+def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | None = None,
+             should_stop: Callable[[], bool] | None = None) -> Trajectory:
     """Run the fixed-rate loop.
 
     Args:
@@ -193,6 +205,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         plan: duration, rate, initial state, set-points, disturbances, AHRS, seed.
         commander: the controller (or playback) closing the loop.
         hover_rpm: initial rotor speed when plan.omega0_rpm is None [rpm].
+        should_stop: asked at the top of every tick; True stops the run with InterruptedRun.
 
     Returns:
         The trajectory, one row per tick.
@@ -201,6 +214,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         InputError: a rate that does not divide the physics rate, bad initial state.
         DivergedRun: non-finite state or command, a MuJoCo warning, pitch beyond
             PITCH_LIMIT_DEG; carries the trajectory up to the failure.
+        InterruptedRun: should_stop answered True; carries the trajectory up to that tick.
     """
     model = rig.model
     nstep = steps_per_tick(rig.timestep_s, plan.rate_hz)
@@ -246,13 +260,15 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     def poses_upto(k: int) -> np.ndarray | None:
         return None if pose_pos is None else np.concatenate([pose_pos[:k], pose_quat[:k]], axis=2)
 
-    def fail(k: int, reason: str) -> DivergedRun:
+    def fail(k: int, reason: str, kind: type = DivergedRun) -> DivergedRun | InterruptedRun:
         omega_act[:k] *= RPM_PER_RAD_S
         traj = Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
                           torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz)
-        return DivergedRun(k * dt_tick, reason, traj)
+        return kind(k * dt_tick, reason, traj)
 
     for k in range(n):
+        if should_stop is not None and should_stop():
+            raise fail(k, "stop requested", InterruptedRun)
         x = attitude(rig, data)
         if not math.isfinite(x.sum()):
             bad = ("phi", "theta", "psi", "p", "q", "r")[int(np.argmin(np.isfinite(x)))]

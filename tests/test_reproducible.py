@@ -1,0 +1,143 @@
+"""Reproducibility (same inputs and seed, same bytes and same recording content, whatever
+the job count) and crash safety (SIGINT/SIGTERM leave a readable partial run marked
+incomplete, SIGKILL leaves no file under a final name)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from quad3dof.cli import main
+
+#: Rerun's bookkeeping, which differs between equal runs: row ids (time-based TUIDs) and
+#: the automatic wall-clock / log-call timelines.
+BOOKKEEPING = {"rerun.controls.RowId", "log_time", "log_tick"}
+
+
+def recording_content(path: Path) -> dict:
+    """Everything a .rrd holds except Rerun's bookkeeping: per store (kind, application id and,
+    for recordings, the recording id; the blueprint store's id is random) and per entity,
+    component set and staticness, the sorted rows of (time indices, component values).
+    Chunk boundaries and ids do not enter."""
+    reader = RrdReader(str(path))
+    out = {}
+    for entry in [*reader.recordings(), *reader.blueprints()]:
+        rows: dict = {}
+        for chunk in reader.stream(store=entry).to_chunks():
+            batch = chunk.to_record_batch()
+            names = [n for n in batch.schema.names if n not in BOOKKEEPING]
+            cols = [batch.column(n).to_pylist() for n in names]
+            key = (str(chunk.entity_path), chunk.is_static, tuple(names))
+            rows.setdefault(key, []).extend(json.dumps(list(r), default=str) for r in zip(*cols))
+        store = (entry.kind, entry.application_id, entry.recording_id if entry.kind == "recording" else "")
+        out[store] = {k: sorted(v) for k, v in rows.items()}
+    return out
+
+
+def _run(out: Path, *args: str) -> int:
+    return main(["run", "regulation", "--out", str(out), "--duration", "2", *args])
+
+
+def test_same_seed_same_bytes_and_recording_content(tmp_path):
+    a, b, c, d = (tmp_path / x for x in "abcd")
+    assert _run(a, "--seed", "4") == _run(b, "--seed", "4") == _run(c, "--seed", "5") == 1
+    assert _run(d, "--seed", "4", "--controller", "pid") == 1
+    for name in ("regulation.csv", "regulation.json"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+        assert (a / name).read_bytes() != (c / name).read_bytes(), name  # the seed matters
+    ra, rb, rc = (recording_content(x / "regulation.rrd") for x in (a, b, c))
+    assert ra == rb
+    assert ra != rc
+    # only sim-time, no wall clock, in the data
+    reader = RrdReader(str(a / "regulation.rrd"))
+    names = {n for ch in reader.stream().to_chunks() for n in ch.to_record_batch().schema.names}
+    assert "sim_time" in names and not names & {"log_time", "log_tick"}
+    # the summary records the versions, the seed and the recording's id; other cells, other ids
+    sa, sc, sd = (json.loads((x / "regulation.json").read_text()) for x in (a, c, d))
+    assert {"quad3dof", "mujoco", "numpy", "scipy", "python-control", "rerun-sdk"} <= set(sa["versions"])
+    assert sa["settings"]["seed"] == 4 and sa["complete"] is True
+    assert sa["recording_id"] == reader.recordings()[0].recording_id
+    assert len({sa["recording_id"], sc["recording_id"], sd["recording_id"]}) == 3
+
+
+def test_comparison_recording_is_the_same_with_any_job_count(tmp_path):
+    comp = tmp_path / "tiny.toml"
+    comp.write_text('kind = "comparison"\nname = "tiny"\ncontrollers = ["lqr", "pid"]\n'
+                    'scenarios = ["regulation"]\nsamples = 2\nseed = 3\n')
+    for jobs, where in (("1", "a"), ("2", "b")):
+        assert main(["run", str(comp), "--duration", "1", "--out", str(tmp_path / where), "--jobs", jobs]) == 0
+    for name in ("tiny.json", "tiny.csv", "tiny.md", "tiny_regulation.png"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert recording_content(tmp_path / "a" / "tiny.rrd") == recording_content(tmp_path / "b" / "tiny.rrd")
+    summary = json.loads((tmp_path / "a" / "tiny.json").read_text())
+    assert summary["settings"]["seed"] == 3 and "scipy" in summary["versions"]
+    # every cell has its own seed; no cell writes a file of its own
+    assert sorted((r["controller"], r["seed"]) for r in summary["runs"]) == [("lqr", 3), ("lqr", 4), ("pid", 3),
+                                                                            ("pid", 4)]
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(
+        ["tiny.json", "tiny.csv", "tiny.md", "tiny_regulation.png", "tiny.rrd"])
+
+
+def test_recording_ids_follow_the_settings():
+    from quad3dof.recording import recording_id
+
+    base = {"controller": "lqr", "seed": 1, "duration_s": 30.0}
+    assert recording_id("regulation", 1, base) == recording_id("regulation", 1, dict(base))
+    assert recording_id("regulation", 1, base) != recording_id("regulation", 1, {**base, "controller": "pid"})
+    assert recording_id("regulation", 1, base) != recording_id("regulation", 2, base)
+
+
+# --- crash safety ------------------------------------------------------------------------------
+
+def _start(out: Path, *extra: str) -> subprocess.Popen:
+    """A long run in a subprocess, returned once its loop has ticked (its stderr says so)."""
+    p = subprocess.Popen([sys.executable, "-m", "quad3dof", "run", "regulation", "--duration", "3600",
+                          "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=out.parent)
+    line = p.stderr.readline()
+    assert "simulating 3600 s" in line, line + p.stderr.read()
+    return p
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_leaves_a_readable_partial_run(tmp_path, sig, code):
+    out = tmp_path / "out"
+    p = _start(out)
+    time.sleep(0.4)  # ~60 s simulated
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == code, err
+    assert signal.Signals(sig).name in err and "Traceback" not in err
+    summary = json.loads((out / "regulation.json").read_text())
+    assert summary["complete"] is False and summary["status"] == "interrupted"
+    rows = len((out / "regulation.csv").read_text().splitlines()) - 1
+    assert 0 < rows < 180000
+    assert summary["metrics"]["duration_s"] == pytest.approx(rows / 50.0)
+    reader = RrdReader(str(out / "regulation.rrd"))
+    n = sum(c.num_rows for c in reader.stream().to_chunks() if str(c.entity_path) == "/angles/roll")
+    assert n == rows  # the recording holds the run up to the interruption
+    assert not list(out.glob(".*.part"))
+
+
+def test_sigkill_while_writing_leaves_no_final_file(tmp_path):
+    out = tmp_path / "out"
+    p = _start(out)
+    time.sleep(1.0)  # ~150 s simulated: the recording takes a while to write
+    p.send_signal(signal.SIGINT)  # stop simulating and start writing ...
+    deadline = time.monotonic() + 30
+    while not list(out.glob(".regulation.rrd.*.part")) and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.001)
+    os.kill(p.pid, signal.SIGKILL)  # ... and die in the middle of it
+    p.communicate(timeout=30)
+    assert p.returncode == -signal.SIGKILL
+    finals = sorted(x.name for x in out.iterdir() if not x.name.startswith("."))
+    assert finals == [], finals
+    assert all(x.name.endswith(".part") for x in out.iterdir())
