@@ -183,6 +183,12 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
     return result
 
 
+def physics_step_for(period_s: float, timestep_s: float) -> float:
+    """The largest physics step <= timestep_s [s] that divides the control period [s]."""
+    n = math.ceil(period_s / timestep_s - 1e-9)
+    return period_s / n
+
+
 def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[dict], list[dict]]:
     """Re-run closed-loop rig logs on the twin with the rig's own controller chain.
 
@@ -201,11 +207,12 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
         if why is not None:
             skipped.append({"path": lg.source, "reason": why})
             continue
-        if values is None:
-            rig = model.build("nominal", free=lg.free)
-        else:
-            rig = model.rig_from_model(calibrated_spec(values, lg.free).compile(), "calibrated", lg.free)
+        spec = model.build_spec("nominal", free=lg.free)[0] if values is None else calibrated_spec(values, lg.free)
         rate = 1.0 / lg.sample_time_s
+        # a row spacing the physics step does not divide (data_film_1: 22.5 ms) gets the
+        # largest physics step below the model's that does (22.5 / 23 = 0.978 ms)
+        spec.option.timestep = physics_step_for(lg.sample_time_s, spec.option.timestep)
+        rig = model.rig_from_model(spec.compile(), "nominal" if values is None else "calibrated", tuple(lg.free))
         try:
             loop.steps_per_tick(rig.timestep_s, rate)
         except InputError as exc:

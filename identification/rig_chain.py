@@ -10,9 +10,16 @@ u is saturated at +-`u_saturation`, divided by the authors' input constants
 Omega1^2 = (U4 + U3 + 2 U2) / 4, Omega3^2 = (U4 + U3 - 2 U2) / 4,
 Omega2^2 = (U4 - U3 + 2 U1) / 4, Omega4^2 = (U4 - U3 - 2 U1) / 4, U4 = 4 hover^2
 (negative -> 0); before the motors start every rotor gets the same speed (no torque).
+A game-disturbance run (`[log.disturbance] type = "game"`) adds the disturbance player's
+d = K_d . (e, e_dot, int e, int e_dot) with the controller table's
+`disturbance_gains_<axis>` to u before the saturation, as the rig's model LQIDG.slx did.
+With the rig's signs (u and d both on the same x_a) d adds to the control: the rig's
+"worst-case" disturbance raised its loop gain by R/R_d (K_d = K R / R_d) instead of
+opposing the control as the game's saddle point d* = +K_d x against u* = -K x does.
 Deviations the manifest describes only in prose (a 1/2 factor, roll scaled by 1/B3,
-disturbances in Omega^2 units, ADRC on degrees) are not reproduced; game-disturbance and
-ADRC/DOBC runs are refused by `supported`.
+disturbances in Omega^2 units, ADRC on degrees) are not reproduced; game disturbances
+without described gains (logged only, or "set-B" gains not in the manifest) and ADRC/DOBC
+runs are refused by `supported`.
 """
 
 from __future__ import annotations
@@ -38,7 +45,11 @@ def supported(desc: dict | None) -> str | None:
     if c.get("state_order") and list(c["state_order"]) != list(STATE[: len(c["state_order"])]):
         return "a MIMO state order"
     if "disturbance" in desc:
-        return f"its {desc['disturbance'].get('type')} disturbance is not replayed"
+        kind = desc["disturbance"].get("type")
+        gains = [f"disturbance_gains_{a}" in c for a in desc.get("free", []) if a != "yaw"]
+        if kind != "game" or not gains or not all(gains):
+            return (f"its {kind} disturbance is not replayed (only a game disturbance with "
+                    "disturbance_gains_<axis> in [log.controller] is)")
     if c.get("gains_unit"):
         return "gains in Omega^2 units (early PID runs)"
     axes = [a for a in desc.get("free", []) if a != "yaw"]
@@ -76,6 +87,11 @@ class RigChain:
             else:
                 g = c.get(f"gains_{a}", [])
                 self.k[i, :len(g)] = g
+        self.kd = np.zeros((3, 4))  # the game disturbance player's gains (zero: no disturbance)
+        if (desc.get("disturbance") or {}).get("type") == "game":
+            for i, a in enumerate(AXES):
+                g = c.get(f"disturbance_gains_{a}", [])
+                self.kd[i, :len(g)] = g
         self.u_max = float(c.get("u_saturation", math.inf) or math.inf)
         self.t_int = float(c.get("integrator_enable_s", 0.0) or 0.0)
         self.t_int_yaw = float(c.get("yaw_integrator_enable_s", self.t_int) or self.t_int)
@@ -97,7 +113,8 @@ class RigChain:
         t = k * self.period_s
         e = ref - y[:3]
         edot = -y[3:]
-        u = self.k[:, 0] * e + self.k[:, 1] * edot + self.k[:, 2] * self.z + self.k[:, 3] * self.zr
+        kk = self.k + self.kd
+        u = kk[:, 0] * e + kk[:, 1] * edot + kk[:, 2] * self.z + kk[:, 3] * self.zr
         u = np.where(self.free, np.clip(u, -self.u_max, self.u_max), 0.0)
         on = np.array([t > self.t_int, t > self.t_int, t > self.t_int_yaw])
         self.z += self.period_s * e * on

@@ -228,3 +228,34 @@ def test_closed_loop_rerun_tracks_the_logged_square_wave():
     for axis in ("roll", "pitch"):
         assert scores[0]["rms_twin_deg"][axis] == pytest.approx(scores[0]["rms_log_deg"][axis], rel=0.4)
         assert scores[0]["rms_log_deg"][axis] > 10.0
+
+
+def test_game_disturbance_run_replays_the_disturbance_player():
+    """LQIDG_d_1: the rig added d = K_d . x_a to u.  The chain's u is (K + K_d) . x_a with the
+    manifest's gains, and the manifest's K_d is K R / R_d of its weights (R = 1)."""
+    from quad3dof.identification import rig_chain
+
+    lg = manifest.read_all(RIG / "manifest.toml", pattern="*Roll_Pitch/LQIDG_d_1.mat")[0]
+    c = lg.description["controller"]
+    assert rig_chain.supported(lg.description) is None
+    r_d = 10.0 ** c["weights_log10"][-1]
+    for axis in ("roll", "pitch"):
+        k, kd = np.array(c[f"gains_{axis}"][:3]), np.array(c[f"disturbance_gains_{axis}"][:3])
+        assert kd == pytest.approx(k / r_d, rel=2e-3)
+    chain = rig_chain.RigChain(lg.description, 0.02, 0.0)
+    y = np.array([0.01, -0.02, 0.0, 0.03, 0.01, 0.0])  # small: no saturation
+    _, u = chain.command(0, y, np.zeros(3))
+    for i, axis in enumerate(("roll", "pitch")):
+        k = np.array(c[f"gains_{axis}"][:2]) + np.array(c[f"disturbance_gains_{axis}"][:2])
+        assert u[i] == pytest.approx(k[0] * -y[i] + k[1] * -y[3 + i], rel=1e-12)
+    # a logged-only game disturbance is refused with the reason
+    other = manifest.read_all(RIG / "manifest.toml", pattern="*Roll_Pitch/LQIR_d_1.mat")[0]
+    assert "disturbance is not replayed" in rig_chain.supported(other.description)
+
+
+def test_row_spacing_the_physics_step_does_not_divide_gets_a_step_that_does():
+    from quad3dof.identification import compare
+
+    assert compare.physics_step_for(0.0225, 0.001) == pytest.approx(0.0225 / 23)
+    assert compare.physics_step_for(0.02, 0.001) == pytest.approx(0.001)
+    assert compare.physics_step_for(0.0225, 0.001) <= 0.001
