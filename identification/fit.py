@@ -173,6 +173,39 @@ def _residuals(batch: im.Batch, traj: np.ndarray) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
+@dataclasses.dataclass(frozen=True)
+class Targets:
+    """`_residuals` as one gather: for a batch, the flat (L, N, 6) indices of the simulated
+    values the residual compares, the measured values and the weights (1 for angles,
+    RATE_WEIGHT_S for rates), in `_residuals`' order; the same numbers, without a Python
+    loop over logs and axes per evaluation."""
+
+    index: np.ndarray
+    measured: np.ndarray
+    weight: np.ndarray
+
+    @classmethod
+    def of(cls, batch: im.Batch) -> Targets:
+        nmax = batch.omega_rad_s.shape[1]
+        index, measured, weight = [], [], []
+        for i, lg in enumerate(batch.logs):
+            a, b = lg.window
+            rows = np.arange(1, b - a)
+            for j, axis in enumerate(AXES):
+                if axis not in lg.free:
+                    continue
+                for col, data, w in ((j, lg.attitude[a + 1:b, j], 1.0), (3 + j, lg.rates[a + 1:b, j], RATE_WEIGHT_S)):
+                    index.append((i * nmax + rows) * 6 + col)
+                    measured.append(data)
+                    weight.append(np.full(len(rows), w))
+        return cls(np.concatenate(index), np.concatenate(measured), np.concatenate(weight))
+
+    def residuals(self, traj: np.ndarray) -> np.ndarray:
+        """(B, M) residuals for trajectories (B, L, N, 6), NaN replaced by 10 (as the fit does)."""
+        res = (traj.reshape(len(traj), -1)[:, self.index] - self.measured) * self.weight
+        return np.nan_to_num(res, nan=10.0, copy=False)
+
+
 def nrmse_fit(measured: np.ndarray, model: np.ndarray) -> float:
     """The "compare" fit of system identification: 100 (1 - |y - y_hat| / |y - mean(y)|) [%]."""
     den = np.linalg.norm(measured - measured.mean())
@@ -230,7 +263,7 @@ def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), const
         batch = im.Batch.pack(whole)
         vals = res.values()
         params = {k: np.array([v]) for k, v in vals.items() if k not in ("b", "d", "d_cg")}
-        best = im.simulate(batch, params, constants)[0]
+        best = im.simulate(batch, params, constants, window_only=True)[0]
         return dataclasses.replace(res, per_log=per_log_fit(batch, best))
     single = [lg for lg in logs if len(lg.free) == 1]
     if names is None and single and len(single) < len(logs):
@@ -290,8 +323,13 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
             out[n] = xs[:, j]
         return out
 
+    targets = Targets.of(batch)
+
+    def residuals(xs: np.ndarray) -> np.ndarray:
+        return targets.residuals(im.simulate(batch, params(xs), constants, window_only=True))
+
     def fun(x):
-        return np.nan_to_num(_residuals(batch, im.simulate(batch, params(x[None]), constants))[0], nan=10.0)
+        return residuals(x[None])[0]
 
     def jac(x):
         h = 1e-6 * scale
@@ -302,7 +340,7 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
         if np.any(flip):  # at the upper bound: step down instead
             xs[1:][flip, np.flatnonzero(flip)] = x[flip] - h[flip]
             steps = xs[1:].diagonal() - x
-        res = np.nan_to_num(_residuals(batch, im.simulate(batch, params(xs), constants)), nan=10.0)
+        res = residuals(xs)
         return ((res[1:] - res[0]) / steps[:, None]).T
 
     sol = least_squares(fun, x0, jac=jac, bounds=(bounds[:, 0], bounds[:, 1]), method="trf", x_scale=scale,
@@ -333,7 +371,7 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
         ident = bool(rank_ok and not at_bound and np.isfinite(ci) and ci < 0.5 * max(abs(sol.x[k]), 1e-12)
                      and (others.size == 0 or others.max() < 0.99))
         params_out.append(Parameter(n, float(sol.x[k]), float(ci), im.UNITS[n], at_bound, ident, float(x0[k])))
-    best = im.simulate(batch, params(sol.x[None]), constants)[0]
+    best = im.simulate(batch, params(sol.x[None]), constants, window_only=True)[0]
     fixed = {k: float(v) for k, v in values.items() if k not in names}
     fixed.update(b=constants.b, d=constants.d, d_cg=constants.d_cg)
     return FitResult(parameters=tuple(params_out), fixed=fixed, correlation=corr, per_log=per_log_fit(batch, best),

@@ -1,5 +1,6 @@
 """The identification model: the corrected Gamma model plus the rig's extras, simulated
-for many parameter sets and logs at once (numpy, RK4).
+for many parameter sets and logs at once (RK4; compiled in `fastsim`, the numpy version
+`simulate_reference` kept as its reference).
 
 State per log: (phi, theta, psi, p, q, r) and, with a motor lag, the four rotor speeds.
 Inputs: the logged rotor commands, held over each row.  Torques follow from
@@ -21,6 +22,7 @@ import math
 
 import numpy as np
 
+from quad3dof.identification import fastsim
 from quad3dof.identification.logs import Log
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 from quad3dof.twin.model import AXES
@@ -128,9 +130,9 @@ def _rhs(x, w, P, c: Constants, free):
     return np.stack([p + s * np.tan(th), q * cp - r * sp, s / ct, pd, qd, rd], axis=-1)
 
 
-def simulate(batch: Batch, params: dict[str, np.ndarray], c: Constants) -> np.ndarray:
-    """Trajectories for B parameter sets: (B, L, N, 6) of (phi, theta, psi, rate1..3), where
-    the rates are Euler rates for logs whose rates are Euler rates, body rates otherwise."""
+def simulate_reference(batch: Batch, params: dict[str, np.ndarray], c: Constants) -> np.ndarray:
+    """`simulate` in numpy, all logs stepped together (a Python loop over rows): the
+    reference the compiled version is tested against."""
     bsz = len(next(iter(params.values())))
     P = {k: np.asarray(v, dtype=float).reshape(bsz, 1) for k, v in params.items()}
     nmax = batch.omega_rad_s.shape[1]
@@ -169,6 +171,37 @@ def simulate(batch: Batch, params: dict[str, np.ndarray], c: Constants) -> np.nd
     s = q * np.sin(phi) + r * np.cos(phi)
     euler = np.stack([p + s * np.tan(th), q * np.cos(phi) - r * np.sin(phi), s / np.cos(th)], axis=-1)
     out[..., 3:] = np.where(eu, euler, out[..., 3:])
+    return out
+
+
+def simulate(batch: Batch, params: dict[str, np.ndarray], c: Constants, window_only: bool = False,
+             parallel: bool = False) -> np.ndarray:
+    """Trajectories for B parameter sets: (B, L, N, 6) of (phi, theta, psi, rate1..3), where
+    the rates are Euler rates for logs whose rates are Euler rates, body rates otherwise.
+
+    params: every name of `fastsim.PARAM_NAMES` (the Gamma and the extras), each (B,) or a
+    scalar.  Compiled (`fastsim`), same numbers as `simulate_reference` to rounding.
+    window_only: simulate each log only over its window (rows batch.n[i]); the padded rows
+    after it are NaN.  parallel: spread the trajectories over numba's threads; the result
+    does not depend on it (off by default: on the loaded 2-core machine the fit's batches
+    ran no faster with it, bench/identify_speed.py).
+    """
+    bsz = max(np.size(params[k]) for k in fastsim.PARAM_NAMES)
+    P = np.empty((bsz, len(fastsim.PARAM_NAMES)))
+    for j, k in enumerate(fastsim.PARAM_NAMES):
+        P[:, j] = np.asarray(params[k], dtype=float).reshape(-1)
+    nl, nmax = batch.omega_rad_s.shape[:2]
+    if window_only:
+        rows = np.asarray(batch.n, dtype=np.int64)
+        out = np.full((bsz, nl, nmax, 6), np.nan)
+    else:
+        rows = np.full(nl, nmax, dtype=np.int64)
+        out = np.empty((bsz, nl, nmax, 6))
+    run = fastsim._run_parallel if parallel else fastsim._run_serial
+    run(P, np.ascontiguousarray(batch.x0, dtype=float), np.ascontiguousarray(batch.omega_rad_s, dtype=float),
+        np.ascontiguousarray(batch.free, dtype=float), np.ascontiguousarray(batch.dt, dtype=float),
+        np.ascontiguousarray(batch.euler_out, dtype=np.bool_), rows, bool(np.any(P[:, fastsim.TAU] > 0)),
+        c.b * c.d_cg, float(c.d), SUBSTEPS, COULOMB_SMOOTH, PITCH_CLAMP, RATE_CLAMP, out)
     return out
 
 
