@@ -14,6 +14,7 @@ from pathlib import Path
 
 from quad3dof.control.registry import CONTROLLERS
 from quad3dof.twin.ahrs import RATE_KINDS, AhrsConfig
+from quad3dof.twin import faults as faultlib
 from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import RunPlan
@@ -92,7 +93,7 @@ class Scenario:
 
 _TOP = {"name": str, "description": str, "variant": str, "design_variant": str, "controller": str, "duration_s": float,
         "rate_hz": float, "delay_ticks": int, "seed": int, "initial": dict, "setpoint": dict, "ahrs": dict,
-        "disturbance": list, "expect": dict}
+        "disturbance": list, "fault": list, "expect": dict}
 _INITIAL = {"attitude_deg": (float, 3), "rates_dps": (float, 3)}
 _SETPOINT = {"type": str, "attitude_deg": (float, 3), "amplitude_deg": (float, 3), "frequency_hz": float,
              "start_s": float}
@@ -199,7 +200,8 @@ def parse(src: str, doc: dict) -> Scenario:
     plan = RunPlan(duration_s=top["duration_s"], rate_hz=top.get("rate_hz", 50.0),
                    delay_ticks=top.get("delay_ticks", 0), attitude0_deg=initial.get("attitude_deg", (0.0, 0.0, 0.0)),
                    rates0_dps=initial.get("rates_dps", (0.0, 0.0, 0.0)), setpoint=setpoint,
-                   rotor_steps=tuple(rotor_steps), torque_pulses=tuple(pulses), ahrs=ahrs, seed=top.get("seed", 0))
+                   rotor_steps=tuple(rotor_steps), torque_pulses=tuple(pulses), ahrs=ahrs, seed=top.get("seed", 0),
+                   faults=faultlib.parse(src, top.get("fault", [])))
     return Scenario(name=top["name"], description=top.get("description", ""), variant=top.get("variant", "nominal"),
                     design_variant=top.get("design_variant"), controller=top.get("controller", "lqir-dg"), plan=plan, expect=Expect(**expect), source=src)
 

@@ -90,6 +90,7 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         reason, interrupted = None, False
     except loop.DivergedRun as exc:
         traj, reason, interrupted = exc.trajectory, str(exc), False
+        summary["diverged"] = {"t_s": exc.t_s, "quantity": exc.quantity, "reason": exc.reason}
     except loop.InterruptedRun as exc:
         traj, reason, interrupted = exc.trajectory, str(exc), True
     summary["metrics"] = registry.json_ready(metrics.summary(
@@ -99,4 +100,6 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
     summary["status"] = status
     summary["complete"] = not interrupted
     summary["failures"] = fails
+    if plan.faults:  # each fault's window and the evidence that it took effect
+        summary["faults"] = [e.as_dict() for e in traj.faults]
     return RunResult(rig, traj, summary, status)

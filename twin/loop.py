@@ -7,11 +7,19 @@ with a zero-order hold, optionally one tick late (computation delay).  Each tick
 2. ask the commander for rotor speed commands [rpm];
 3. add scheduled rotor-speed disturbances, clip to the ESC range, hold for the tick;
 4. apply scheduled body-torque disturbances; step the physics;
-5. refuse to go on when anything is non-finite, MuJoCo warned, or an angle left its range.
+5. refuse to go on when anything is non-finite, MuJoCo warned (any mjtWarning: MuJoCo
+   resets a bad state and goes on; the run stops instead), or an angle left its range.
+
+Faults (twin/faults.py) are compiled into per-tick arrays before the loop and act at three
+stages: the AHRS sample (followed by a guard that rejects non-finite or out-of-range
+samples and holds the last good one), the rotor commands (delay, tighter ESC range, stuck
+rotor), and the model (thrust gain, friction, mass edited at the window edges on a copy of
+the model).  Without faults the loop runs the same code as before them.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
@@ -21,7 +29,9 @@ import mujoco
 import numpy as np
 
 from quad3dof.twin.ahrs import AhrsConfig
+from quad3dof.twin import faults as faultlib
 from quad3dof.twin.errors import DivergenceError, InputError
+from quad3dof.twin.faults import Fault, FaultEffect
 from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import (RotorSpeedStep, Setpoint, TorquePulse, rotor_disturbance_rpm,
                                     torque_disturbance_nm)
@@ -83,6 +93,7 @@ class RunPlan:
         ahrs: AHRS noise model.
         seed: seed of the AHRS noise.
         record_poses: keep every body's world pose per tick (for recordings).
+        faults: injected faults (twin/faults.py); each must change the run (IneffectiveFault).
     """
 
     duration_s: float
@@ -97,6 +108,7 @@ class RunPlan:
     ahrs: AhrsConfig = AhrsConfig()
     seed: int = 0
     record_poses: bool = True
+    faults: tuple[Fault, ...] = ()
 
     def __post_init__(self) -> None:
         if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -105,6 +117,11 @@ class RunPlan:
             raise InputError("delay_ticks", "0 or 1", self.delay_ticks)
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise InputError("seed", "a non-negative integer", self.seed)
+        if not isinstance(self.faults, tuple) or not all(isinstance(f, Fault) for f in self.faults):
+            raise InputError("faults", "a tuple of twin.faults.Fault", self.faults)
+        names = [f.name for f in self.faults]
+        if len(set(names)) != len(names):
+            raise InputError("faults", "distinct fault names", names)
 
     def n_ticks(self) -> int:
         """Number of controller ticks (rows of the trajectory)."""
@@ -128,6 +145,12 @@ class Trajectory:
         saturated: any rotor command clipped (n,).
         poses: world pose of RECORDED_BODIES per tick, (n, 7, 7) as pos xyz + quat wxyz; or None.
         rate_hz: controller rate [Hz].
+        ahrs_raw: AHRS output before AHRS faults (n, 6); None without them.
+        ahrs_rejected: samples the guard rejected, the last good one given instead (n,); None
+            without AHRS faults.
+        omega_req_rpm: rotor commands after disturbance and clipping, before command faults
+            (latency, jitter, saturation, stuck rotor) (n, 4) [rpm]; None without them.
+        faults: per fault, whether it took effect and the evidence.
     """
 
     t_s: np.ndarray
@@ -142,14 +165,24 @@ class Trajectory:
     saturated: np.ndarray
     poses: np.ndarray | None
     rate_hz: float
+    ahrs_raw: np.ndarray | None = None
+    ahrs_rejected: np.ndarray | None = None
+    omega_req_rpm: np.ndarray | None = None
+    faults: tuple[FaultEffect, ...] = ()
 
 
 class DivergedRun(DivergenceError):
-    """A divergence with the trajectory up to (excluding) the offending tick."""
+    """A divergence with the trajectory up to (excluding) the offending tick.
 
-    def __init__(self, t_s: float, reason: str, trajectory: Trajectory) -> None:
+    Attributes:
+        quantity: the first offending quantity (e.g. "state q", "torque command L",
+            "rotor command 2", "MuJoCo warning BADQACC", "pitch").
+    """
+
+    def __init__(self, t_s: float, reason: str, trajectory: Trajectory, quantity: str = "") -> None:
         super().__init__(t_s, reason)
         self.trajectory = trajectory
+        self.quantity = quantity
 
 
 class InterruptedRun(Exception):
@@ -215,8 +248,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         DivergedRun: non-finite state or command, a MuJoCo warning, pitch beyond
             PITCH_LIMIT_DEG; carries the trajectory up to the failure.
         InterruptedRun: should_stop answered True; carries the trajectory up to that tick.
+        IneffectiveFault: a fault that changed nothing during its window (an InputError).
     """
-    model = rig.model
+    model = copy.copy(rig.model) if faultlib.needs_model_copy(plan.faults) else rig.model
     nstep = steps_per_tick(rig.timestep_s, plan.rate_hz)
     n = plan.n_ticks()
     dt_tick = 1.0 / plan.rate_hz
@@ -231,6 +265,30 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     torque_dist = torque_disturbance_nm(plan.torque_pulses, t)
     has_torque_dist = bool(np.any(torque_dist))
     euler_output = plan.ahrs.rates == "euler"
+    sch = faultlib.compile_faults(plan.faults, rig, model, t, plan.seed, plan.delay_ticks, hover) if plan.faults else None
+    if sch is not None and sch.torque_add is not None:
+        torque_dist = torque_dist + sch.torque_add
+        has_torque_dist = True
+    ahrs_faulty = sch is not None and sch.ahrs
+    cmd_faulty = sch is not None and sch.command
+    events = None if sch is None else sch.events
+    if ahrs_faulty:
+        noise_add, rate_scale, hold, g_chan, g_val = sch.noise_add, sch.rate_scale, sch.hold, sch.garbage_chan, sch.garbage_val
+        ahrs_raw, rejected = np.empty((n, 6)), np.zeros(n, dtype=bool)
+        prev_out = last_good = None
+        angle_max, rate_max = math.pi, faultlib.RATE_RANGE_RAD_S
+    else:
+        ahrs_raw = rejected = None
+    if cmd_faulty:
+        delay = sch.delay if sch.delay is not None else np.full(n, plan.delay_ticks, dtype=np.int64)
+        delay = delay.tolist()
+        esc_lo = None if sch.lo is None else sch.lo.tolist()
+        esc_hi = None if sch.hi is None else sch.hi.tolist()
+        stuck = None if sch.stuck is None else [[(i, v) for i, v in enumerate(row) if v == v] for row in sch.stuck.tolist()]
+        req, dly = np.empty((n, 4)), np.empty((n, 4))
+        applied = -1
+    else:
+        req = dly = None
 
     state = np.empty((n, 6))
     measured = np.empty((n, 6))
@@ -255,31 +313,68 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     has_rotor_dist = bool(np.any(rotor_dist))
     ctrl, b = data.ctrl, rig.rotors.b
     thrust_act, spin_act = rig.thrust_act, rig.spin_act
-    qacc_warning = int(mujoco.mjtWarning.mjWARN_BADQACC)
+    warn_count = warn.number  # a view: every mjtWarning, not only BADQACC
 
     def poses_upto(k: int) -> np.ndarray | None:
         return None if pose_pos is None else np.concatenate([pose_pos[:k], pose_quat[:k]], axis=2)
 
-    def fail(k: int, reason: str, kind: type = DivergedRun) -> DivergedRun | InterruptedRun:
+    def trajectory(k: int) -> Trajectory:
         omega_act[:k] *= RPM_PER_RAD_S
-        traj = Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
-                          torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz)
-        return kind(k * dt_tick, reason, traj)
+        effects = () if sch is None else faultlib.effects(
+            plan.faults, sch, t, state[:k], ahrs_raw, measured, rejected, req, dly if dly is not None else omega_cmd,
+            omega_cmd, k, rig.rotors.b)
+        cut = (lambda a: None if a is None else a[:k])
+        return Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
+                          torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz,
+                          cut(ahrs_raw), cut(rejected), cut(req), effects)
+
+    def fail(k: int, reason: str, kind: type = DivergedRun, quantity: str = "") -> DivergedRun | InterruptedRun:
+        if kind is DivergedRun:
+            return DivergedRun(k * dt_tick, reason, trajectory(k), quantity)
+        return kind(k * dt_tick, reason, trajectory(k))
 
     for k in range(n):
         if should_stop is not None and should_stop():
             raise fail(k, "stop requested", InterruptedRun)
+        if events is not None and k in events:
+            for edit in events[k]:
+                edit(model)
         x = attitude(rig, data)
         if not math.isfinite(x.sum()):
             bad = ("phi", "theta", "psi", "p", "q", "r")[int(np.argmin(np.isfinite(x)))]
-            raise fail(k, f"state {bad} is not finite")
+            raise fail(k, f"state {bad} is not finite", quantity=f"state {bad}")
         if abs(x[1]) > pitch_limit:
-            raise fail(k, f"|pitch| = {math.degrees(abs(x[1])):.1f} deg beyond {PITCH_LIMIT_DEG} deg (gimbal lock)")
+            raise fail(k, f"|pitch| = {math.degrees(abs(x[1])):.1f} deg beyond {PITCH_LIMIT_DEG} deg (gimbal lock)",
+                       quantity="pitch")
         state[k] = x
         y = x + noise[k]
         if euler_output:
             y[3:] = euler_rates(x[0], x[1], x[3:]) + noise[k, 3:]
         y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
+        if ahrs_faulty:
+            ahrs_raw[k] = y
+            if rate_scale is not None:
+                y[3:] += rate_scale[k] * (y[3:] - noise[k, 3:])
+            if noise_add is not None:
+                y += noise_add[k]
+                y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
+            if hold is not None and hold[k] and prev_out is not None:
+                y = prev_out.copy()
+            prev_out = y
+            if g_chan is not None and g_chan[k] >= 0:
+                y = y.copy()
+                y[g_chan[k]] = g_val[k]
+            # the sample guard: a non-finite or impossible sample never reaches the controller
+            if not (math.isfinite(y.sum()) and abs(y[0]) <= angle_max and abs(y[1]) <= angle_max
+                    and abs(y[2]) <= angle_max and abs(y[3]) <= rate_max and abs(y[4]) <= rate_max
+                    and abs(y[5]) <= rate_max):
+                rejected[k] = True
+                if last_good is None:
+                    raise fail(k, f"AHRS sample {y.tolist()} is not finite or out of range and there is no good "
+                               "sample to hold", quantity="AHRS sample")
+                y = last_good.copy()
+            else:
+                last_good = y
         measured[k] = y
         omega_act[k] = data.qvel[rotor_dof]
         if pose_pos is not None:
@@ -294,11 +389,28 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         torque_cmd[k] = u
         # per-tick work on 4 floats is cheaper in Python than in numpy
         cmd = (cmd + rotor_dist[k]).tolist() if has_rotor_dist else cmd.tolist()
-        if not math.isfinite(sum(cmd)):
-            raise fail(k, f"rotor command {cmd} is not finite")
+        if not math.isfinite(sum(cmd)):  # checked before anything reaches data.ctrl
+            reason, quantity = _non_finite_command(u, cmd)
+            raise fail(k, reason, quantity=quantity)
         clipped = [lo if v < lo else hi if v > hi else v for v in cmd]
         saturated[k] = clipped != cmd
-        if plan.delay_ticks:
+        if cmd_faulty:
+            req[k] = clipped
+            applied = max(applied, k - delay[k])  # jitter never sends an older command than the last one
+            if applied >= 0:
+                held = req[applied].tolist()
+            else:
+                held = [float(hover)] * 4 if plan.omega0_rpm is None else [float(v) for v in plan.omega0_rpm]
+            dly[k] = held
+            if esc_lo is not None:
+                lo_k, hi_k = esc_lo[k], esc_hi[k]
+                tight = [lo_k[i] if held[i] < lo_k[i] else hi_k[i] if held[i] > hi_k[i] else held[i] for i in range(4)]
+                saturated[k] = saturated[k] or tight != held
+                held = tight
+            if stuck is not None:
+                for i, v in stuck[k]:
+                    held[i] = v
+        elif plan.delay_ticks:
             held, pending = pending, clipped
         else:
             held = clipped
@@ -311,14 +423,55 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             xmat = data.xmat[quad].reshape(3, 3)
             data.xfrc_applied[quad, 3:] = xmat @ torque_dist[k]
         mujoco.mj_step(model, data, nstep)
-        if warn[qacc_warning].number:
-            dof = int(warn[qacc_warning].lastinfo)
-            joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[dof])) if 0 <= dof < model.nv else "?"
-            raise fail(k + 1, f"MuJoCo found a NaN, Inf or huge acceleration of joint {joint} (it resets such "
-                       "a state; the run stops instead)")
-    omega_act *= RPM_PER_RAD_S
-    return Trajectory(t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist,
-                      saturated, poses_upto(n), plan.rate_hz)
+        if warn_count.any():
+            reason, quantity = _warning(model, warn)
+            raise fail(k + 1, reason, quantity=quantity)
+    traj = trajectory(n)
+    for e in traj.faults:
+        if not e.took_effect:
+            raise faultlib.IneffectiveFault(e, traj)
+    return traj
+
+
+_WARNING_TEXT = {
+    "INERTIA": "a body's inertia is not positive definite or violates the triangle inequality",
+    "CONTACTFULL": "the contact buffer is full",
+    "CNSTRFULL": "the constraint buffer is full (model memory too small)",
+    "BADQPOS": "a NaN, Inf or huge joint position",
+    "BADQVEL": "a NaN, Inf or huge joint velocity",
+    "BADQACC": "a NaN, Inf or huge acceleration",
+    "BADCTRL": "a NaN, Inf or huge control",
+}
+
+
+def _warning(model: mujoco.MjModel, warn) -> tuple[str, str]:
+    """The first MuJoCo warning raised, as (reason, quantity)."""
+    for label, w in mujoco.mjtWarning.__members__.items():
+        if w == mujoco.mjtWarning.mjNWARNING or not warn[int(w)].number:
+            continue
+        name = label.removeprefix("mjWARN_")
+        info = int(warn[int(w)].lastinfo)
+        where = ""
+        if name in ("BADQPOS", "BADQVEL", "BADQACC") and 0 <= info < model.nv:
+            where = f" of joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[info]))}"
+        elif name == "BADCTRL" and 0 <= info < model.nu:
+            where = f" of actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, info)}"
+        text = _WARNING_TEXT.get(name, "a warning")
+        return (f"MuJoCo warning {name}: {text}{where} (MuJoCo resets or goes on; the run stops instead)",
+                f"MuJoCo warning {name}")
+    return "MuJoCo warning (unknown)", "MuJoCo warning"
+
+
+def _non_finite_command(u, cmd: list[float]) -> tuple[str, str]:
+    """Which command was not finite first: a body torque, else a rotor speed; (reason, quantity)."""
+    u = np.asarray(u, dtype=float).reshape(-1)
+    for i, name in enumerate(("L", "M", "N")[:len(u)]):
+        if not math.isfinite(u[i]):
+            return f"torque command {name} = {u[i]} is not finite (rotor commands {cmd})", f"torque command {name}"
+    for i, v in enumerate(cmd):
+        if not math.isfinite(v):
+            return f"rotor command {i + 1} = {v} is not finite (rotor commands {cmd})", f"rotor command {i + 1}"
+    return f"rotor command {cmd} is not finite", "rotor command"
 
 
 class Playback:

@@ -1,0 +1,557 @@
+"""Fault injection: faults as data, compiled once into per-tick arrays for the one loop.
+
+A fault is a named kind with a window [start_s, start_s + duration_s) and a severity whose
+meaning and unit depend on the kind (`KINDS`).  `compile_faults` turns a plan's faults into
+a `FaultSchedule` (per-tick masks and arrays, plus model edits at the window edges) that
+`twin.loop.simulate` applies; `effects` then checks, for every fault, that it changed the
+signal or the model it acts on during its window.  A fault that changes nothing (a window
+past the run, a frozen AHRS on a rig at rest without noise, a saturation that never binds,
+extra friction on a frictionless joint) is an error, `IneffectiveFault`, not a silent pass.
+
+Where each kind acts (the loop's order per tick):
+
+- AHRS stage (the sample the controller gets): ahrs-noise-burst, gyro-bias, gyro-scale are
+  added to the sample; ahrs-frozen, ahrs-slow, ahrs-dropout repeat the previous output;
+  ahrs-nan replaces one channel by NaN, +-Inf or 1e6.  The loop's sample guard rejects any
+  non-finite or out-of-range sample (angles beyond +-pi, rates beyond the UM7 gyro's
+  +-2000 deg/s) and hands the controller the last good sample; rejections are recorded.
+- command stage (between the commander and the motors): latency and jitter delay the
+  commands, rotor-saturation clips them to a tighter range, rotor-stuck replaces one rotor's
+  command by a fixed speed.
+- physics: rotor-thrust-loss scales a thrust actuator's gain (thrust and drag torque, as a
+  damaged propeller), torque-pulse adds a body torque, friction-change scales the gimbal
+  joints' Coulomb friction, added-mass puts a point mass on an arm (mass, CG and inertia of
+  the body change; `mj_setConst` recomputes the derived constants).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.model import AXES, Rig
+from quad3dof.twin.units import DEG_PER_RAD
+
+#: AHRS sample guard: largest plausible |rate| [rad/s] (UM7 gyro full scale, 2000 deg/s).
+RATE_RANGE_RAD_S = 2000.0 / DEG_PER_RAD
+#: ahrs-noise-burst: rate noise [deg/s] per deg of angle noise (the default AHRS's 0.3 / 0.05).
+BURST_RATE_PER_ANGLE = 6.0
+#: added-mass: distance of the point mass from the pivot along the rotor's arm [m].
+ADDED_MASS_ARM_M = 0.1
+#: the values ahrs-nan writes into a channel, in turn.
+GARBAGE_VALUES = (math.nan, math.inf, -math.inf, 1e6)
+
+
+@dataclasses.dataclass(frozen=True)
+class KindInfo:
+    """What the severity of a kind means and what the fault targets.
+
+    Attributes:
+        severity: meaning and unit of the severity.
+        target: "rotor" (rotor required), "rotor?" (optional, None = all four), "axis"
+            (required), "axis?" (optional, None = all three), or "" (no target).
+        integer: the severity must be a whole number.
+    """
+
+    severity: str
+    target: str
+    integer: bool = False
+
+
+KINDS: dict[str, KindInfo] = {
+    "rotor-thrust-loss": KindInfo("fraction of the rotor's thrust (and drag torque) lost, 0 < s <= 1; 1 = total loss",
+                                  "rotor"),
+    "rotor-stuck": KindInfo("speed the rotor is held at [rpm], inside the ESC range", "rotor"),
+    "rotor-saturation": KindInfo("headroom left about hover [rpm], s > 0: the ESC range narrows to "
+                                 "[hover - s, hover + s] (inside the normal range)", "rotor?"),
+    "latency": KindInfo("extra delay of the rotor commands [ticks], integer >= 1", "", True),
+    "jitter": KindInfo("largest extra delay [ticks], integer >= 1; each tick's delay is drawn from 0..s "
+                       "(commands never go back in time)", "", True),
+    "ahrs-noise-burst": KindInfo(f"extra white noise: s [deg] on angles, {BURST_RATE_PER_ANGLE:g} s [deg/s] on rates, "
+                                 "s > 0", ""),
+    "ahrs-frozen": KindInfo("1 (no magnitude: the AHRS repeats its output of the window's first tick)", ""),
+    "ahrs-dropout": KindInfo("fraction of samples dropped in the window, 0 < s <= 1 (a dropped sample repeats "
+                             "the previous output)", ""),
+    "ahrs-slow": KindInfo("the AHRS updates every s ticks, integer >= 2 (the others repeat the previous output)",
+                          "", True),
+    "gyro-bias": KindInfo("rate bias step [deg/s], non-zero", "axis?"),
+    "gyro-scale": KindInfo("rate scale error: the gyro reads (1 + s) times the rate, s > -1, non-zero", "axis?"),
+    "ahrs-nan": KindInfo("fraction of samples in the window replaced by garbage (NaN, +-Inf, 1e6 in one channel), "
+                         "0 < s <= 1", ""),
+    "torque-pulse": KindInfo("body torque about the axis [N m], non-zero", "axis"),
+    "friction-change": KindInfo("factor on the gimbal joints' Coulomb friction, s >= 0, s != 1", "axis?"),
+    "added-mass": KindInfo(f"point mass [kg] on the rotor's arm, {ADDED_MASS_ARM_M:g} m from the pivot, s > 0",
+                           "rotor"),
+}
+KIND_NAMES = tuple(KINDS)
+_AHRS_HOLD_KINDS = ("ahrs-frozen", "ahrs-dropout", "ahrs-slow")
+
+
+@dataclasses.dataclass(frozen=True)
+class Fault:
+    """One fault.
+
+    Attributes:
+        kind: one of KIND_NAMES.
+        start_s: window start [s] (inclusive).
+        duration_s: window length [s]; the window is [start_s, start_s + duration_s).
+        severity: magnitude, meaning and unit per kind (KINDS[kind].severity).
+        rotor: target rotor 1..4 (conventions.md numbering) for rotor kinds.
+        axis: target axis (roll, pitch, yaw) for axis kinds.
+        name: label for reports (default: the kind).
+    """
+
+    kind: str
+    start_s: float
+    duration_s: float
+    severity: float = 1.0
+    rotor: int | None = None
+    axis: str | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        where = f"fault {self.name or self.kind}"
+        if self.kind not in KINDS:
+            raise InputError(f"{where}: kind", f"one of {', '.join(KIND_NAMES)}", self.kind)
+        info = KINDS[self.kind]
+        for key in ("start_s", "duration_s", "severity"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"{where}: {key}", "a finite number", v)
+            object.__setattr__(self, key, float(v))
+        if self.start_s < 0:
+            raise InputError(f"{where}: start_s", "a time >= 0 [s]", self.start_s)
+        if not self.duration_s > 0:
+            raise InputError(f"{where}: duration_s", "a duration > 0 [s]", self.duration_s)
+        if not isinstance(self.name, str):
+            raise InputError(f"{where}: name", "a string", self.name)
+        if not self.name:
+            object.__setattr__(self, "name", self.kind)
+        self._check_target(where, info)
+        s = self.severity
+        if info.integer and s != round(s):
+            raise InputError(f"{where}: severity", "a whole number of ticks", s)
+        ok = {"rotor-thrust-loss": 0 < s <= 1, "rotor-stuck": s > 0, "rotor-saturation": s > 0,
+              "latency": 1 <= s <= 1000, "jitter": 1 <= s <= 1000, "ahrs-noise-burst": s > 0, "ahrs-frozen": s == 1,
+              "ahrs-dropout": 0 < s <= 1, "ahrs-slow": 2 <= s <= 100000, "gyro-bias": s != 0,
+              "gyro-scale": s > -1 and s != 0, "ahrs-nan": 0 < s <= 1, "torque-pulse": s != 0,
+              "friction-change": s >= 0 and s != 1, "added-mass": s > 0}[self.kind]
+        if not ok:
+            raise InputError(f"{where}: severity", info.severity, s)
+
+    def _check_target(self, where: str, info: KindInfo) -> None:
+        wants = info.target.rstrip("?")
+        for key in ("rotor", "axis"):
+            v = getattr(self, key)
+            if key != wants and v is not None:
+                raise InputError(f"{where}: {key}", f"no {key} for kind {self.kind}", v)
+        if wants == "rotor":
+            v = self.rotor
+            if v is None and not info.target.endswith("?"):
+                raise InputError(f"{where}: rotor", "a rotor 1..4 (1 front, 2 left, 3 rear, 4 right)", "missing")
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 4):
+                raise InputError(f"{where}: rotor", "a rotor 1..4 (1 front, 2 left, 3 rear, 4 right)", v)
+        if wants == "axis":
+            v = self.axis
+            if v is None and not info.target.endswith("?"):
+                raise InputError(f"{where}: axis", f"one of {', '.join(AXES)}", "missing")
+            if v is not None and v not in AXES:
+                raise InputError(f"{where}: axis", f"one of {', '.join(AXES)}", v)
+
+    @property
+    def end_s(self) -> float:
+        """Window end [s] (exclusive)."""
+        return self.start_s + self.duration_s
+
+    def ticks(self, t_s: np.ndarray) -> np.ndarray:
+        """Boolean mask of the ticks inside the window."""
+        return (t_s >= self.start_s - 1e-9) & (t_s < self.end_s - 1e-9)
+
+    def rotors(self) -> list[int]:
+        """Zero-based rotor indices targeted."""
+        return list(range(4)) if self.rotor is None else [self.rotor - 1]
+
+    def axes(self) -> list[int]:
+        """Zero-based axis indices targeted."""
+        return list(range(3)) if self.axis is None else [AXES.index(self.axis)]
+
+
+_FAULT_KEYS = {"kind", "name", "start_s", "duration_s", "severity", "rotor", "axis"}
+
+
+def parse(src: str, tables) -> tuple[Fault, ...]:
+    """Faults from the `[[fault]]` tables of a scenario file (strict keys and types)."""
+    if not isinstance(tables, list):
+        raise InputError(f"{src}: fault", "an array of tables ([[fault]])", tables)
+    out = []
+    for i, t in enumerate(tables):
+        pre = f"{src}: fault[{i}]"
+        if not isinstance(t, dict):
+            raise InputError(pre, "a table ([[fault]])", t)
+        for key in t:
+            if key not in _FAULT_KEYS:
+                raise InputError(f"{pre}.{key}", f"a known key ({', '.join(sorted(_FAULT_KEYS))})", "unknown key")
+        for key in ("kind", "start_s", "duration_s"):
+            if key not in t:
+                raise InputError(f"{pre}.{key}", "present (required)", "missing")
+        for key in ("kind", "name", "axis"):
+            if key in t and not isinstance(t[key], str):
+                raise InputError(f"{pre}.{key}", "a string", t[key])
+        if t["kind"] not in KINDS:
+            raise InputError(f"{pre}.kind", f"one of {', '.join(KIND_NAMES)}", t["kind"])
+        try:
+            out.append(Fault(kind=t["kind"], start_s=t["start_s"], duration_s=t["duration_s"],
+                             severity=t.get("severity", 1.0), rotor=t.get("rotor"), axis=t.get("axis"),
+                             name=t.get("name", "")))
+        except InputError as exc:
+            raise InputError(f"{pre} ({exc.where})", exc.expected, exc.found) from None
+    names = [f.name for f in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f"{src}: fault", "distinct fault names (set name = ... on repeated kinds)", ", ".join(dup))
+    return tuple(out)
+
+
+@dataclasses.dataclass(frozen=True)
+class FaultEffect:
+    """Whether one fault took effect, and the evidence.
+
+    Attributes:
+        name: the fault's name.
+        kind: its kind.
+        start_s: window start [s].
+        end_s: window end [s].
+        window_ticks: ticks of the run inside the window.
+        effect_ticks: ticks at which the fault changed its signal (model faults: the ticks the
+            model was changed, when the change can act).
+        took_effect: effect_ticks > 0.
+        evidence: one line: what changed and by how much.
+    """
+
+    name: str
+    kind: str
+    start_s: float
+    end_s: float
+    window_ticks: int
+    effect_ticks: int
+    took_effect: bool
+    evidence: str
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class IneffectiveFault(InputError):
+    """A fault that changed nothing during its window; carries the trajectory."""
+
+    def __init__(self, effect: FaultEffect, trajectory) -> None:
+        super().__init__(f"fault {effect.name} ({effect.kind}, {effect.start_s:g}-{effect.end_s:g} s)",
+                         "a fault that changes the run during its window", f"no effect: {effect.evidence}")
+        self.effect = effect
+        self.trajectory = trajectory
+
+
+@dataclasses.dataclass
+class FaultSchedule:
+    """Per-tick fault data for the loop; None where no fault of that stage exists.
+
+    Attributes:
+        noise_add: (n, 6) added to the AHRS noise (bursts, gyro bias) [rad, rad/s].
+        rate_scale: (n, 3) s of gyro-scale per tick: the sample's rates gain s times the true rate.
+        hold: (n,) the AHRS repeats its previous output at these ticks.
+        garbage_chan: (n,) channel 0..5 replaced by garbage, -1 for none.
+        garbage_val: (n,) the garbage value.
+        delay: (n,) total command delay per tick [ticks] (plan delay plus latency/jitter).
+        lo, hi: (n, 4) ESC range per tick [rpm].
+        stuck: (n, 4) speed a rotor is held at [rpm], NaN where not stuck.
+        torque_add: (n, 3) body torque of torque-pulse faults [N m].
+        delay_base: the plan's computation delay [ticks].
+        events: tick -> model edits applied at the top of that tick (window edges).
+        per_fault: per fault, the arrays that `effects` needs.
+    """
+
+    n: int
+    noise_add: np.ndarray | None = None
+    rate_scale: np.ndarray | None = None
+    hold: np.ndarray | None = None
+    garbage_chan: np.ndarray | None = None
+    garbage_val: np.ndarray | None = None
+    delay: np.ndarray | None = None
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
+    stuck: np.ndarray | None = None
+    torque_add: np.ndarray | None = None
+    delay_base: int = 0
+    events: dict | None = None
+    per_fault: list = dataclasses.field(default_factory=list)
+
+    @property
+    def ahrs(self) -> bool:
+        """Any fault at the AHRS stage (the loop then runs the sample guard)."""
+        return any(a is not None for a in (self.noise_add, self.rate_scale, self.hold, self.garbage_chan))
+
+    @property
+    def command(self) -> bool:
+        """Any fault at the command stage."""
+        return any(a is not None for a in (self.delay, self.lo, self.stuck))
+
+
+def _rng(seed: int, index: int) -> np.random.Generator:
+    """The fault's own stream: adding a fault does not change the AHRS noise or other faults."""
+    return np.random.default_rng([seed, 0xFA17, index])
+
+
+def _added_mass_inertial(model: mujoco.MjModel, body: int, mass_kg: float, pos_m: np.ndarray):
+    """Mass, CG, principal inertia and its frame of `body` with a point mass at pos_m (body frame)."""
+    m0 = float(model.body_mass[body])
+    c0 = np.array(model.body_ipos[body], dtype=float)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, model.body_iquat[body])
+    rot = rot.reshape(3, 3)
+    tensor = rot @ np.diag(model.body_inertia[body]) @ rot.T  # about c0, body axes
+    m1 = m0 + mass_kg
+    c1 = (m0 * c0 + mass_kg * pos_m) / m1
+
+    def shift(m, r):
+        return m * (float(r @ r) * np.eye(3) - np.outer(r, r))
+
+    tensor = tensor + shift(m0, c0 - c1) + shift(mass_kg, pos_m - c1)
+    vals, vecs = np.linalg.eigh(tensor)
+    if np.linalg.det(vecs) < 0:
+        vecs[:, 0] = -vecs[:, 0]
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, vecs.reshape(-1))
+    return m1, c1, vals, quat
+
+
+def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, seed: int, delay_ticks: int,
+                   hover_rpm: float) -> FaultSchedule:
+    """Per-tick arrays and model edits of a plan's faults.
+
+    Args:
+        faults: the plan's faults.
+        rig: the rig (rotor constants, indices).
+        model: the model the run steps (a copy of rig.model when faults edit it).
+        t_s: tick times (n,) [s].
+        seed: the plan's seed (each fault draws from its own stream of it).
+        delay_ticks: the plan's computation delay.
+        hover_rpm: centre of the rotor-saturation range [rpm].
+
+    Raises:
+        InputError: a fault that does not fit this rig (stuck speed outside the ESC range,
+            friction on a locked axis).
+    """
+    n = len(t_s)
+    sch = FaultSchedule(n, delay_base=delay_ticks)
+    lo0, hi0 = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
+    events: dict[int, list] = {}
+    scratch = None
+    for i, f in enumerate(faults):
+        mask = f.ticks(t_s)
+        idx = np.flatnonzero(mask)
+        k0 = int(idx[0]) if idx.size else None
+        k1 = int(idx[-1]) + 1 if idx.size else None
+        info: dict = {"mask": mask}
+        s = f.severity
+        where = f"fault {f.name} ({f.kind})"
+        if f.kind in ("ahrs-noise-burst", "gyro-bias"):
+            add = np.zeros((n, 6))
+            if f.kind == "ahrs-noise-burst":
+                rng = _rng(seed, i)
+                add[:, :3] = rng.standard_normal((n, 3)) * (s / DEG_PER_RAD)
+                add[:, 3:] = rng.standard_normal((n, 3)) * (BURST_RATE_PER_ANGLE * s / DEG_PER_RAD)
+            else:
+                for a in f.axes():
+                    add[:, 3 + a] = s / DEG_PER_RAD
+            add[~mask] = 0.0
+            sch.noise_add = add if sch.noise_add is None else sch.noise_add + add
+            info["add"] = add
+        elif f.kind == "gyro-scale":
+            sc = np.zeros((n, 3))
+            sc[np.ix_(mask, f.axes())] = s
+            sch.rate_scale = sc if sch.rate_scale is None else sch.rate_scale + sc
+        elif f.kind in _AHRS_HOLD_KINDS:
+            hold = np.zeros(n, dtype=bool)
+            if idx.size:
+                if f.kind == "ahrs-frozen":
+                    hold[idx[1:]] = True
+                elif f.kind == "ahrs-slow":
+                    hold[idx[(idx - k0) % int(s) != 0]] = True
+                else:
+                    hold[idx[_rng(seed, i).random(idx.size) < s]] = True
+            sch.hold = hold if sch.hold is None else sch.hold | hold
+            info["hold"] = hold
+        elif f.kind == "ahrs-nan":
+            if sch.garbage_chan is None:
+                sch.garbage_chan = np.full(n, -1, dtype=np.int64)
+                sch.garbage_val = np.zeros(n)
+            rng = _rng(seed, i)
+            pick = idx[rng.random(idx.size) < s] if s < 1 else idx
+            chans = rng.integers(0, 6, pick.size)
+            sch.garbage_chan[pick] = chans
+            sch.garbage_val[pick] = np.array(GARBAGE_VALUES)[np.arange(pick.size) % len(GARBAGE_VALUES)]
+            g = np.zeros(n, dtype=bool)
+            g[pick] = True
+            info["garbage"] = g
+        elif f.kind in ("latency", "jitter"):
+            if sch.delay is None:
+                sch.delay = np.full(n, delay_ticks, dtype=np.int64)
+            extra = np.zeros(n, dtype=np.int64)
+            extra[mask] = int(s) if f.kind == "latency" else _rng(seed, i).integers(0, int(s) + 1, idx.size)
+            sch.delay += extra
+        elif f.kind == "rotor-saturation":
+            if sch.lo is None:
+                sch.lo, sch.hi = np.full((n, 4), lo0), np.full((n, 4), hi0)
+            lo_f, hi_f = max(lo0, hover_rpm - s), min(hi0, hover_rpm + s)
+            for r in f.rotors():
+                sch.lo[mask, r] = np.maximum(sch.lo[mask, r], lo_f)
+                sch.hi[mask, r] = np.minimum(sch.hi[mask, r], hi_f)
+            info["range"] = (lo_f, hi_f)
+        elif f.kind == "torque-pulse":
+            tq = np.zeros((n, 3))
+            tq[mask, AXES.index(f.axis)] = s
+            sch.torque_add = tq if sch.torque_add is None else sch.torque_add + tq
+        elif f.kind == "rotor-stuck":
+            if not lo0 <= s <= hi0:
+                raise InputError(f"{where}: severity", f"a speed inside the ESC range [{lo0:g}, {hi0:g}] rpm", s)
+            if sch.stuck is None:
+                sch.stuck = np.full((n, 4), np.nan)
+            sch.stuck[mask, f.rotor - 1] = s
+        elif f.kind in ("rotor-thrust-loss", "friction-change", "added-mass") and idx.size:
+            if f.kind == "rotor-thrust-loss":
+                act = rig.thrust_act[f.rotor - 1]
+                g0 = float(model.actuator_gainprm[act, 0])
+                info["gain"] = (g0, g0 * (1 - s))
+                events.setdefault(k0, []).append(lambda m, a=act, g=g0 * (1 - s): m.actuator_gainprm.__setitem__((a, 0), g))
+                events.setdefault(k1, []).append(lambda m, a=act, g=g0: m.actuator_gainprm.__setitem__((a, 0), g))
+            elif f.kind == "friction-change":
+                dofs = []
+                for a in f.axes():
+                    if rig.dof_adr[a] < 0:
+                        if f.axis is not None:
+                            raise InputError(f"{where}: axis", f"a free axis of this variant ({', '.join(rig.free)})",
+                                             f.axis)
+                        continue
+                    dofs.append(rig.dof_adr[a])
+                fl0 = np.array(model.dof_frictionloss[dofs], dtype=float)
+                info["friction"] = (fl0, fl0 * s)
+                for k, vals in ((k0, fl0 * s), (k1, fl0)):
+                    events.setdefault(k, []).append(
+                        lambda m, d=tuple(dofs), v=vals: m.dof_frictionloss.__setitem__(list(d), v))
+            else:
+                body = rig.quad_body
+                rb = model.body_pos[model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                                        f"rotor{f.rotor}")]]
+                arm = np.array([rb[0], rb[1], 0.0])
+                pos = arm / np.linalg.norm(arm) * ADDED_MASS_ARM_M
+                if scratch is None:
+                    scratch = mujoco.MjData(model)
+                before = (float(model.body_mass[body]), np.array(model.body_ipos[body]),
+                          np.array(model.body_inertia[body]), np.array(model.body_iquat[body]))
+                after = _added_mass_inertial(model, body, s, pos)
+                info["mass"] = (before[0], after[0], pos)
+
+                def set_inertial(m, vals, b=body, sd=scratch):
+                    m.body_mass[b], m.body_ipos[b], m.body_inertia[b], m.body_iquat[b] = vals
+                    mujoco.mj_setConst(m, sd)
+
+                events.setdefault(k0, []).append(lambda m, v=after: set_inertial(m, v))
+                events.setdefault(k1, []).append(lambda m, v=before: set_inertial(m, v))
+        sch.per_fault.append(info)
+    events.pop(n, None)  # restoring after the last tick changes nothing
+    sch.events = events or None
+    return sch
+
+
+def needs_model_copy(faults) -> bool:
+    """Faults that edit the model (the loop then steps a copy, the rig's model stays as built)."""
+    return any(f.kind in ("rotor-thrust-loss", "friction-change", "added-mass") for f in faults)
+
+
+def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req, dly, sent,
+            n_done: int, b_thrust: float) -> tuple[FaultEffect, ...]:
+    """For every fault, whether it changed its signal or the model during its window (ticks < n_done).
+
+    Args:
+        raw: AHRS output before AHRS faults (n, 6), or None.
+        measured: what the controller got (n, 6).
+        rejected: samples the guard rejected (n,), or None.
+        req: rotor commands before command faults (n, 4), or None.
+        dly: the same after the delay (n, 4), or None.
+        sent: rotor commands sent (n, 4).
+        n_done: ticks run (less than n when the run diverged).
+        b_thrust: thrust factor b [N s^2/rad^2], for the thrust-loss evidence.
+    """
+    out = []
+    for f, info in zip(faults, sch.per_fault):
+        mask = info["mask"].copy()
+        mask[n_done:] = False
+        win = int(mask.sum())
+        k = np.flatnonzero(mask)
+        eff, ev = 0, ""
+        if win == 0:
+            ev = f"no tick of the run (0 to {t_s[n_done - 1] if n_done else 0:g} s) is inside the window"
+        elif f.kind in ("ahrs-noise-burst", "gyro-bias"):
+            add = info["add"][k]
+            eff = int(np.count_nonzero(np.any(add != 0, axis=1)))
+            ev = f"AHRS sample offset by up to {np.abs(add).max() * DEG_PER_RAD:.4g} deg or deg/s"
+        elif f.kind == "gyro-scale":
+            d = np.abs(f.severity * state[np.ix_(k, [3 + a for a in f.axes()])])
+            eff = int(np.count_nonzero(np.any(d > 0, axis=1)))
+            ev = f"rates read {1 + f.severity:g} x true; offset up to {d.max() * DEG_PER_RAD:.4g} deg/s"
+        elif f.kind in _AHRS_HOLD_KINDS:
+            h = info["hold"] & mask
+            if rejected is not None:
+                h &= ~rejected
+            hk = np.flatnonzero(h)
+            diff = np.abs(measured[hk] - raw[hk]) if hk.size else np.zeros((1, 6))
+            eff = int(np.count_nonzero(np.any(diff > 0, axis=1)))
+            ev = (f"{hk.size} stale samples, {eff} differ from the fresh sample, by up to "
+                  f"{diff[:, :3].max() * DEG_PER_RAD:.4g} deg, {diff[:, 3:].max() * DEG_PER_RAD:.4g} deg/s")
+        elif f.kind == "ahrs-nan":
+            g = info["garbage"] & mask
+            eff = int(np.count_nonzero(g & rejected)) if rejected is not None else 0
+            ev = f"{int(g.sum())} garbage samples, {eff} rejected by the guard (the last good sample held)"
+        elif f.kind in ("latency", "jitter"):
+            j = k - sch.delay_base
+            ok = j >= 0
+            diff = np.abs(dly[k[ok]] - req[j[ok]]) if ok.any() else np.zeros((1, 4))
+            eff = int(np.count_nonzero(np.any(diff > 0, axis=1)))
+            ev = f"delay up to {int(sch.delay[k].max())} ticks; commands differ from the undelayed ones by up to " \
+                 f"{diff.max():.4g} rpm"
+        elif f.kind == "rotor-saturation":
+            lo_f, hi_f = info["range"]
+            d = dly[np.ix_(k, f.rotors())]
+            over = np.maximum(d - hi_f, lo_f - d)
+            eff = int(np.count_nonzero(np.any(over > 0, axis=1)))
+            ev = f"range [{lo_f:.0f}, {hi_f:.0f}] rpm; commands beyond it by up to {max(over.max(), 0.0):.4g} rpm"
+        elif f.kind == "rotor-stuck":
+            r = f.rotor - 1
+            before = dly[k, r] if sch.lo is None else np.clip(dly[k, r], sch.lo[k, r], sch.hi[k, r])
+            diff = np.abs(before - f.severity)
+            eff = int(np.count_nonzero(diff > 0))
+            ev = f"rotor {f.rotor} held at {f.severity:g} rpm, up to {diff.max():.4g} rpm from its command"
+        elif f.kind == "torque-pulse":
+            eff = win
+            ev = f"{f.severity:g} N m about {f.axis} for {win} ticks"
+        elif f.kind == "rotor-thrust-loss":
+            g0, g1 = info["gain"]
+            eff = win if g1 != g0 else 0
+            w = sent[k, f.rotor - 1] * math.pi / 30.0
+            ev = (f"rotor {f.rotor} thrust gain {g0:g} -> {g1:g} for {win} ticks; commanded thrust reduced by up to "
+                  f"{(1 - g1 / g0) * b_thrust * float(np.max(w * w)):.4g} N")
+        elif f.kind == "friction-change":
+            fl0, fl1 = info["friction"]
+            eff = win if np.any(fl0 != fl1) else 0
+            ev = (f"Coulomb friction {np.array2string(fl0, precision=4)} -> {np.array2string(fl1, precision=4)} N m"
+                  + ("" if eff else " (nothing to scale)"))
+        elif f.kind == "added-mass":
+            m0, m1, pos = info["mass"]
+            eff = win
+            ev = f"body mass {m0:.4g} -> {m1:.4g} kg, point mass at {np.array2string(pos, precision=3)} m (body frame)"
+        out.append(FaultEffect(f.name, f.kind, f.start_s, f.end_s, win, eff, eff > 0, ev))
+    return tuple(out)
