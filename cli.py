@@ -51,6 +51,11 @@ def _versions_toml() -> str:
         f'{k} = "{v}"\n' for k, v in sorted(_versions().items()))
 
 
+def _versions_md() -> str:
+    """A last line for Markdown results: the software that wrote them."""
+    return "\n_Made with " + ", ".join(f"{k} {v}" for k, v in sorted(_versions().items())) + "._\n"
+
+
 def _finite_float(name: str):
     def conv(text: str) -> float:
         try:
@@ -80,7 +85,8 @@ def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool,
         from quad3dof import recording
 
         summary["recording_id"] = recording.write(out / f"{name}.rrd", rig, traj, name, seed,
-                                                  settings=summary["settings"], **overlay)
+                                                  settings=summary["settings"], versions=summary["versions"],
+                                                  **overlay)
     outputs.write_text(out / f"{name}.csv", logio.trajectory_csv(traj))
     outputs.write_json(out / f"{name}.json", summary)
 
@@ -120,7 +126,15 @@ def cmd_comparison(comp, args) -> int:
     if args.jobs < 1:
         raise InputError("--jobs", "an integer >= 1", args.jobs)
     changes = _plan_changes(args)
-    rows = comparison.run(comp, jobs=args.jobs, plan_changes=changes, model_path=args.model, progress=_progress)
+    from quad3dof.interrupt import StopRequest
+
+    total = len(comparison.members(comp, changes, args.model))
+    stop = StopRequest(f"{comp.name}: {total} runs in {args.jobs} process{'es' if args.jobs > 1 else ''}; SIGINT "
+                       "(Ctrl-C) or SIGTERM starts no more and writes the finished ones")
+    with stop.installed():  # SIGINT/SIGTERM: start no more runs, finish the running ones, write those
+        rows = comparison.run(comp, jobs=args.jobs, plan_changes=changes, model_path=args.model, progress=_progress,
+                              should_stop=stop)
+    complete = len(rows) == total
     tab = comparison.table(rows)
     out = Path(args.out) if args.out else Path("runs") / comp.name
     pngs = {s: plots.box_plot_png(s, rows) for s in tab}
@@ -137,19 +151,25 @@ def cmd_comparison(comp, args) -> int:
                    + [f"{r['rmse_roll_pitch_deg']:.9g}", f"{r['itse']:.9g}", f"{r['game_cost']:.9g}",
                       f"{r['saturation_time_s']:.9g}"])
     outputs.write_text(out / f"{comp.name}.csv", buf.getvalue())
-    outputs.write_text(out / f"{comp.name}.md", comparison.markdown(comp, tab) + "\n")
+    note = "" if complete else f"**Incomplete: stopped by {stop.name} after {len(rows)} of {total} runs.**\n\n"
+    outputs.write_text(out / f"{comp.name}.md", note + comparison.markdown(comp, tab) + "\n" + _versions_md())
     summary = {"settings": {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
                             "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,
                             "plan_changes": changes},
-               "versions": _versions(), "table": tab, "runs": rows, "complete": True}
+               "versions": _versions(), "table": tab, "runs": rows, "complete": complete,
+               "runs_done": len(rows), "runs_total": total}
     if not args.no_record:
         from quad3dof import recording
 
         recording.write_comparison(out / f"{comp.name}.rrd", comp.name, comp.seed, rows, pngs,
-                                   settings=summary["settings"])
+                                   settings=summary["settings"], versions=summary["versions"])
     outputs.write_json(out / f"{comp.name}.json", summary)
     print(comparison.markdown(comp, tab))
     print(f"-> {out}/")
+    if stop():
+        sys.stderr.write(f"quad3dof: {comp.name} stopped by {stop.name} after {len(rows)} of {total} runs; "
+                         f"partial results (complete: {str(complete).lower()}) -> {out}/\n")
+        return stop.exit_code
     return EXIT_OK
 
 

@@ -86,6 +86,14 @@ def _stream(rid: str) -> rr.RecordingStream:
     return rec
 
 
+def _provenance(rec: rr.RecordingStream, settings: dict | None, versions: dict | None) -> None:
+    """The settings (with the seed) and the software versions that made the recording, as a
+    static JSON text at "provenance"."""
+    if settings is not None or versions is not None:
+        text = json.dumps({"settings": settings, "versions": versions}, indent=2, sort_keys=True, default=str)
+        rec.log("provenance", rr.TextDocument(text), static=True)
+
+
 def _send_blueprint(rec: rr.RecordingStream, rid: str, bp: rrb.Blueprint) -> None:
     """Send a blueprint whose container and view ids follow from the recording id (Rerun
     draws them at random)."""
@@ -102,7 +110,7 @@ def _send_blueprint(rec: rr.RecordingStream, rid: str, bp: rrb.Blueprint) -> Non
 
 def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
           log_attitude_rad: np.ndarray | None = None, log_rates_rad_s: np.ndarray | None = None,
-          settings: dict | None = None) -> str:
+          settings: dict | None = None, versions: dict | None = None) -> str:
     """Write the recording of one run atomically.
 
     Args:
@@ -114,6 +122,7 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
         log_attitude_rad: for replays, the logged (phi, theta, psi) (n, 3) to overlay.
         log_rates_rad_s: for replays, the logged rates (n, 3) to overlay.
         settings: the run's settings (part of the recording id).
+        versions: the software versions, logged with the settings at "provenance".
 
     Returns:
         The recording id.
@@ -123,6 +132,7 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
         _send_blueprint(rec, rid, _blueprint(log_attitude_rad is not None))
+        _provenance(rec, settings, versions)
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
         _log_meshes(rec, rig, "rig", RECORDED_BODIES)
@@ -169,7 +179,7 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
 
 
 def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], pngs: dict[str, bytes],
-                     settings: dict | None = None) -> str:
+                     settings: dict | None = None, versions: dict | None = None) -> str:
     """A comparison's recording: the box plots as images and every run's RMSE on a
     "sample" sequence timeline, per scenario and controller.  Returns the recording id."""
     rid = recording_id(name, seed, settings)
@@ -179,6 +189,7 @@ def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], p
         views = [rrb.Spatial2DView(origin=f"plots/{s}", name=s) for s in pngs]
         series = [rrb.TimeSeriesView(origin=f"rmse/{s}", name=f"{s} RMSE [deg]") for s in pngs]
         _send_blueprint(rec, rid, rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views), rrb.Vertical(*series))))
+        _provenance(rec, settings, versions)
         for s, png in pngs.items():
             rec.log(f"plots/{s}", rr.EncodedImage(contents=png, media_type="image/png"), static=True)
         groups: dict[tuple[str, str], list[dict]] = {}

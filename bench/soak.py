@@ -19,9 +19,12 @@ The report gives that growth per window, measured and expected.  `--tracemalloc`
 traces Python allocations (about 3x slower): the traced size must stay flat across windows
 (the arrays are allocated once, before the first tick) and its peak near the expected size.
 
-The first minute (at most half a window) is left out of the first window's statistics (the scenario starts 10 deg
-off and settles within its 30 s).  The RMS of a window is over the three axes' errors
-(set-point minus true attitude) [deg].
+The first minute (at most half a window) is left out of the first window's statistics
+(the scenario starts 10 deg off and settles within its 30 s).  The RMS of a window is over
+the three axes' errors (set-point minus true attitude) [deg].  Drift is judged on the
+windows after the first (a slow controller may still be settling in the first ten
+minutes, and an error that shrinks is not a drift): every later window within 10 % of the
+second.  The ratio last / first is reported too.
 """
 
 from __future__ import annotations
@@ -147,6 +150,8 @@ def soak(controller: str, hours: float, window_min: float, trace: bool) -> dict:
                         "max_abs_deg": float(np.abs(e).max())})
     out["windows"] = windows
     out["last_over_first"] = windows[-1]["rms_deg"] / windows[0]["rms_deg"]
+    later = [w["rms_deg"] / windows[1]["rms_deg"] for w in windows[1:]] if len(windows) > 1 else [1.0]
+    out["later_over_second"] = [min(later), max(later)]
     # growth over whole windows, from the first boundary after tick 0 (the first window also pages in the
     # loop's code paths and the commander's first allocations)
     bounds = [s["rss_mb"] for s in probe.samples if s["tick"] % per_window == 0 and 0 < s["tick"] < n]
@@ -156,23 +161,25 @@ def soak(controller: str, hours: float, window_min: float, trace: bool) -> dict:
         traced = [s["traced_mb"] for s in probe.samples[1:-1]]  # first window boundary to the last tick
         out["traced_growth_mb"] = float(traced[-1] - traced[0]) if traced else 0.0
     out["ok"] = (error is None and not out["warnings"] and not any(out["non_finite"].values())
-                 and len(traj.t_s) == n and abs(out["last_over_first"] - 1.0) <= DRIFT_TOLERANCE
+                 and len(traj.t_s) == n and max(abs(v - 1.0) for v in later) <= DRIFT_TOLERANCE
                  and all(g <= 1.5 * out["expected_rss_growth_per_window_mb"] + 1.0 for g in growth))
     return out
 
 
 def table(results: list[dict]) -> str:
     lines = ["| controller | wall [s] | x real time | non-finite | warnings | RMS first / last window [deg] | last/first "
+             "| later windows / second "
              "| RSS at the first / last tick [MB] | RSS growth per window, measured / expected [MB] | ok |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         if "windows" not in r:
-            lines.append(f"| {r['controller']} | {r['wall_s']:.1f} | | | {'; '.join(r['warnings'])} | | | | | no |")
+            lines.append(f"| {r['controller']} | {r['wall_s']:.1f} | | | {'; '.join(r['warnings'])} | | | | | | no |")
             continue
         g = r["rss_growth_per_window_mb"]
         lines.append(f"| {r['controller']} | {r['wall_s']:.1f} | {r['realtime_factor']:.0f} | "
                      f"{sum(r['non_finite'].values())} | {len(r['warnings'])} | "
                      f"{r['windows'][0]['rms_deg']:.4f} / {r['windows'][-1]['rms_deg']:.4f} | {r['last_over_first']:.3f} | "
+                     f"{r['later_over_second'][0]:.3f}-{r['later_over_second'][1]:.3f} | "
                      f"{r['memory'][0]['rss_mb']:.0f} / {r['memory'][-2]['rss_mb']:.0f} | "
                      f"{(min(g) if g else 0):.1f}-{(max(g) if g else 0):.1f} / {r['expected_rss_growth_per_window_mb']:.1f} | "
                      f"{'yes' if r['ok'] else 'NO'} |")

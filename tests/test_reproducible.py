@@ -66,6 +66,10 @@ def test_same_seed_same_bytes_and_recording_content(tmp_path):
     assert sa["settings"]["seed"] == 4 and sa["complete"] is True
     assert sa["recording_id"] == reader.recordings()[0].recording_id
     assert len({sa["recording_id"], sc["recording_id"], sd["recording_id"]}) == 3
+    # ... and so does the recording
+    prov = [c for c in reader.stream().to_chunks() if str(c.entity_path) == "/provenance"]
+    text = json.loads(prov[0].to_record_batch().column("TextDocument:text").to_pylist()[0][0])
+    assert text["settings"] == sa["settings"] and text["versions"] == sa["versions"]
 
 
 def test_comparison_recording_is_the_same_with_any_job_count(tmp_path):
@@ -78,7 +82,8 @@ def test_comparison_recording_is_the_same_with_any_job_count(tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert recording_content(tmp_path / "a" / "tiny.rrd") == recording_content(tmp_path / "b" / "tiny.rrd")
     summary = json.loads((tmp_path / "a" / "tiny.json").read_text())
-    assert summary["settings"]["seed"] == 3 and "scipy" in summary["versions"]
+    assert summary["settings"]["seed"] == 3 and "scipy" in summary["versions"] and summary["complete"] is True
+    assert f"quad3dof {summary['versions']['quad3dof']}" in (tmp_path / "a" / "tiny.md").read_text()
     # every cell has its own seed; no cell writes a file of its own
     assert sorted((r["controller"], r["seed"]) for r in summary["runs"]) == [("lqr", 3), ("lqr", 4), ("pid", 3),
                                                                             ("pid", 4)]
@@ -141,3 +146,42 @@ def test_sigkill_while_writing_leaves_no_final_file(tmp_path):
     finals = sorted(x.name for x in out.iterdir() if not x.name.startswith("."))
     assert finals == [], finals
     assert all(x.name.endswith(".part") for x in out.iterdir())
+
+
+def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path):
+    comp = tmp_path / "long.toml"
+    comp.write_text('kind = "comparison"\nname = "long"\ncontrollers = ["lqr", "pid"]\n'
+                    'scenarios = ["regulation"]\nsamples = 50\nseed = 0\n')
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "quad3dof", "run", str(comp), "--jobs", "2", "--duration", "20",
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    line = p.stderr.readline()
+    assert "100 runs in 2 processes" in line, line + p.stderr.read()
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    assert "Traceback" not in err
+    summary = json.loads((out / "long.json").read_text())
+    assert summary["complete"] is False and summary["runs_total"] == 100
+    assert summary["runs_done"] == len(summary["runs"]) < 100
+    assert len((out / "long.csv").read_text().splitlines()) == 1 + summary["runs_done"]
+    assert (out / "long.md").read_text().startswith("**Incomplete: stopped by SIGTERM")
+    assert (out / "long.rrd").exists() and not list(out.glob(".*.part"))
+
+
+def test_toml_results_carry_versions_their_readers_ignore(tmp_path):
+    import tomllib
+
+    from quad3dof.cli import _versions_toml
+    from quad3dof.identification import params
+
+    text = _versions_toml()
+    assert {"quad3dof", "mujoco", "numpy", "scipy", "python-control"} <= set(tomllib.loads(text)["versions"])
+    fit = tmp_path / "fit.toml"
+    fit.write_text("[values]\nG3 = 30.0\n" + text)
+    from quad3dof.identification import model as im
+    from quad3dof.twin import linear, model
+
+    base = im.default_values(linear.rig_gamma(model.build("nominal")))
+    assert params.load(fit, base)["G3"] == 30.0  # a fit file with its [versions] table loads
