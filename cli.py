@@ -245,12 +245,18 @@ def cmd_replay(args) -> int:
                         ahrs=AhrsConfig.noiseless(), record_poses=not args.no_record)
     name = Path(args.log).stem
     out = Path(args.out) if args.out else Path("runs") / name
-    try:
-        traj = loop.simulate(rig, plan, loop.Playback(log.omega_rpm))
-        status = "completed"
-        reason = None
-    except loop.DivergedRun as exc:
-        traj, status, reason = exc.trajectory, "diverged", str(exc)
+    from quad3dof.interrupt import StopRequest
+
+    stop = StopRequest()
+    with stop.installed():  # SIGINT/SIGTERM: stop at the next tick, write the replay so far, exit 128 + signal
+        try:
+            traj = loop.simulate(rig, plan, loop.Playback(log.omega_rpm), should_stop=stop)
+            status = "completed"
+            reason = None
+        except loop.DivergedRun as exc:
+            traj, status, reason = exc.trajectory, "diverged", str(exc)
+        except loop.InterruptedRun as exc:
+            traj, status, reason = exc.trajectory, "interrupted", str(exc)
     n = len(traj.t_s)
     err = {}
     for i, axis in enumerate(model.AXES):
@@ -261,12 +267,15 @@ def cmd_replay(args) -> int:
             err[axis] = float(np.sqrt(np.mean(e**2)) * DEG_PER_RAD)
     summary = {"settings": {"log": str(args.log), "variant": variant, "free": list(rig.free), "rate_hz": rate,
                             "physics_timestep_s": rig.timestep_s, "seed": 0},
-               "versions": _versions(), "status": status, "complete": True, "failures": [reason] if reason else [],
+               "versions": _versions(), "status": status, "complete": status != "interrupted",
+               "failures": [reason] if reason else [],
                "metrics": {"rmse_twin_vs_log_deg": err, "rows": n}}
     _write_outputs(out, name, rig, traj, summary, not args.no_record, 0,
                    log_attitude_rad=log.attitude[:n], log_rates_rad_s=log.rates[:n])
     print(f"{name}: replay {status} on {variant} (free {','.join(rig.free)}, {rate:g} Hz, {n} rows); "
           f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in err.items()) + f" -> {out}/")
+    if stop():
+        return stop.exit_code
     return EXIT_OK if status == "completed" else EXIT_FAILED
 
 

@@ -15,7 +15,9 @@ run is 180 000 ticks, 57.8 MB.  The noise, set-points and disturbances are writt
 the other 185 bytes per tick as the run goes, so the resident size grows by 185 bytes per
 tick while it runs (5.6 MB per 10-minute window) and by nothing else unless something leaks.
 Each controller runs in a fresh process, so its resident size is its own.
-The report gives that growth per window, measured and expected.  `--tracemalloc` also
+The report gives that growth from the first to the last tick, measured and expected (the
+per-window steps scatter by a few MB around it: the allocator and the kernel page in and
+trim in lumps); a leak of 100 bytes per tick would add 18 MB over the hour.  `--tracemalloc` also
 traces Python allocations (about 3x slower): the traced size must stay flat across windows
 (the arrays are allocated once, before the first tick) and its peak near the expected size.
 
@@ -55,6 +57,7 @@ BYTES_PER_TICK = 8 * (1 + 3 + 6 + 4 + 3) + 8 * (6 + 6 + 4 + 4 + 3) + 1
 BYTES_PER_TICK_WRITTEN = 8 * (6 + 6 + 4 + 4 + 3) + 1
 SKIP_S = 60.0
 DRIFT_TOLERANCE = 0.10
+RSS_SLACK_MB = 10.0
 
 
 def rss_bytes() -> int:
@@ -157,31 +160,33 @@ def soak(controller: str, hours: float, window_min: float, trace: bool) -> dict:
     bounds = [s["rss_mb"] for s in probe.samples if s["tick"] % per_window == 0 and 0 < s["tick"] < n]
     growth = np.diff(bounds) if len(bounds) > 1 else np.zeros(0)
     out["rss_growth_per_window_mb"] = [float(g) for g in growth]
+    ticks = [s for s in probe.samples if s["tick"] < n]
+    out["rss_growth_run_mb"] = ticks[-1]["rss_mb"] - ticks[0]["rss_mb"]
+    out["expected_rss_growth_run_mb"] = BYTES_PER_TICK_WRITTEN * n / 1e6
     if trace:
         traced = [s["traced_mb"] for s in probe.samples[1:-1]]  # first window boundary to the last tick
         out["traced_growth_mb"] = float(traced[-1] - traced[0]) if traced else 0.0
     out["ok"] = (error is None and not out["warnings"] and not any(out["non_finite"].values())
                  and len(traj.t_s) == n and max(abs(v - 1.0) for v in later) <= DRIFT_TOLERANCE
-                 and all(g <= 1.5 * out["expected_rss_growth_per_window_mb"] + 1.0 for g in growth))
+                 and out["rss_growth_run_mb"] <= out["expected_rss_growth_run_mb"] + RSS_SLACK_MB)
     return out
 
 
 def table(results: list[dict]) -> str:
     lines = ["| controller | wall [s] | x real time | non-finite | warnings | RMS first / last window [deg] | last/first "
              "| later windows / second "
-             "| RSS at the first / last tick [MB] | RSS growth per window, measured / expected [MB] | ok |",
+             "| RSS at the first / last tick [MB] | RSS growth over the run, measured / expected [MB] | ok |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         if "windows" not in r:
             lines.append(f"| {r['controller']} | {r['wall_s']:.1f} | | | {'; '.join(r['warnings'])} | | | | | | no |")
             continue
-        g = r["rss_growth_per_window_mb"]
         lines.append(f"| {r['controller']} | {r['wall_s']:.1f} | {r['realtime_factor']:.0f} | "
                      f"{sum(r['non_finite'].values())} | {len(r['warnings'])} | "
                      f"{r['windows'][0]['rms_deg']:.4f} / {r['windows'][-1]['rms_deg']:.4f} | {r['last_over_first']:.3f} | "
                      f"{r['later_over_second'][0]:.3f}-{r['later_over_second'][1]:.3f} | "
                      f"{r['memory'][0]['rss_mb']:.0f} / {r['memory'][-2]['rss_mb']:.0f} | "
-                     f"{(min(g) if g else 0):.1f}-{(max(g) if g else 0):.1f} / {r['expected_rss_growth_per_window_mb']:.1f} | "
+                     f"{r['rss_growth_run_mb']:.1f} / {r['expected_rss_growth_run_mb']:.1f} | "
                      f"{'yes' if r['ok'] else 'NO'} |")
     return "\n".join(lines)
 
