@@ -553,6 +553,40 @@ def cmd_tune(args) -> int:
     return EXIT_OK
 
 
+def cmd_faults(args) -> int:
+    import time
+
+    from quad3dof.scenarios import faultmatrix
+    from quad3dof.twin import outputs
+
+    if args.jobs < 1:
+        raise InputError("--jobs", "an integer >= 1", args.jobs)
+    if not args.duration > 0:
+        raise InputError("--duration", "a positive duration [s]", args.duration)
+    controllers = tuple(dict.fromkeys(args.controller or faultmatrix.MAIN_CONTROLLERS))
+    kinds = tuple(dict.fromkeys(args.fault or faultmatrix.MATRIX))
+    severities = tuple(dict.fromkeys(args.severity or faultmatrix.LEVELS))
+    cell_list = faultmatrix.cells(controllers, kinds, severities, args.duration, args.seed)
+    t0 = time.perf_counter()
+    rows = faultmatrix.run(cell_list, args.model, jobs=args.jobs, progress=_progress)
+    elapsed = time.perf_counter() - t0
+    out = Path(args.out) if args.out else Path("runs") / "faults"
+    md = faultmatrix.markdown(rows, args.duration, args.seed)
+    outputs.write_text(out / "faults.csv", faultmatrix.to_csv(rows))
+    outputs.write_text(out / "faults.md", md)
+    settings = {"controllers": list(controllers), "faults": list(kinds), "severities": list(severities),
+                "duration_s": args.duration, "seed": args.seed, "fault_start_s": faultmatrix.FAULT_START_S,
+                "base_scenario": faultmatrix.BASE_SCENARIO, "bounds_deg": {"held": faultmatrix.HELD_DEG,
+                "recovered": faultmatrix.RECOVERED_DEG, "lost": faultmatrix.LOST_DEG}, "model": str(args.model)}
+    outputs.write_json(out / "faults.json", {"settings": settings, "versions": _versions(), "cells": rows})
+    print(md)
+    bad = [r for r in rows if r["verdict"] == "no-effect"]
+    print(f"{len(rows)} cells in {elapsed:.1f} s with {args.jobs} jobs -> {out}/")
+    for r in bad:
+        print(f"  no effect: {r['controller']} {r['kind']} {r['level']}: {r['error']}")
+    return EXIT_FAILED if bad else EXIT_OK
+
+
 def cmd_list(args) -> int:
     from quad3dof.control.registry import CONTROLLERS
     from quad3dof.scenarios import loader
@@ -704,6 +738,18 @@ def build_parser() -> argparse.ArgumentParser:
                     "lqir, lqr with itse) or on MuJoCo")
     tu.add_argument("--confirm", type=int, default=8, help="random candidates re-run on MuJoCo besides the winner")
     tu.set_defaults(func=cmd_tune)
+    fa = sub.add_parser("faults", parents=[model_opt], help="the fault matrix: faults x severities x controllers; "
+                        "writes faults.csv, faults.json, faults.md")
+    fa.add_argument("--controller", action="append", choices=tuple(CONTROLLERS),
+                    help="repeatable (default lqir-dg, lqir, lqr, pid, adrc, dobc)")
+    fa.add_argument("--fault", action="append", metavar="KIND", help="a fault kind, repeatable (default all)")
+    fa.add_argument("--severity", action="append", help="low, medium or high, repeatable (default all three); "
+                    "with one --fault also a number in that kind's unit")
+    fa.add_argument("--duration", type=_finite_float("--duration"), default=25.0, help="run length [s] (faults start at 10 s)")
+    fa.add_argument("--seed", type=_seed, default=1)
+    fa.add_argument("--jobs", type=int, default=1)
+    fa.add_argument("--out", help="output folder (default runs/faults/)")
+    fa.set_defaults(func=cmd_faults)
     ls = sub.add_parser("list", help="scenarios, controllers, variants")
     ls.set_defaults(func=cmd_list)
     mo = sub.add_parser("model", parents=[model_opt], help="inertia, Gamma, A and B (analytic vs linearized)")

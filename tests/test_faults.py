@@ -260,3 +260,61 @@ def test_fault_noise_is_its_own_stream_and_seeded():
     np.testing.assert_array_equal(a.ahrs_raw[:25], _regulation(duration_s=1.6).measured[:25])
     c = dataclasses.replace(loop.RunPlan(duration_s=1.0), faults=(Fault("jitter", 0.0, 1.0, 2),))
     assert c.faults[0].name == "jitter"
+
+
+def test_matrix_verdicts_follow_the_stated_bounds():
+    from quad3dof.scenarios import faultmatrix as fm
+
+    t = fm.FAULT_START_S + np.arange(0, 10.0, 0.02)
+    end = fm.FAULT_START_S + 2.0
+    quiet = np.full(t.size, 0.5)
+    v = fm.verdict(t, quiet, end, None)
+    assert v["verdict"] == "held" and v["recovery_s"] == 0.0 and v["peak_deg"] == 0.5
+    bump = quiet.copy()
+    bump[(t > 11.0) & (t < 13.5)] = 4.0  # back below 1 deg at 13.5 s: 1.5 s after the fault end
+    v = fm.verdict(t, bump, end, None)
+    assert v["verdict"] == "held" and v["recovery_s"] == pytest.approx(1.5)
+    assert v["rms_deg"] == pytest.approx(math.sqrt(np.mean(bump**2)))
+    bump[(t > 11.0) & (t < 13.5)] = 6.0
+    assert fm.verdict(t, bump, end, None)["verdict"] == "degraded"
+    stays = quiet.copy()
+    stays[t > 11.0] = 2.0  # never back below 1 deg
+    assert fm.verdict(t, stays, end, None)["recovery_s"] is None
+    assert fm.verdict(t, stays, end, None)["verdict"] == "degraded"
+    lost = quiet.copy()
+    lost[t >= 11.3] = 31.0
+    v = fm.verdict(t, lost, end, None)
+    assert v["verdict"] == "lost" and v["lost_after_s"] == pytest.approx(1.3)
+    v = fm.verdict(t[:100], quiet[:100], end, fm.FAULT_START_S + 1.98)
+    assert v["verdict"] == "lost" and v["lost_after_s"] == pytest.approx(1.98)
+
+
+def test_faults_command_same_bytes_for_any_jobs_and_bad_options_exit_2(tmp_path, capsys):
+    from quad3dof.cli import main
+
+    args = ["faults", "--controller", "lqr", "--fault", "ahrs-frozen", "--fault", "latency", "--severity", "high"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    assert main(args + ["--jobs", "2", "--out", str(tmp_path / "b")]) == 0
+    for name in ("faults.csv", "faults.json", "faults.md"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    import json
+
+    cells = json.loads((tmp_path / "a" / "faults.json").read_text())["cells"]
+    assert [(c["kind"], c["verdict"]) for c in cells] == [("none", "held"), ("ahrs-frozen", "lost"),
+                                                          ("latency", "lost")]
+    assert cells[1]["effect"]["took_effect"] and 0 < cells[1]["lost_after_s"] < 3.0
+    capsys.readouterr()
+    for bad in (["--fault", "rotor-fire"], ["--severity", "extreme"], ["--severity", "2"],
+                ["--fault", "latency", "--severity", "2.5"], ["--jobs", "0"], ["--duration", "12"],
+                ["--controller", "nope"]):
+        try:
+            code = main(["faults", "--out", str(tmp_path / "c")] + bad)
+        except SystemExit as exc:  # argparse's own errors
+            code = exc.code
+        assert code == 2, bad
+        err = capsys.readouterr().err
+        assert err.startswith("quad3dof: error: ") and err.count("\n") == 1, (bad, err)
+    # a severity that changes nothing is reported, and the command fails
+    assert main(["faults", "--controller", "lqr", "--fault", "rotor-saturation", "--severity", "500",
+                 "--out", str(tmp_path / "d")]) == 1
+    assert "no effect" in capsys.readouterr().out
