@@ -83,7 +83,9 @@ def parameters_for(logs: list[Log], extras: tuple[str, ...]) -> tuple[str, ...]:
     """The parameters the logs can inform: Gamma entries by free axes, extras of free axes."""
     names: list[str] = []
     free_sets = {lg.free for lg in logs}
-    for fs in sorted(free_sets, key=len):
+    # a set's order follows the string hashes, which change from run to run: sort fully, or
+    # the parameter order (and with it the optimizer's rounding) differs between runs
+    for fs in sorted(free_sets, key=lambda fs: (len(fs), [AXES.index(a) for a in fs])):
         for a in fs:
             names += INFORMED[a]
         if {"roll", "pitch"} <= set(fs):
