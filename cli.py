@@ -78,6 +78,42 @@ def _seed(text: str) -> int:
     return v
 
 
+def _int_at_least(name: str, low: int):
+    """An integer option (the range is checked by the command, as InputError)."""
+    def conv(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer >= {low}, found {text!r}") from None
+    return conv
+
+
+def _check_out(path, folder: bool, option: str = "--out") -> None:
+    """Refuse an output path that cannot be written before any work is done (bad input, not a crash)."""
+    if path is None:
+        return
+    p = Path(path)
+    if folder and p.exists() and not p.is_dir():
+        raise InputError(option, "a folder for the outputs (or a new path)", f"{p} is a file")
+    if not folder and p.is_dir():
+        raise InputError(option, "a file path for the output", f"{p} is a folder")
+    for parent in (p if folder else p.parent, *(p if folder else p.parent).parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(option, "a path whose parent folders are folders", f"{parent} is a file")
+            break
+
+
+def _rate_divides(rig, rate: float, option: str = "--rate") -> None:
+    """The controller rate must divide the physics rate (one tick = whole physics steps)."""
+    from quad3dof.twin import loop
+
+    try:
+        loop.steps_per_tick(rig.timestep_s, rate)
+    except InputError as exc:
+        raise InputError(option, exc.expected, exc.found) from None
+
+
 def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, seed: int, **overlay) -> None:
     from quad3dof.twin import logio, outputs
 
@@ -125,6 +161,7 @@ def cmd_comparison(comp, args) -> int:
 
     if args.jobs < 1:
         raise InputError("--jobs", "an integer >= 1", args.jobs)
+    _check_out(args.out, folder=True)
     changes = _plan_changes(args)
     from quad3dof.interrupt import StopRequest
 
@@ -181,6 +218,7 @@ def cmd_run(args) -> int:
         return cmd_comparison(comp, args)
     if args.jobs != 1:
         raise InputError("--jobs", "1 for a single scenario (processes are for comparisons)", args.jobs)
+    _check_out(args.out, folder=True)
     sc = loader.find(args.scenario)
     changes = {"record_poses": not args.no_record, **_plan_changes(args)}
     if args.seed is not None:
@@ -228,6 +266,7 @@ def cmd_replay(args) -> int:
     from quad3dof.twin.ahrs import AhrsConfig
     from quad3dof.twin.units import DEG_PER_RAD
 
+    _check_out(args.out, folder=True)
     log = logio.read_csv(args.log)
     variant = args.variant or "nominal"
     free = model.parse_axes(args.free, "--free") if args.free else None
@@ -238,11 +277,16 @@ def cmd_replay(args) -> int:
                          f"spacing {dt.min():.6g} to {dt.max():.6g} s" if len(dt) else "one row")
     rate = 1.0 / float(dt.mean())
     rate = round(rate, 6)
+    _rate_divides(rig, rate, f"{args.log}: column t_s (row spacing {float(dt.mean()):.6g} s)")
     x0 = np.where([a in rig.free for a in model.AXES], log.attitude[0], 0.0)
     w0 = np.where([a in rig.free for a in model.AXES], log.rates[0], 0.0)
     plan = loop.RunPlan(duration_s=len(log.t_s) / rate, rate_hz=rate, attitude0_deg=tuple(np.degrees(x0)),
                         rates0_dps=tuple(np.degrees(w0)), omega0_rpm=tuple(log.omega_rpm[0]),
                         ahrs=AhrsConfig.noiseless(), record_poses=not args.no_record)
+    try:  # the log's first row must be a state the twin can start from
+        loop.initial_data(rig, plan, rig.rotors.omega_mean_rpm)
+    except InputError as exc:
+        raise InputError(f"{args.log}: row 2 ({exc.where})", exc.expected, exc.found) from None
     name = Path(args.log).stem
     out = Path(args.out) if args.out else Path("runs") / name
     from quad3dof.interrupt import StopRequest
@@ -284,6 +328,7 @@ def cmd_gains(args) -> int:
     from quad3dof.twin import model
 
     rig = model.build(args.variant, path=args.model)
+    _rate_divides(rig, args.rate)
     weights = None
     if args.gains:
         from quad3dof.identification import tune
@@ -356,6 +401,7 @@ def cmd_identify(args) -> int:
     from quad3dof.twin import linear, model, outputs
 
     extras = _extras(args.extras)
+    _check_out(args.out, folder=False)
     base_rig = model.build(args.variant or ("ideal" if args.twin else "nominal"))
     gamma0 = linear.rig_gamma(base_rig)
     values = im.default_values(gamma0)
@@ -419,6 +465,7 @@ def cmd_compare(args) -> int:
 
     if args.horizon is not None and not args.horizon > 0:
         raise InputError("--horizon", "a positive prediction horizon [s]", args.horizon)
+    _check_out(args.out, folder=True)
     rig = model.build("nominal")
     base = im.default_values(linear.rig_gamma(rig))
     base.update({"b": rig.rotors.b, "d": rig.rotors.d, "d_cg": rig.rotors.d_cg})
@@ -483,18 +530,22 @@ def cmd_convert(args) -> int:
     entries = manifest.load(describe)
     if args.all:
         out_dir = Path(args.out or "runs/converted")
-        done, skipped = 0, []
-        for e in entries:
+        _check_out(out_dir, folder=True)
+        done, skipped, texts = 0, [], []
+        for e in entries:  # read (and validate) every log before writing any
             log = manifest.read_entry(e, describe.parent, f"{describe}: {e['file']}")
             if log.omega_rpm is None:
                 skipped.append(e["file"])
                 continue
-            outputs.write_text(out_dir / (Path(e["file"]).with_suffix(".csv")), log.to_csv_text())
+            texts.append((out_dir / (Path(e["file"]).with_suffix(".csv")), log.to_csv_text()))
+        for path, text in texts:
+            outputs.write_text(path, text)
             done += 1
         print(f"converted {done} logs -> {out_dir}/; skipped {len(skipped)} without rotor commands")
         return EXIT_OK
     if not args.log or not args.out:
         raise InputError("convert", "LOG.mat --describe MANIFEST.toml --out LOG.csv (or --all)", "missing arguments")
+    _check_out(args.out, folder=False)
     target = Path(args.log).resolve()
     match = [e for e in entries if (describe.parent / e["file"]).resolve() == target]
     if not match:
@@ -524,9 +575,14 @@ def cmd_tune(args) -> int:
             raise InputError(name, f"an integer >= {low}", v)
     if not args.tol > 0:
         raise InputError("--tol", "a tolerance > 0", args.tol)
-    from quad3dof.twin import loop, model
+    if args.duration is not None and not args.duration > 0:
+        raise InputError("--duration", "a positive duration [s]", args.duration)
+    if args.confirm < 0:
+        raise InputError("--confirm", "an integer >= 0", args.confirm)
+    _check_out(args.out, folder=False)
+    from quad3dof.twin import model
 
-    loop.steps_per_tick(model.build("nominal").timestep_s, args.rate)
+    _rate_divides(model.build("nominal"), args.rate)
     tune.space(args.controller)
     model_kind = args.model or ("fast" if args.controller in tune.FAST_CONTROLLERS and args.cost == "itse" else "twin")
     if model_kind == "fast" and (args.controller not in tune.FAST_CONTROLLERS or args.cost != "itse"):
@@ -666,7 +722,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_seed)
     r.add_argument("--out", help="output folder (default runs/NAME/)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
-    r.add_argument("--jobs", type=int, default=1, help="processes for a comparison")
+    r.add_argument("--jobs", type=_int_at_least("--jobs", 1), default=1, help="processes for a comparison")
     r.add_argument("--gains", help="a gains file from quad3dof tune (sets the controller)")
     r.set_defaults(func=cmd_run)
     rp = sub.add_parser("replay", parents=[model_opt], help="drive the twin open loop with a log's rotor commands")
@@ -726,17 +782,17 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--controller", required=True, choices=("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc"))
     tu.add_argument("--scenario", action="append", help="scenario(s) of the cost (default regulation); repeatable")
     tu.add_argument("--rate", type=_finite_float("--rate"), default=50.0)
-    tu.add_argument("--ants", type=int, default=15)
-    tu.add_argument("--iterations", type=int, default=20)
+    tu.add_argument("--ants", type=_int_at_least("--ants", 2), default=15)
+    tu.add_argument("--iterations", type=_int_at_least("--iterations", 1), default=20)
     tu.add_argument("--tol", type=_finite_float("--tol"), default=1e-4)
     tu.add_argument("--seed", type=_seed, default=0)
-    tu.add_argument("--jobs", type=int, default=1)
+    tu.add_argument("--jobs", type=_int_at_least("--jobs", 1), default=1)
     tu.add_argument("--cost", default="itse", help="itse (eq. 28) or itae (the authors' weighted ITAE)")
     tu.add_argument("--duration", type=_finite_float("--duration"), help="override the scenarios' duration [s]")
     tu.add_argument("--out", help="the gains file (default runs/tune/CONTROLLER_gains.toml)")
     tu.add_argument("--model", choices=("fast", "twin"), help="search on the compiled loop (default for lqir-dg, "
                     "lqir, lqr with itse) or on MuJoCo")
-    tu.add_argument("--confirm", type=int, default=8, help="random candidates re-run on MuJoCo besides the winner")
+    tu.add_argument("--confirm", type=_int_at_least("--confirm", 0), default=8, help="random candidates re-run on MuJoCo besides the winner")
     tu.set_defaults(func=cmd_tune)
     fa = sub.add_parser("faults", parents=[model_opt], help="the fault matrix: faults x severities x controllers; "
                         "writes faults.csv, faults.json, faults.md")

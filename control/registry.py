@@ -71,6 +71,20 @@ class StateWeights:
     r: float = 1.0
     r_d: float | None = None
 
+    def __post_init__(self) -> None:
+        for axis in CHANNELS:
+            q = getattr(self, axis)
+            if (not isinstance(q, (tuple, list)) or len(q) not in (2, 3)
+                    or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in q)):
+                raise InputError(f"weights.{axis}", "2 or 3 finite state weights >= 0 (Q must be positive "
+                                 "semi-definite)", q)
+        if not (isinstance(self.r, (int, float)) and math.isfinite(self.r) and self.r > 0):
+            raise InputError("weights.r", "a finite input weight R > 0", self.r)
+        if self.r_d is not None and not (isinstance(self.r_d, (int, float)) and math.isfinite(self.r_d)
+                                         and self.r_d > 0):
+            raise InputError("weights.r_d", "a finite disturbance weight R_d > 0 (the game refuses R_d <= R)",
+                             self.r_d)
+
 
 TWIN = {
     # LQR has no integral action: stiff angle weights keep its steady offsets (gravity at
@@ -363,6 +377,8 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
     u_max = PAPER_U_MAX.get(name) if preset == "paper" else None
     if r_d is not None and name not in ("lqir-dg", "lqir-dg-mimo"):
         raise InputError("--rd", "only with --controller lqir-dg or lqir-dg-mimo", r_d)
+    if r_d is not None and not (isinstance(r_d, (int, float)) and math.isfinite(r_d) and r_d > 0):
+        raise InputError("--rd", "a finite disturbance weight R_d > R (R = 1)", r_d)
     try:
         table = dict(PAPER if preset == "paper" else TWIN)
         if weights is not None:

@@ -32,6 +32,10 @@ ONSET_DEG = 0.5  # motion onset: the first change of a free angle by this much [
 CONTACT_DEG = 1.0  # a stop is reached within this much of the angle's extreme [deg]
 STATIC_DEG = 0.3  # an axis whose angle spans less than this over the second before motors-on is at rest [deg]
 MIN_MOTION_DEG = 3.0  # a window whose free angles move less than this holds no free motion [deg]
+#: the keys of the layout tables (a misspelt key is refused, not ignored)
+LAYOUT_KEYS = {"angles": {"var", "columns", "axes", "unit", "sign"},
+               "rates": {"var", "columns", "axes", "unit", "sign", "quantity", "wrap_period"},
+               "omega": {"var", "columns", "unit", "role", "constant", "confidence", "notes"}}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +109,11 @@ def _get(mat: dict, var: str, src: str, field: str):
         if not hasattr(obj, p):
             raise InputError(f"{src}: {field}.var", "a struct field path that exists in the file", var)
         obj = getattr(obj, p)
-    arr = np.asarray(obj, dtype=float)
+    raw = np.asarray(obj)
+    if raw.dtype.kind not in "iuf":
+        raise InputError(f"{src}: {field}.var", "a real numeric array", f"{var} of type {raw.dtype}"
+                         + (f" ({type(obj).__name__})" if raw.dtype.kind == "O" else ""))
+    arr = raw.astype(float)
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.size == 0:
@@ -131,7 +139,7 @@ def _unit(table: dict, units: dict, src: str, field: str) -> float:
 
 def _sign(table: dict, src: str, field: str) -> float:
     s = table.get("sign", 1)
-    if s not in (1, -1):
+    if isinstance(s, bool) or s not in (1, -1):
         raise InputError(f"{src}: {field}.sign", "1 or -1", s)
     return float(s)
 
@@ -228,8 +236,9 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         mat = scipy.io.loadmat(str(path), squeeze_me=True, struct_as_record=False)
     except FileNotFoundError:
         raise InputError(f"{src}: file", "an existing .mat file", str(path)) from None
-    except (OSError, ValueError, TypeError, NotImplementedError) as exc:
-        raise InputError(str(path), "a readable MATLAB .mat file (v5/v7)", f"{type(exc).__name__}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - a damaged file raises anything (IndexError, MatReadError, ...)
+        raise InputError(str(path), "a readable MATLAB .mat file (v5/v7)",
+                         f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'truncated or damaged'}") from None
     free = entry.get("free")
     if not isinstance(free, list) or not free or any(a not in AXES for a in free):
         raise InputError(f"{src}: free", "a list of axes from roll, pitch, yaw", free)
@@ -238,6 +247,16 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         if not isinstance(entry.get(key), dict):
             raise InputError(f"{src}: [{key}]", "a table describing the variable", "missing")
     ang_t, rate_t = entry["angles"], entry["rates"]
+    for key in LAYOUT_KEYS:
+        table = entry.get(key)
+        unknown = sorted(set(table) - LAYOUT_KEYS[key]) if isinstance(table, dict) else []
+        if unknown:
+            raise InputError(f"{src}: {key}.{unknown[0]}", f"a known key ({', '.join(sorted(LAYOUT_KEYS[key]))})",
+                             "unknown key")
+    for key, table in (("drop_leading_invalid", entry), ("omega.constant", entry.get("omega") or {})):
+        v = table.get(key.split(".")[-1], True)
+        if not isinstance(v, bool):
+            raise InputError(f"{src}: {key}", "true or false", v)
     ang = _columns(_get(mat, str(ang_t.get("var")), src, "angles"), ang_t, src, "angles")
     rate = _columns(_get(mat, str(rate_t.get("var")), src, "rates"), rate_t, src, "rates")
     if len(ang) != len(rate):
@@ -261,18 +280,31 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         if len(om) != len(ang):
             raise InputError(f"{src}: omega.var", f"as many rows as the angles ({len(ang)})", len(om))
         omega = om * _unit(om_t, OMEGA_UNITS, src, "omega")
+        lo, hi = logio.OMEGA_PLAUSIBLE_RPM
+        bad = np.flatnonzero(np.any((omega != 0) & ((omega < lo) | (omega > hi)), axis=1))
+        if bad.size:
+            v = float(omega[bad[0]][(omega[bad[0]] != 0) & ((omega[bad[0]] < lo) | (omega[bad[0]] > hi))][0])
+            hint = f" (is omega.unit = {om_t.get('unit')!r} right?)" if v > 0 else ""
+            raise InputError(f"{src}: omega, row {bad[0]}", f"rotor commands of 0 or {lo:g} to {hi:g} rpm",
+                             f"{v:.6g} rpm{hint}")
     for name, arr in (("angles", ang), ("rates", rate), ("omega", omega)):
         if arr is not None and not np.all(np.isfinite(arr)):
             row = int(np.argmax(~np.isfinite(arr).all(axis=1)))
             raise InputError(f"{src}: {name}, row {row}", "finite numbers", "NaN or Inf")
+    ang_unit = ang_t.get("unit")
+    for i, (axis, limit) in enumerate(zip(AXES, logio.ANGLE_LIMITS_DEG)):
+        peak = float(np.abs(np.degrees(ang[:, i])).max())
+        if peak > limit:
+            raise InputError(f"{src}: angles.unit", f"{axis} angles within +-{limit:g} deg",
+                             f"{peak / math.degrees(ANGLE_UNITS[ang_unit]):.4g} {ang_unit} (is unit = {ang_unit!r} right?)")
     nominal = entry.get("sample_time_s", 0.02)
-    if not isinstance(nominal, (int, float)) or not nominal > 0:
+    if isinstance(nominal, bool) or not isinstance(nominal, (int, float)) or not nominal > 0:
         raise InputError(f"{src}: sample_time_s", "a row spacing > 0 [s]", nominal)
     dt = entry.get("effective_sample_time_s", nominal)
-    if not isinstance(dt, (int, float)) or not dt > 0:
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
         raise InputError(f"{src}: effective_sample_time_s", "a row spacing > 0 [s]", dt)
-    drop = int(entry.get("leading_invalid_rows", 0)) if entry.get("drop_leading_invalid", True) else 0
-    if drop < 0 or drop >= len(ang) - 2:
+    drop = entry.get("leading_invalid_rows", 0) if entry.get("drop_leading_invalid", True) else 0
+    if isinstance(drop, bool) or not isinstance(drop, int) or drop < 0 or drop >= len(ang) - 2:
         raise InputError(f"{src}: leading_invalid_rows", f"0 to {len(ang) - 3}", drop)
     rows = np.arange(len(ang))[drop:]
     t = rows * float(dt)
@@ -285,14 +317,23 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
             raise InputError(f"{src}: rates.wrap_period", "a positive period in the rates' unit", period)
         rate = unfold_rates(rate, ang, float(dt), float(period) * rate_scale)
     motors_on = entry.get("motors_on_s", 0.0)
-    if not isinstance(motors_on, (int, float)) or motors_on < 0:
+    if isinstance(motors_on, bool) or not isinstance(motors_on, (int, float)) or motors_on < 0:
         raise InputError(f"{src}: motors_on_s", "a time >= 0 [s]", motors_on)
+    if motors_on > (len(ang) + drop - 1) * float(nominal):
+        raise InputError(f"{src}: motors_on_s", f"a time within the log (0 to {(len(ang) + drop - 1) * nominal:g} s "
+                         f"at sample_time_s = {nominal:g})", motors_on)
     motors_on_t = float(motors_on) / float(nominal) * float(dt)  # model-clock events happen at a row
     static = (t >= motors_on_t - 1.0) & (t < motors_on_t)
     # the bias is the mean rate over that second, where the angle did not move (resting)
     still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if np.count_nonzero(static) >= 10 else np.zeros(3, bool)
     bias = np.where(still, rate[static].mean(axis=0) if np.any(static) else 0.0, 0.0)
     rate = rate - bias
+    mix = logio.unit_mismatch(t, ang, rate if quantity == "euler_rates" else logio.euler_rates(ang, rate))
+    if mix is not None:
+        i, k = mix
+        raise InputError(f"{src}: angles.unit / rates.unit", f"a {AXES[i]} angle derivative and rate that agree "
+                         f"within a factor of {logio.UNIT_RATIO_LIMIT:g}", f"a derivative {k:.3g} times the rate "
+                         f"(angles.unit = {ang_t.get('unit')!r}, rates.unit = {rate_t.get('unit')!r}: is one wrong?)")
     window = fit_window(t, ang, free_t, motors_on_t)
     ref = None
     return Log(source=src, t_s=t, attitude=ang, rates=rate, rate_kind=quantity, omega_rpm=omega, free=free_t,

@@ -16,6 +16,11 @@ from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 
 KNOWN = set(GAMMA_NAMES) | {n for g in im.EXTRA_GROUPS.values() for n in g} | {"b", "d", "d_cg"}
+#: values that must be > 0 (thrust and drag factors, arm length; the inverse inertias
+#: G3, G8, G11 are checked by Gamma) and >= 0 (a motor time constant)
+POSITIVE = {"b": "a thrust factor > 0 [N s^2/rad^2]", "d": "a drag factor > 0 [N m s^2/rad^2]",
+            "d_cg": "an arm length > 0 [m]"}
+NON_NEGATIVE = {"tau_motor": "a motor time constant >= 0 [s]"}
 
 
 def load(path: Path | str, base: dict[str, float]) -> dict[str, float]:
@@ -23,13 +28,23 @@ def load(path: Path | str, base: dict[str, float]) -> dict[str, float]:
     path = Path(path)
     doc = tomlfile.read(path, "parameter TOML file")
     table = doc.get("values", {k: v for k, v in doc.items() if not isinstance(v, dict)})
+    if not isinstance(table, dict):
+        raise InputError(f"{path}: values", "a [values] table of model values", table)
     out = dict(base)
     for k, v in table.items():
         if k not in KNOWN:
             raise InputError(f"{path}: values.{k}", f"a model value ({', '.join(sorted(KNOWN))})", "unknown name")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise InputError(f"{path}: values.{k}", "a finite number", v)
+        if k in POSITIVE and not v > 0:
+            raise InputError(f"{path}: values.{k}", POSITIVE[k], v)
+        if k in NON_NEGATIVE and not v >= 0:
+            raise InputError(f"{path}: values.{k}", NON_NEGATIVE[k], v)
         out[k] = float(v)
+    for n in ("G3", "G8", "G11"):
+        if n in table and not out[n] > 0:
+            raise InputError(f"{path}: values.{n}", "an inverse inertia > 0 [1/(kg m^2)] (the inertia must be "
+                             "positive)", out[n])
     try:
         Gamma(**{n: out[n] for n in GAMMA_NAMES})
     except ValueError as exc:

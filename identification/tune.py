@@ -271,10 +271,28 @@ def load_gains(path) -> tuple[str, object]:
     from quad3dof.twin import tomlfile
 
     doc = tomlfile.read(path, "gains TOML file")
-    try:
-        controller = doc["tune"]["controller"]
-        names, _ = space(controller)
-        x = np.array([float(doc["search"][n]) for n in names])
-    except KeyError as exc:
-        raise InputError(f"{path}: {exc.args[0]}", "a gains file written by quad3dof tune", "missing") from None
-    return controller, preset_from(controller, x)
+    for key in ("tune", "search"):
+        if not isinstance(doc.get(key), dict):
+            raise InputError(f"{path}: [{key}]", "a gains file written by quad3dof tune (a [tune] and a [search] "
+                             "table)", "missing" if key not in doc else doc[key])
+    controller = doc["tune"].get("controller")
+    if controller not in TUNABLE:
+        raise InputError(f"{path}: tune.controller", f"one of {', '.join(TUNABLE)}",
+                         "missing" if controller is None else controller)
+    names, _ = space(controller)
+    search = doc["search"]
+    unknown = sorted(set(search) - set(names))
+    if unknown:
+        raise InputError(f"{path}: search.{unknown[0]}", f"a search variable of {controller} ({', '.join(names)})",
+                         "unknown key")
+    x = []
+    for n in names:
+        v = search.get(n)
+        if v is None:
+            raise InputError(f"{path}: search.{n}", "present (a gains file written by quad3dof tune)", "missing")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and abs(v) <= 12):
+            raise InputError(f"{path}: search.{n}", "a finite number within +-12 (log10 of a weight or gain)", v)
+        if n == "log10_r_d" and not v > 0:
+            raise InputError(f"{path}: search.{n}", "log10 R_d > 0 (R_d > R = 1, else the game has no saddle point)", v)
+        x.append(float(v))
+    return controller, preset_from(controller, np.array(x))

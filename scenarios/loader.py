@@ -18,6 +18,7 @@ from quad3dof.twin import faults as faultlib
 from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import RunPlan
+from quad3dof.twin.model import VARIANT_NAMES
 from quad3dof.twin.schedule import SETPOINT_TYPES, RotorSpeedStep, Setpoint, TorquePulse
 
 SCENARIO_DIR = Path(__file__).resolve().parent
@@ -143,6 +144,14 @@ def parse(src: str, doc: dict) -> Scenario:
     for key in ("name", "duration_s"):
         if key not in top:
             raise InputError(f"{src}: {key}", "present (required)", "missing")
+    if not top["name"] or not all(c.isalnum() or c in "-_." for c in top["name"]) or top["name"][0] == ".":
+        # the name is the stem of the output files: no path separators, no hidden files
+        raise InputError(f"{src}: name", "a file-name stem of letters, digits, '-', '_' or '.' "
+                         "(not starting with '.')", top["name"])
+    for key, allowed in (("variant", VARIANT_NAMES), ("design_variant", VARIANT_NAMES),
+                         ("controller", CONTROLLER_NAMES)):
+        if key in top and top[key] not in allowed:
+            raise InputError(f"{src}: {key}", f"one of {', '.join(allowed)}", top[key])
     _positive(src, "duration_s", top["duration_s"])
     if "rate_hz" in top:
         _positive(src, "rate_hz", top["rate_hz"])
@@ -154,6 +163,12 @@ def parse(src: str, doc: dict) -> Scenario:
     sp = _table(src, "setpoint.", top.get("setpoint", {}), _SETPOINT)
     if sp.get("type", "constant") not in SETPOINT_TYPES:
         raise InputError(f"{src}: setpoint.type", f"one of {', '.join(SETPOINT_TYPES)}", sp["type"])
+    if sp.get("type") == "square" and not sp.get("frequency_hz", 0.0) > 0:
+        raise InputError(f"{src}: setpoint.frequency_hz", "a frequency > 0 [Hz] for a square wave",
+                         sp.get("frequency_hz", "missing"))
+    if not 0 <= sp.get("start_s", 0.0) < top["duration_s"]:
+        raise InputError(f"{src}: setpoint.start_s", f"a time in [0, duration_s = {top['duration_s']:g}) [s]",
+                         sp["start_s"])
     ah = _table(src, "ahrs.", top.get("ahrs", {}), _AHRS)
     if ah.get("rates", "body") not in RATE_KINDS:
         raise InputError(f"{src}: ahrs.rates", f"one of {', '.join(RATE_KINDS)}", ah["rates"])
@@ -169,6 +184,9 @@ def parse(src: str, doc: dict) -> Scenario:
         for key in ("type", "start_s", "end_s"):
             if key not in d:
                 raise InputError(f"{src}: {pre}{key}", "present (required)", "missing")
+        if not 0 <= d["start_s"] < top["duration_s"]:
+            raise InputError(f"{src}: {pre}start_s", f"a time in [0, duration_s = {top['duration_s']:g}) [s] "
+                             "(the disturbance must act during the run)", d["start_s"])
         if not 0 <= d["start_s"] < d["end_s"]:
             raise InputError(f"{src}: {pre}end_s", f"a time after start_s = {d['start_s']}", d["end_s"])
         if d["type"] == "rotor-speed":
@@ -191,6 +209,15 @@ def parse(src: str, doc: dict) -> Scenario:
                              f"({', '.join(CONTROLLER_NAMES)})", "unknown key")
         merged = {**expect, **_table(src, f"expect.{key}.", table, _EXPECT)}
         by_controller.append((key, Expect(**merged)))
+    for prefix, table in [("expect.", expect)] + [(f"expect.{k}.", dict(e.__dict__)) for k, e in by_controller]:
+        for key in _EXPECT:
+            v = table.get(key)
+            if v is None:
+                continue
+            if key == "settle_window_s" and not 0 < v <= top["duration_s"]:
+                raise InputError(f"{src}: {prefix}{key}", f"a window in (0, duration_s = {top['duration_s']:g}] [s]", v)
+            if not v >= 0:
+                raise InputError(f"{src}: {prefix}{key}", "a limit >= 0 (a criterion that can hold)", v)
     expect["by_controller"] = tuple(by_controller)
     try:
         setpoint = Setpoint(**sp)

@@ -15,6 +15,7 @@ from quad3dof.control import registry
 from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios.loader import Scenario
 from quad3dof.twin import loop, metrics, model
+from quad3dof.twin.errors import InputError
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import MODEL_PATH, Rig
 
@@ -67,9 +68,31 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
     """
     variant = variant or sc.variant
     name = controller or sc.controller
-    plan = dataclasses.replace(sc.plan, **(plan_changes or {}))
-    rig = model.build(variant, path=model_path, perturbation=perturbation)
-    loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
+    changes = plan_changes or {}
+
+    def named(exc: InputError) -> InputError:
+        """A plan field's error, named by the option that set it or by the scenario file."""
+        field = exc.where.split(" ")[0]
+        key = {"rate_hz": "rate_hz", "duration_s": "duration_s", "initial": "attitude0_deg"}.get(field)
+        option = {"rate_hz": "--rate", "duration_s": "--duration"}.get(field)
+        if key in changes and option:
+            return InputError(option, exc.expected, exc.found)
+        where = f"{sc.source}: " + ("initial.attitude_deg" + exc.where[len("initial attitude"):]
+                                    if field == "initial" else exc.where)
+        return InputError(where, exc.expected, exc.found)
+
+    try:
+        plan = dataclasses.replace(sc.plan, **changes)
+        rig = model.build(variant, path=model_path, perturbation=perturbation)
+        loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
+        if plan.n_ticks() < 1:
+            raise InputError("duration_s", f"at least one controller period (1/{plan.rate_hz:g} Hz = "
+                             f"{1.0 / plan.rate_hz:g} s)", plan.duration_s)
+        loop.initial_data(rig, plan, rig.rotors.omega_mean_rpm)  # refuse an initial state outside the stops
+    except InputError as exc:
+        if exc.where.split(" ")[0] in ("rate_hz", "duration_s", "initial"):
+            raise named(exc) from None
+        raise
     if sc.design_variant and variant == sc.variant:
         design_rig = model.build(sc.design_variant, path=model_path)
     else:

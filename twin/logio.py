@@ -29,6 +29,50 @@ TWIN_EXTRA = ("phi_true_deg", "theta_true_deg", "psi_true_deg", "p_true_dps", "q
               "u_roll_nm", "u_pitch_nm", "u_yaw_nm", "saturated")
 
 
+# Plausibility limits of a log's numbers (bad-input detection, README "Bad input").
+ANGLE_LIMITS_DEG = (180.0, 90.0, 360.0)  # max |phi|, |theta| (ZYX Euler), |psi| (wrapped or [0, 360)) [deg]
+#: a rotor command is 0 (motors off) or inside this range [rpm].  The rig's ESCs take 1300 to
+#: 6000 rpm: the same speeds in rad/s (136 to 628) fall below the range, and rpm read as rad/s
+#: (x 9.55: 12400 rpm and up) above it.
+OMEGA_PLAUSIBLE_RPM = (700.0, 12000.0)
+GAP_FACTOR = 1.5  # a row spacing above GAP_FACTOR times the median spacing is a gap (missing rows)
+#: degrees vs radians (and deg/s vs rad/s): over an axis whose angle derivative and logged
+#: rate agree in shape (correlation >= UNIT_MIN_CORRELATION), the least-squares factor
+#: derivative = k * rate must lie within UNIT_RATIO_LIMIT of 1.  A unit mix-up makes it
+#: 57.3 (or 1/57.3); the real rig logs give 0.45 to 1.05.  Angles and rates both in radians
+#: under degree headers cannot be told apart from a gentle log in degrees and are not detected.
+UNIT_RATIO_LIMIT = 10.0
+UNIT_MIN_CORRELATION = 0.8
+
+
+def euler_rates(attitude: np.ndarray, pqr: np.ndarray) -> np.ndarray:
+    """Euler-angle rates (n, 3) from ZYX angles and body rates (eq. 9) [rad/s]."""
+    phi, th = attitude[:, 0], attitude[:, 1]
+    p, q, r = pqr.T
+    s = q * np.sin(phi) + r * np.cos(phi)
+    return np.column_stack([p + s * np.tan(th), q * np.cos(phi) - r * np.sin(phi), s / np.cos(th)])
+
+
+def unit_mismatch(t_s: np.ndarray, attitude: np.ndarray, euler_dot: np.ndarray) -> tuple[int, float] | None:
+    """(axis, k) of the first axis whose angle derivative is k times its Euler rate with k
+    outside [1/UNIT_RATIO_LIMIT, UNIT_RATIO_LIMIT] (a degrees/radians mix-up), else None."""
+    if len(t_s) < 5:
+        return None
+    ang = attitude.copy()
+    ang[:, 2] = np.unwrap(ang[:, 2])
+    deriv = np.gradient(ang, t_s, axis=0)
+    for i in range(3):
+        d, r = deriv[:, i], euler_dot[:, i]
+        if not (np.std(d) > 0 and np.std(r) > 0 and np.all(np.isfinite(d)) and np.all(np.isfinite(r))):
+            continue
+        if not np.corrcoef(d, r)[0, 1] >= UNIT_MIN_CORRELATION:
+            continue
+        k = float(d @ r / (r @ r))
+        if not 1.0 / UNIT_RATIO_LIMIT <= k <= UNIT_RATIO_LIMIT:
+            return i, k
+    return None
+
+
 def _fmt(v: float) -> str:
     return f"{v:.9g}"
 
@@ -112,7 +156,38 @@ def read_csv(path: Path | str) -> RigLog:
         i = int(np.argmax(dt <= 0)) + 3
         raise InputError(f"{path}: row {i}, column t_s", "time strictly increasing",
                          f"{t[i - 2]} after {t[i - 3]}")
+    if len(t) < 2:
+        raise InputError(str(path), "at least two data rows (one row gives no sample time)", len(t))
+    med = float(np.median(dt))
+    if np.any(dt > GAP_FACTOR * med):
+        i = int(np.argmax(dt > GAP_FACTOR * med)) + 3
+        raise InputError(f"{path}: row {i}, column t_s", f"evenly spaced rows (one every {med:.6g} s, one per "
+                         "controller tick)", f"a gap of {dt[i - 3]:.6g} s after t = {t[i - 3]:.6g} s (missing rows?)")
+    for name, limit in zip(("phi_deg", "theta_deg", "psi_deg"), ANGLE_LIMITS_DEG):
+        bad = np.flatnonzero(np.abs(col[name]) > limit)
+        if bad.size:
+            raise InputError(f"{path}: row {bad[0] + 2}, column {name}", f"an angle within +-{limit:g} deg",
+                             float(col[name][bad[0]]))
+    lo, hi = OMEGA_PLAUSIBLE_RPM
+    for k in range(1, 5):
+        w = col[f"omega{k}_rpm"]
+        bad = np.flatnonzero((w != 0) & ((w < lo) | (w > hi)))
+        if bad.size:
+            v = float(w[bad[0]])
+            hint = " (rad/s instead of rpm?)" if 0 < v < lo else (" (rpm given as rad/s?)" if v > hi else "")
+            raise InputError(f"{path}: row {bad[0] + 2}, column omega{k}_rpm",
+                             f"a rotor command of 0 or {lo:g} to {hi:g} rpm", f"{v:g}{hint}")
     deg = np.column_stack([col["phi_deg"], col["theta_deg"], col["psi_deg"]])
+    pqr = np.radians(np.column_stack([col["p_dps"], col["q_dps"], col["r_dps"]]))
+    mix = unit_mismatch(t, np.radians(deg), euler_rates(np.radians(deg), pqr))
+    if mix is not None:
+        i, k = mix
+        ang, rate = ("phi_deg", "theta_deg", "psi_deg")[i], ("p_dps", "q_dps", "r_dps")[i]
+        raise InputError(f"{path}: column {ang if k < 1 else rate}",
+                         f"degrees and deg/s (the derivative of {ang} matching {rate} within a factor of "
+                         f"{UNIT_RATIO_LIMIT:g})", f"a derivative {k:.3g} times the rate"
+                         + (f" ({ang} in radians, or t_s not in seconds?)" if k < 1
+                            else f" ({rate} in rad/s, or t_s not in seconds?)"))
     ref = np.radians(np.column_stack([col[c] for c in REFERENCE])) if all(c in col for c in REFERENCE) else None
     known = set(REQUIRED) | (set(REFERENCE) if ref is not None else set())
     return RigLog(

@@ -17,8 +17,15 @@ def read(path: Path | str, what: str) -> dict:
     """
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        return tomllib.loads(text)
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(str(path), f"a readable {what}", type(exc).__name__) from None
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), "valid TOML", str(exc)) from None
+        # e.g. a key given twice: "Cannot overwrite a value (at line 3, column 15)"; a file cut
+        # short: "... (at end of document)", named by its last line
+        msg = str(exc)
+        line = (msg.rsplit("(at line ", 1)[1].split(",")[0] if "(at line " in msg
+                else f"{max(1, len(text.splitlines()))} (end of file)" if "end of document" in msg else None)
+        where = f"{path}: line {line}" if line else str(path)
+        raise InputError(where, "valid TOML (every key once, strings quoted)", msg) from None
