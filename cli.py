@@ -137,6 +137,15 @@ def _progress(done: int, total: int) -> None:
         sys.stderr.flush()
 
 
+def _tune_progress(iteration: int, iterations: int, best_cost: float) -> None:
+    if sys.stderr.isatty():
+        width = 30
+        fill = int(width * iteration / iterations)
+        sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] iteration {iteration}/{iterations}  "
+                         f"best cost {best_cost:.6g}   ")
+        sys.stderr.flush()
+
+
 def _plan_changes(args) -> dict:
     """--rate and --duration as RunPlan fields, refused when not positive."""
     changes = {}
@@ -478,6 +487,7 @@ def cmd_compare(args) -> int:
         if lg.omega_rpm is None:
             raise InputError(lg.source, "rotor commands to replay", "a log without them")
     result = compare.compare(logs, values, args.model, args.horizon) if logs else {"model": args.model, "logs": []}
+    cl_values = None
     if closed:
         cl_values = None if args.params in ("paper", "authors") and args.model == "twin" else values
         result["closed_loop"], result["closed_loop_skipped"] = compare.closed_loop(
@@ -500,7 +510,8 @@ def cmd_compare(args) -> int:
         return EXIT_OK
     for e in result.get("closed_loop", []):
         row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
-        print(f"  closed loop on the calibrated twin: {e['path']} ({e['status']}): {row}")
+        twin_kind = "nominal" if cl_values is None else "calibrated"
+        print(f"  closed loop on the {twin_kind} twin: {e['path']} ({e['status']}): {row}")
     for e in result.get("closed_loop_skipped", []):
         print(f"  not re-run: {e['path']}: {e['reason']}")
     if not result["logs"]:
@@ -590,22 +601,27 @@ def cmd_tune(args) -> int:
                          f"(the fast model covers {', '.join(tune.FAST_CONTROLLERS)} with itse)", "fast")
     task = tune.Task(args.controller, scenarios, args.rate, args.cost, args.duration, model_kind)
     t0 = time.perf_counter()
-    result, history = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
-                                jobs=args.jobs, progress=_progress)
+    outcome = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
+                        jobs=args.jobs, progress=_tune_progress)
     elapsed = time.perf_counter() - t0
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")  # after the progress bar
+    result = outcome.result
     settings = {"seed": args.seed, "ants": args.ants, "iterations": args.iterations, "tol": args.tol}
-    if model_kind == "fast":  # confirm the winner and a sample of the searched points on MuJoCo
-        rng = np.random.default_rng(args.seed)
-        names, bounds = tune.space(args.controller)
-        lo, hi = np.array(bounds).T
-        sample = [result.x] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(args.confirm)]
-        settings["confirm"] = tune.confirm(task, sample)
-    text = tune.gains_toml(task, result, history, settings) + _versions_toml()
+    best_runs = tune.scenario_runs(tune.twin_task(task), result.x)  # the winner on MuJoCo, for the recording
+    if model_kind == "fast":  # confirm the winner and a sample of the searched candidates on MuJoCo
+        winner = (float(result.fun), sum(tune.run_cost(task, r) for r in best_runs) if best_runs else math.inf)
+        settings["confirm"] = [winner] + tune.confirm(task, outcome.searched_sample(args.confirm))
+    text = tune.gains_toml(task, result, outcome.best_cost, settings) + _versions_toml()
     out = Path(args.out) if args.out else Path("runs") / "tune" / f"{args.controller}_gains.toml"
+    if not args.no_record:  # the recording first: a gains file on disk means both are written
+        from quad3dof import recording
+
+        recording.write_tune(out.with_suffix(".rrd"), f"tune/{args.controller}", args.seed, outcome, best_runs)
     outputs.write_text(out, text)
     print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "
           f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, {args.jobs} jobs); "
-          f"{result.message} -> {out}")
+          f"{result.message} -> {out}" + ("" if args.no_record else f" and {out.with_suffix('.rrd')}"))
     return EXIT_OK
 
 
@@ -792,7 +808,9 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--out", help="the gains file (default runs/tune/CONTROLLER_gains.toml)")
     tu.add_argument("--model", choices=("fast", "twin"), help="search on the compiled loop (default for lqir-dg, "
                     "lqir, lqr with itse) or on MuJoCo")
-    tu.add_argument("--confirm", type=_int_at_least("--confirm", 0), default=8, help="random candidates re-run on MuJoCo besides the winner")
+    tu.add_argument("--confirm", type=_int_at_least("--confirm", 0), default=8,
+                    help="searched candidates re-run on MuJoCo besides the winner (fast model)")
+    tu.add_argument("--no-record", action="store_true", help="do not write the .rrd next to the gains file")
     tu.set_defaults(func=cmd_tune)
     fa = sub.add_parser("faults", parents=[model_opt], help="the fault matrix: faults x severities x controllers; "
                         "writes faults.csv, faults.json, faults.md")

@@ -225,3 +225,69 @@ def write_compare(path: Path | str, name: str, logs, preds, which: str, settings
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
     return rid
+
+
+def _run_series(rec: rr.RecordingStream, root: str, rig: Rig, traj: Trajectory, times: rr.TimeColumn) -> None:
+    """A closed-loop run's angles, references, rates, rotor speeds and torques under `root`."""
+    deg = traj.state * DEG_PER_RAD
+    for i, axis in enumerate(AXES):
+        if axis not in rig.free:
+            continue
+        _scalars(rec, f"{root}/angles/{axis}", times, deg[:, i])
+        _scalars(rec, f"{root}/angles/{axis}_ref", times, traj.ref[:, i] * DEG_PER_RAD)
+        _scalars(rec, f"{root}/torques/u_{axis}", times, traj.torque_cmd_nm[:, i])
+    for i, name_r in enumerate(_RATES):
+        _scalars(rec, f"{root}/rates/{name_r}", times, deg[:, 3 + i])
+    for i in range(4):
+        _scalars(rec, f"{root}/rotors/omega{i + 1}_cmd", times, traj.omega_cmd_rpm[:, i])
+
+
+def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs) -> str:
+    """A tuning's recording: the cost of every evaluated candidate and the best so far on an
+    "evaluation" timeline, the best cost per "iteration", and the winner's MuJoCo run of each
+    scenario on "sim_time".  Returns the recording id.
+
+    Args:
+        path: the .rrd file.
+        name: the tuning's name (recording id with the seed).
+        seed: the search's seed.
+        outcome: `identification.tune.TuneOutcome`.
+        best_runs: the winner's `RunResult` per scenario (may be empty: refused winner).
+    """
+    rid = recording_id(name, seed)
+    rec = _stream(rid)
+    costs = np.concatenate(outcome.ant_costs) if outcome.ant_costs else np.zeros(0)
+    finite = np.isfinite(costs)
+    with np.errstate(divide="ignore"):
+        log_cost = np.log10(np.where(finite & (costs > 0), costs, np.nan))
+    best_so_far = np.minimum.accumulate(np.where(finite, costs, np.inf)) if len(costs) else costs
+    with atomic_path(path) as tmp:
+        rec.save(str(tmp))
+        runs = [rrb.TimeSeriesView(origin=f"best/{r.summary['settings']['scenario']}/angles",
+                                   name=f"winner on {r.summary['settings']['scenario']}: angles [deg]") for r in best_runs]
+        _send_blueprint(rec, rid, rrb.Blueprint(rrb.Horizontal(
+            rrb.Vertical(rrb.TimeSeriesView(origin="cost/evaluations", name="log10 cost per evaluation"),
+                         rrb.TimeSeriesView(origin="cost/iterations", name="best cost per iteration")),
+            rrb.Vertical(*runs) if runs else rrb.TextDocumentView(origin="best"))))
+        rec.log("cost/evaluations/candidate", rr.SeriesPoints(names="candidate", marker_sizes=1.5), static=True)
+        rec.log("cost/evaluations/best_so_far", rr.SeriesLines(names="best so far"), static=True)
+        ev = np.flatnonzero(np.isfinite(log_cost))
+        if len(ev):
+            _scalars(rec, "cost/evaluations/candidate", rr.TimeColumn("evaluation", sequence=ev), log_cost[ev])
+        ok = np.flatnonzero(np.isfinite(best_so_far) & (best_so_far > 0))
+        if len(ok):
+            _scalars(rec, "cost/evaluations/best_so_far", rr.TimeColumn("evaluation", sequence=ok),
+                     np.log10(best_so_far[ok]))
+        if outcome.best_cost:
+            _scalars(rec, "cost/iterations/best", rr.TimeColumn("iteration", sequence=np.arange(1, len(
+                outcome.best_cost) + 1)), outcome.best_cost)
+        refused = int(np.sum(~finite))
+        rec.log("best", rr.TextDocument(f"best cost {float(outcome.result.fun):.6g} after {int(outcome.result.nfev)} "
+                                        f"evaluations ({refused} refused: unstable or infeasible); "
+                                        f"{outcome.result.message}"), static=True)
+        for r in best_runs:
+            s = r.summary["settings"]["scenario"]
+            _run_series(rec, f"best/{s}", r.rig, r.trajectory, rr.TimeColumn(TIMELINE, duration=r.trajectory.t_s))
+        rec.flush(timeout_sec=60.0)
+        rec.disconnect()
+    return rid

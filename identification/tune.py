@@ -171,10 +171,11 @@ def evaluate_fast(task: Task, x: np.ndarray) -> float:
     return total
 
 
-def evaluate(task: Task, x: np.ndarray) -> float:
-    """Cost of one candidate: sum over scenarios of ITSE (or ITAE) + saturation penalty."""
+def scenario_runs(task: Task, x: np.ndarray) -> list:
+    """The MuJoCo runs (`RunResult`, one per scenario) of a candidate; [] when it is refused
+    (an infeasible game) or any run has an unstable design or diverges."""
     weights = preset_from(task.controller, x)
-    total = 0.0
+    runs = []
     for name in task.scenarios:
         sc = loader.find(name)
         changes = {"record_poses": False, "rate_hz": task.rate_hz}
@@ -184,13 +185,23 @@ def evaluate(task: Task, x: np.ndarray) -> float:
             res = runner.run_scenario(sc, controller=task.controller, plan_changes=changes, warn=None,
                                       weights=weights)
         except InputError:  # infeasible game
-            return math.inf
+            return []
         if not res.summary["design"].get("stable", False) or res.status == "diverged":
-            return math.inf
-        m = res.summary["metrics"]
-        total += (m["itse"] if task.cost == "itse" else _itae(res.trajectory))
-        total += SATURATION_PENALTY * m["saturation_time_s"]
-    return total
+            return []
+        runs.append(res)
+    return runs
+
+
+def run_cost(task: Task, res) -> float:
+    """One scenario's share of the cost: ITSE (or ITAE) + saturation penalty."""
+    m = res.summary["metrics"]
+    return (m["itse"] if task.cost == "itse" else _itae(res.trajectory)) + SATURATION_PENALTY * m["saturation_time_s"]
+
+
+def evaluate(task: Task, x: np.ndarray) -> float:
+    """Cost of one candidate: sum over scenarios of ITSE (or ITAE) + saturation penalty."""
+    runs = scenario_runs(task, x)
+    return sum(run_cost(task, r) for r in runs) if runs else math.inf
 
 
 def _evaluate_many(args):
@@ -199,24 +210,56 @@ def _evaluate_many(args):
     return [f(task, x) for x in xs]
 
 
+@dataclasses.dataclass(frozen=True)
+class TuneOutcome:
+    """Attributes:
+        result: the optimizer's `OptimizeResult`.
+        best_cost: the best cost after each iteration (nit,).
+        ant_costs: every evaluated cost, one array per batch of ants (the seeding batch
+            first), inf for refused candidates.
+        ant_points: the search points of those batches, (ants, n_var) each.
+    """
+
+    result: object
+    best_cost: list[float]
+    ant_costs: list[np.ndarray]
+    ant_points: list[np.ndarray]
+
+    def searched_sample(self, n: int) -> list[np.ndarray]:
+        """n evaluated candidates with a finite cost, evenly spread over the search (not the best)."""
+        xs = np.concatenate(self.ant_points)
+        cs = np.concatenate(self.ant_costs)
+        idx = np.flatnonzero(np.isfinite(cs))
+        if n <= 0 or len(idx) == 0:
+            return []
+        pick = idx[np.unique(np.linspace(0, len(idx) - 1, n).round().astype(int))]
+        return [xs[i] for i in pick]
+
+
 def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4, seed: int = 0, jobs: int = 1,
-         progress=None) -> tuple[object, list[float]]:
-    """Run TCACS; returns the optimizer result and the best cost after each iteration."""
+         progress=None) -> TuneOutcome:
+    """Run TCACS over the task's cost; `progress(iteration, iterations, best_cost)` after each iteration."""
     names, bounds = space(task.controller)
     history: list[float] = []
+    batches: list[np.ndarray] = []
+    points: list[np.ndarray] = []
     pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
 
     def fun(xs: np.ndarray) -> np.ndarray:
         if pool is None:
-            return np.asarray(_evaluate_many((task, xs)), dtype=float)
-        chunks = np.array_split(xs, min(jobs, len(xs)))
-        out = list(pool.map(_evaluate_many, [(task, c) for c in chunks]))
-        return np.concatenate([np.asarray(o, dtype=float) for o in out])
+            costs = np.asarray(_evaluate_many((task, xs)), dtype=float)
+        else:
+            chunks = np.array_split(xs, min(jobs, len(xs)))
+            out = list(pool.map(_evaluate_many, [(task, c) for c in chunks]))
+            costs = np.concatenate([np.asarray(o, dtype=float) for o in out])
+        batches.append(costs)
+        points.append(np.array(xs, dtype=float))
+        return costs
 
     def callback(res) -> None:
         history.append(float(res.fun))
         if progress:
-            progress(res.nit, iterations)
+            progress(res.nit, iterations, float(res.fun))
 
     try:
         result = tcacs.minimize(fun, bounds, n_ants=ants, max_iter=iterations, tol=tol, seed=seed, callback=callback,
@@ -224,13 +267,18 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
     finally:
         if pool is not None:
             pool.shutdown()
-    return result, history
+    return TuneOutcome(result, history, batches, points)
 
 
 def confirm(task: Task, points: list[np.ndarray]) -> list[tuple[float, float]]:
     """(fast cost, MuJoCo cost) of search points: how closely the fast model tracks the twin."""
     twin = dataclasses.replace(task, model="twin")
     return [(evaluate_fast(task, x), evaluate(twin, x)) for x in points]
+
+
+def twin_task(task: Task) -> Task:
+    """The same task on the MuJoCo twin."""
+    return dataclasses.replace(task, model="twin")
 
 
 def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:

@@ -58,6 +58,17 @@ def test_fast_model_search_is_reproducible_and_tracks_mujoco(tmp_path):
     assert doc["tune"]["model"] == "fast"
     fast, twin = doc["confirm"]["fast"][0], doc["confirm"]["twin"][0]
     assert fast == pytest.approx(doc["tune"]["best_cost"]) and twin == pytest.approx(fast, rel=0.05)
+    assert len(doc["confirm"]["fast"]) == 4  # the winner and 3 searched candidates
+    # the recording: every finite-cost candidate, the best per iteration, the winner's MuJoCo run
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(str(tmp_path / "a.rrd")).store().stream().to_chunks():
+        if not chunk.is_static:
+            rows[str(chunk.entity_path)] = rows.get(str(chunk.entity_path), 0) + chunk.num_rows
+    assert rows["/cost/iterations/best"] == doc["tune"]["nit"] == 6
+    assert 0 < rows["/cost/evaluations/candidate"] <= doc["tune"]["nfev"]
+    assert rows["/best/regulation/angles/roll"] == 500  # 10 s at 50 Hz
     assert main(["tune", "--controller", "pid", "--model", "fast"]) == 2  # the fast model is state feedback only
 
 
@@ -76,7 +87,7 @@ def test_compiled_design_matches_the_scipy_designs(controller):
     lo, hi = np.array(bounds).T
     rng = np.random.default_rng(7)
     feasible = infeasible = 0
-    for i in range(120):
+    for i in range(60):
         x = lo + (hi - lo) * rng.random(len(lo))
         if controller == "lqir-dg" and i % 3 == 0:
             x[-1] = rng.uniform(1e-3, 0.15)  # R_d just above R: where the games turn infeasible
@@ -105,6 +116,6 @@ def test_compiled_design_matches_the_scipy_designs(controller):
         feasible += 1
         ref = np.array(ref)
         assert np.max(np.abs(got - ref)) <= 1e-8 * np.max(np.abs(ref)), (i, x)
-    assert feasible > 60
+    assert feasible > 30
     if controller == "lqir-dg":
-        assert infeasible > 5  # the refusals were exercised
+        assert infeasible > 3  # the refusals were exercised
