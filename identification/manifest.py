@@ -7,6 +7,7 @@ Each entry names a `file` relative to the manifest, its `free` axes, an optional
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 from pathlib import Path
 
@@ -59,8 +60,8 @@ def read_entry(entry: dict, base_dir: Path, where: str) -> logs.Log:
         log = logs.read_csv(file, tuple(a for a in AXES if a in free))
     else:
         log = logs.read_mat(entry, base_dir, where)
-    if "window_s" in entry:
-        log = logs.with_window(log, entry["window_s"])
+    if "window_s" in entry:  # named by the manifest entry (a CSV log's own source is the CSV file)
+        log = dataclasses.replace(log, window=logs._window_rows(log.t_s, entry["window_s"], where))
     return log
 
 

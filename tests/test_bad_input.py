@@ -145,6 +145,28 @@ def gains_file(edit=None, text: str | None = None, command: str = "gains", contr
     return build
 
 
+MJCF = (REPO / "models" / "quad3dof.xml").read_text()
+
+
+def mjcf(edit, command: str = "run"):
+    """A model variant file: the shipped MJCF with one edit, given to --model."""
+    def build(t: Path) -> list[str]:
+        (t / "rig.xml").write_text(edit if isinstance(edit, str) else _sub(MJCF, *edit))
+        if command == "model":
+            return ["model", "--model", str(t / "rig.xml")]
+        return ["run", "regulation", "--model", str(t / "rig.xml"), "--out", str(t / "out"), "--no-record"]
+    return build
+
+
+def manifest_csv(entry: str):
+    """`identify --manifest` with one CSV [[log]] entry (the sample log copied next to it)."""
+    def build(t: Path) -> list[str]:
+        (t / "log.csv").write_text("\n".join(LOG_LINES) + "\n")
+        (t / "m.toml").write_text('[[log]]\nfile = "log.csv"\n' + entry)
+        return ["identify", "--manifest", str(t / "m.toml"), "--out", str(t / "out" / "fit.toml")]
+    return build
+
+
 def _mat_nan(m):
     m["AHRS_S1"] = m["AHRS_S1"].copy()
     m["AHRS_S1"][50, 1] = np.nan
@@ -374,7 +396,29 @@ GAINS_CASES = [
     ("gains-for-another-controller", gains_file(controller="lqr"), ["--gains", "--controller lqr", "lqir-dg"]),
 ]
 
-CASES = SCENARIO_CASES + CLI_CASES + CSV_CASES + MAT_CASES + PARAM_CASES + GAINS_CASES
+MODEL_CASES = [
+    ("model-negative-inertia", mjcf(('fullinertia="0.027871604 ', 'fullinertia="-0.027871604 ')),
+     ["rig.xml", "compiles", "inertia must have positive eigenvalues"]),
+    ("model-zero-mass", mjcf(('mass="1.074"', 'mass="0"'), command="model"), ["rig.xml", "compiles", "mass and inertia"]),
+    ("model-zero-inertia", mjcf(('diaginertia="2e-4 3e-4 2e-4"', 'diaginertia="0 0 0"')), ["rig.xml", "compiles"]),
+    ("model-truncated", mjcf(MJCF[:3000], command="model"), ["rig.xml", "readable MJCF", "XML parse error"]),
+    ("model-missing-file", cli("run", "regulation", "--model", "nothere.xml", "--out", "OUT"), ["nothere.xml", "MJCF"]),
+    ("comparison-negative-inertia-pct", scenario('kind = "comparison"\nname = "c"\nscenarios = ["regulation"]\n'
+                                                 '[perturbation]\ninertia_pct = -5.0\n'),
+     ["sc.toml", "perturbation.inertia_pct", ">= 0"]),
+    ("comparison-reversed-range", scenario('kind = "comparison"\nname = "c"\nscenarios = ["regulation"]\n'
+                                           '[perturbation]\ncg_height_m = [0.03, 0.01]\n'),
+     ["sc.toml", "perturbation.cg_height_m", "low <= high"]),
+    ("comparison-unknown-key", scenario('kind = "comparison"\nname = "c"\nscenarios = ["regulation"]\nrepeats = 3\n'),
+     ["sc.toml", "repeats", "known key"]),
+    ("manifest-csv-free-string", manifest_csv('free = "roll"\n'), ["m.toml", "log.csv", "free", "list of axes"]),
+    ("manifest-csv-window-reversed", manifest_csv('free = ["roll"]\nwindow_s = [0.3, 0.1]\n'),
+     ["m.toml", "log.csv", "window_s", "t0 < t1"]),
+    ("manifest-no-entries", lambda t: (t / "m.toml").write_text("# no [[log]] here\n") and
+     ["identify", "--manifest", str(t / "m.toml"), "--out", str(t / "out" / "fit.toml")], ["m.toml", "[[log]]"]),
+]
+
+CASES = SCENARIO_CASES + CLI_CASES + CSV_CASES + MAT_CASES + PARAM_CASES + GAINS_CASES + MODEL_CASES
 
 
 def test_the_battery_is_big_enough():
