@@ -26,23 +26,33 @@ TAU = PARAM_NAMES.index("tau_motor")
 
 
 @numba.njit(cache=True, inline="always")
-def _deriv(g, phi, th, p, q, r, tl, tm, tn, o_r, f0, f1, f2, smooth):
-    """Derivative of (phi, theta, psi, p, q, r): `model._rhs` for one trajectory, term by term."""
-    sp = math.sin(phi)
-    cp = math.cos(phi)
-    st = math.sin(th)
-    ct = math.cos(th)
+def _coulomb(f, rate, smooth):
+    """f tanh(rate / smooth), skipped where it is 0 anyway: friction off, or a locked axis
+    (its rate stays exactly 0)."""
+    return f * math.tanh(rate / smooth) if f != 0.0 and rate != 0.0 else 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def _deriv(g, p, q, r, sp, cp, st, ct, tt, tl, tm, tn, o_r, f0, f1, f2, smooth):
+    """Derivative of (phi, theta, psi, p, q, r): `model._rhs` for one trajectory, term by term,
+    given sin and cos of phi, sin, cos and tan of theta."""
     pd = g[0] * p * q - g[1] * q * r + g[2] * tl + g[3] * tn + g[4] * q * o_r
     qd = g[5] * p * r - g[6] * (p * p - r * r) + g[7] * tm - g[8] * p * o_r
     rd = g[9] * p * q - g[0] * q * r + g[3] * tl + g[10] * tn
-    pd = pd + g[11] * sp * ct - g[13] * p - g[16] * math.tanh(p / smooth)
-    qd = qd + g[12] * st - g[14] * q - g[17] * math.tanh(q / smooth)
-    rd = rd - g[15] * r - g[18] * math.tanh(r / smooth)
+    pd = pd + g[11] * sp * ct - g[13] * p - _coulomb(g[16], p, smooth)
+    qd = qd + g[12] * st - g[14] * q - _coulomb(g[17], q, smooth)
+    rd = rd - g[15] * r - _coulomb(g[18], r, smooth)
     pd = pd * f0
     qd = qd * f1
     rd = rd * f2
     s = q * sp + r * cp
-    return p + s * math.tan(th), q * cp - r * sp, s / ct, pd, qd, rd
+    return p + s * tt, q * cp - r * sp, s / ct, pd, qd, rd
+
+
+@numba.njit(cache=True, inline="always")
+def _stage(g, phi, th, p, q, r, tl, tm, tn, o_r, f0, f1, f2, smooth):
+    return _deriv(g, p, q, r, math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.tan(th), tl, tm, tn,
+                  o_r, f0, f1, f2, smooth)
 
 
 @numba.njit(cache=True, inline="always")
@@ -71,20 +81,22 @@ def _trajectory(g, x0, om, f0, f1, f2, dt, euler, rows, lag, bdcg, dd, substeps,
     hh = 0.5 * h
     h6 = h / 6.0
     for k in range(rows):
+        # the state's trig, for the output and the first RK4 stage
+        sp, cp, st, ct, tt = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.tan(th)
         out[k, 0] = phi
         out[k, 1] = th
         out[k, 2] = psi
         if euler:
-            s = q * math.sin(phi) + r * math.cos(phi)
-            out[k, 3] = p + s * math.tan(th)
-            out[k, 4] = q * math.cos(phi) - r * math.sin(phi)
-            out[k, 5] = s / math.cos(th)
+            s = q * sp + r * cp
+            out[k, 3] = p + s * tt
+            out[k, 4] = q * cp - r * sp
+            out[k, 5] = s / ct
         else:
             out[k, 3] = p
             out[k, 4] = q
             out[k, 5] = r
         c0, c1, c2, c3 = om[k, 0], om[k, 1], om[k, 2], om[k, 3]
-        for _ in range(substeps):
+        for sub in range(substeps):
             if lag:
                 w0 = w0 + alpha * (c0 - w0)
                 w1 = w1 + alpha * (c1 - w1)
@@ -97,12 +109,14 @@ def _trajectory(g, x0, om, f0, f1, f2, dt, euler, rows, lag, bdcg, dd, substeps,
             tm = bdcg * (s0 - s2)
             tn = dd * (s0 - s1 + s2 - s3)
             o_r = w0 - w1 + w2 - w3
-            a0, a1, a2, a3, a4, a5 = _deriv(g, phi, th, p, q, r, tl, tm, tn, o_r, f0, f1, f2, smooth)
-            b0, b1, b2, b3, b4, b5 = _deriv(g, phi + hh * a0, th + hh * a1, p + hh * a3, q + hh * a4,
+            if sub > 0:
+                sp, cp, st, ct, tt = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.tan(th)
+            a0, a1, a2, a3, a4, a5 = _deriv(g, p, q, r, sp, cp, st, ct, tt, tl, tm, tn, o_r, f0, f1, f2, smooth)
+            b0, b1, b2, b3, b4, b5 = _stage(g, phi + hh * a0, th + hh * a1, p + hh * a3, q + hh * a4,
                                             r + hh * a5, tl, tm, tn, o_r, f0, f1, f2, smooth)
-            c0_, c1_, c2_, c3_, c4_, c5_ = _deriv(g, phi + hh * b0, th + hh * b1, p + hh * b3, q + hh * b4,
+            c0_, c1_, c2_, c3_, c4_, c5_ = _stage(g, phi + hh * b0, th + hh * b1, p + hh * b3, q + hh * b4,
                                                   r + hh * b5, tl, tm, tn, o_r, f0, f1, f2, smooth)
-            d0, d1, d2, d3, d4, d5 = _deriv(g, phi + h * c0_, th + h * c1_, p + h * c3_, q + h * c4_,
+            d0, d1, d2, d3, d4, d5 = _stage(g, phi + h * c0_, th + h * c1_, p + h * c3_, q + h * c4_,
                                             r + h * c5_, tl, tm, tn, o_r, f0, f1, f2, smooth)
             phi = phi + h6 * (a0 + 2 * b0 + 2 * c0_ + d0)
             th = th + h6 * (a1 + 2 * b1 + 2 * c1_ + d1)

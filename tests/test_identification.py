@@ -325,3 +325,12 @@ def test_compiled_simulation_threads_and_windows_do_not_change_the_numbers():
         assert np.all(np.isnan(win[:, i, n:]))
     # the fit's gathered residuals are `_residuals`, bit for bit
     assert np.array_equal(fit.Targets.of(batch).residuals(win), np.nan_to_num(fit._residuals(batch, serial), nan=10.0))
+
+
+def test_parameter_order_does_not_follow_string_hashing():
+    """The single-axis free sets in roll-pitch-yaw order, whatever the set order (it follows
+    the per-run string hashes): the optimizer's rounding, and the fit, depend on the order."""
+    lgs = [logs.read_csv(SAMPLE / f"{n}.csv", free=f) for n, f in FREE.items()]
+    want = ("G3", "G8", "G11", "G1", "G5", "G7", "G9", "G2", "G4", "G6", "G10", "k_roll", "k_pitch")
+    for order in (lgs, lgs[::-1], lgs[2:] + lgs[:2]):
+        assert fit.parameters_for(order, ("cg",)) == want
