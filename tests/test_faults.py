@@ -318,3 +318,14 @@ def test_faults_command_same_bytes_for_any_jobs_and_bad_options_exit_2(tmp_path,
     assert main(["faults", "--controller", "lqr", "--fault", "rotor-saturation", "--severity", "500",
                  "--out", str(tmp_path / "d")]) == 1
     assert "no effect" in capsys.readouterr().out
+
+
+def test_overlapping_model_edits_of_the_same_target_are_refused():
+    a = Fault("added-mass", 0.0, 0.05, 0.1, rotor=1, name="a")
+    b = Fault("added-mass", 0.04, 0.05, 0.1, rotor=2, name="b")
+    with pytest.raises(InputError, match="overlap fault a"):
+        loop.simulate(rig("ideal"), _hover_plan(faults=(a, b)), _hover(100))
+    c = Fault("rotor-thrust-loss", 0.0, 0.05, 0.5, rotor=1, name="c")
+    d = Fault("rotor-thrust-loss", 0.02, 0.05, 0.5, rotor=2, name="d")  # another rotor: fine
+    traj = loop.simulate(rig("ideal"), _hover_plan(faults=(c, d)), _hover(100))
+    assert [e.took_effect for e in traj.faults] == [True, True]

@@ -350,6 +350,7 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
     lo0, hi0 = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
     events: dict[int, list] = {}
     scratch = None
+    edited: dict[tuple, tuple[Fault, float, float]] = {}  # model edits set absolute values: no overlaps
     for i, f in enumerate(faults):
         mask = f.ticks(t_s)
         idx = np.flatnonzero(mask)
@@ -422,6 +423,14 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
                 sch.stuck = np.full((n, 4), np.nan)
             sch.stuck[mask, f.rotor - 1] = s
         elif f.kind in ("rotor-thrust-loss", "friction-change", "added-mass") and idx.size:
+            keys = [(f.kind,)] if f.kind == "added-mass" else \
+                [(f.kind, f.rotor)] if f.kind == "rotor-thrust-loss" else [(f.kind, a) for a in f.axes()]
+            for key in keys:
+                other = edited.get(key)
+                if other is not None and f.start_s < other[2] and other[1] < f.end_s:
+                    raise InputError(f"{where}: start_s", f"a window that does not overlap fault {other[0].name} "
+                                     "(same kind and target)", f.start_s)
+                edited[key] = (f, f.start_s, f.end_s)
             if f.kind == "rotor-thrust-loss":
                 act = rig.thrust_act[f.rotor - 1]
                 g0 = float(model.actuator_gainprm[act, 0])
