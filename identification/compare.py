@@ -175,6 +175,9 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
     """
     skipped = [lg.source for lg in logs if lg.window[1] - lg.window[0] < fitmod.MIN_WINDOW_ROWS]
     logs = [lg for lg in logs if lg.source not in skipped]
+    if not logs and skipped:  # nothing left to replay: a bad input, not an empty result
+        raise InputError(skipped[0], f"free motion to replay (a window of {fitmod.MIN_WINDOW_ROWS} or more rows "
+                         "between the stops)", "a shorter log or window")
     predict = predict_gamma if which == "gamma" else predict_twin
     result = {"model": which, "logs": score(logs, predict(logs, values, None)), "skipped": skipped}
     if horizon_s is not None:

@@ -312,6 +312,8 @@ CSV_CASES = [
     ("csv-rotor-negative", csv_log(_set(4, "omega2_rpm", "-2000")), ["log.csv", "row 4", "omega2_rpm", "0 or 700"]),
     ("csv-roll-beyond-180", csv_log(_set(3, "phi_deg", "370")), ["log.csv", "row 3", "phi_deg", "+-180"]),
     ("csv-pitch-beyond-90", csv_log(_set(3, "theta_deg", "95")), ["log.csv", "row 3", "theta_deg", "+-90"]),
+    ("csv-compare-too-short", lambda t: (t / "log.csv").write_text("\n".join(LOG_LINES[:4]) + "\n") and
+     ["compare", str(t / "log.csv"), "--params", "paper", "--out", str(t / "out")], ["log.csv", "free motion"]),
     ("csv-replay-uneven", csv_log(_set(10, "t_s", "0.0805"), command="replay"), ["log.csv", "t_s", "evenly spaced"]),
     ("csv-replay-rate", csv_log(_scale(("t_s",), 3.0), command="replay"), ["log.csv", "column t_s", "1000 Hz"]),
     ("csv-replay-start-beyond-stop", csv_log(_set(2, "phi_deg", "44.5"), command="replay"),

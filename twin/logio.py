@@ -121,7 +121,7 @@ def read_csv(path: Path | str) -> RigLog:
     """Read a CSV rig log, refusing anything malformed with InputError (file, row, column)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (spreadsheet export) is not part of t_s
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(str(path), "a readable UTF-8 CSV rig log", type(exc).__name__) from None
     rows = list(csv.reader(io.StringIO(text)))
