@@ -116,6 +116,10 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         summary["diverged"] = {"t_s": exc.t_s, "quantity": exc.quantity, "reason": exc.reason}
     except loop.InterruptedRun as exc:
         traj, reason, interrupted = exc.trajectory, str(exc), True
+    except InputError as exc:  # a fault that does not fit the rig or changed nothing: name the file
+        if exc.where.startswith("fault "):
+            raise InputError(f"{sc.source}: {exc.where}", exc.expected, exc.found) from None
+        raise
     summary["metrics"] = registry.json_ready(metrics.summary(
         traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig), disturbance_torque(rig, traj)))
     fails = sc.expect.for_controller(name).check(summary["metrics"]) if reason is None else [reason]

@@ -329,3 +329,12 @@ def test_overlapping_model_edits_of_the_same_target_are_refused():
     d = Fault("rotor-thrust-loss", 0.02, 0.05, 0.5, rotor=2, name="d")  # another rotor: fine
     traj = loop.simulate(rig("ideal"), _hover_plan(faults=(c, d)), _hover(100))
     assert [e.took_effect for e in traj.faults] == [True, True]
+
+
+def test_a_scenario_fault_that_changes_nothing_names_the_file():
+    from quad3dof.scenarios import runner
+
+    sc = loader.parse("late.toml", {"name": "late", "duration_s": 1.0, "fault": [
+        {"kind": "ahrs-frozen", "start_s": 3.0, "duration_s": 1.0}]})
+    with pytest.raises(InputError, match=r"^late.toml: fault ahrs-frozen .*no effect"):
+        runner.run_scenario(sc, controller="lqr", plan_changes={"record_poses": False}, warn=None)
