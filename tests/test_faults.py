@@ -338,3 +338,21 @@ def test_a_scenario_fault_that_changes_nothing_names_the_file():
         {"kind": "ahrs-frozen", "start_s": 3.0, "duration_s": 1.0}]})
     with pytest.raises(InputError, match=r"^late.toml: fault ahrs-frozen .*no effect"):
         runner.run_scenario(sc, controller="lqr", plan_changes={"record_poses": False}, warn=None)
+
+
+def test_non_finite_state_is_named_even_if_mujoco_did_not_warn(monkeypatch):
+    r = rig("nominal")
+    step = mujoco.mj_step
+    calls = []
+
+    def step_and_poison(m, d, nstep=1):
+        step(m, d, nstep)
+        calls.append(1)
+        if len(calls) == 7:
+            d.qvel[r.dof_adr[1]] = np.nan  # the pitch joint's rate, behind MuJoCo's back
+
+    monkeypatch.setattr(mujoco, "mj_step", step_and_poison)
+    with pytest.raises(loop.DivergedRun) as err:
+        loop.simulate(r, _hover_plan(0.5, 50.0), _hover(25))
+    assert err.value.quantity == "state q" and err.value.t_s == pytest.approx(0.14)
+    assert len(err.value.trajectory.t_s) == 7 and np.all(np.isfinite(err.value.trajectory.state))
