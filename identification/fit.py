@@ -330,8 +330,13 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
     def residuals(xs: np.ndarray) -> np.ndarray:
         return targets.residuals(im.simulate(batch, params(xs), constants, window_only=True))
 
+    tau_at = names.index("tau_motor") if "tau_motor" in names else None
+    last: dict[str, np.ndarray] = {}
+
     def fun(x):
-        return residuals(x[None])[0]
+        f = residuals(x[None])[0]
+        last["x"], last["f"] = x.copy(), f
+        return f
 
     def jac(x):
         h = 1e-6 * scale
@@ -342,7 +347,13 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
         if np.any(flip):  # at the upper bound: step down instead
             xs[1:][flip, np.flatnonzero(flip)] = x[flip] - h[flip]
             steps = xs[1:].diagonal() - x
-        res = residuals(xs)
+        # the optimizer asks for the Jacobian where it last evaluated the residual: reuse it
+        # (the same numbers, unless the batch's perturbed motor lag switches the lag on for x)
+        same_lag = tau_at is None or (x[tau_at] > 0) == bool(np.any(xs[:, tau_at] > 0))
+        if same_lag and "x" in last and np.array_equal(last["x"], x):
+            res = np.vstack([last["f"][None], residuals(xs[1:])])
+        else:
+            res = residuals(xs)
         return ((res[1:] - res[0]) / steps[:, None]).T
 
     sol = least_squares(fun, x0, jac=jac, bounds=(bounds[:, 0], bounds[:, 1]), method="trf", x_scale=scale,
