@@ -320,15 +320,38 @@ def test_faults_command_same_bytes_for_any_jobs_and_bad_options_exit_2(tmp_path,
     assert "no effect" in capsys.readouterr().out
 
 
-def test_overlapping_model_edits_of_the_same_target_are_refused():
-    a = Fault("added-mass", 0.0, 0.05, 0.1, rotor=1, name="a")
-    b = Fault("added-mass", 0.04, 0.05, 0.1, rotor=2, name="b")
-    with pytest.raises(InputError, match="overlap fault a"):
-        loop.simulate(rig("ideal"), _hover_plan(faults=(a, b)), _hover(100))
+def _point_masses_compiled_by_mujoco():
+    """The nominal rig with twin/model.py's ADDED_MASSES as child bodies, compiled by MuJoCo.
+
+    (ipos is set to 0: MjSpec's default ipos is NaN, which with explicitinertial puts the
+    inertial frame at the body position again, i.e. twice as far out.)"""
+    from quad3dof.twin import model
+
+    spec, _, free = model.build_spec("nominal")
+    for name, mass, pos in model.ADDED_MASSES:
+        child = spec.body("quad").add_body(name=name, pos=list(pos))
+        child.mass, child.inertia, child.explicitinertial, child.ipos = mass, [1e-9] * 3, True, [0.0, 0.0, 0.0]
+    return model.rig_from_model(spec.compile(), "nominal", free)
+
+
+def test_two_added_masses_move_the_body_like_point_masses_that_mujoco_compiles():
+    """50 g on the arm of rotor 4 and 100 g on the arm of rotor 1, both 0.1 m out (paper 5.4.3,
+    twin/model.py ADDED_MASSES): as faults on the nominal rig they move the body like the same
+    masses as child bodies compiled by MuJoCo."""
+    plan = _hover_plan(0.3, 100.0, attitude0_deg=(3.0, -2.0, 0.0))
+    ref = loop.simulate(_point_masses_compiled_by_mujoco(), plan, _hover(30))
+    fs = (Fault("added-mass", 0.0, 1.0, 0.05, rotor=4, name="roll-arm"),
+          Fault("added-mass", 0.0, 1.0, 0.10, rotor=1, name="pitch-arm"))
+    traj = loop.simulate(rig("nominal"), dataclasses.replace(plan, faults=fs), _hover(30))
+    assert np.degrees(np.abs(ref.state[-1, :2] - ref.state[0, :2])).max() > 1.0  # the masses do move it
+    np.testing.assert_allclose(traj.state, ref.state, rtol=0, atol=1e-6)
+    # overlapping windows of the same target compose: half and half again of rotor 1's thrust
     c = Fault("rotor-thrust-loss", 0.0, 0.05, 0.5, rotor=1, name="c")
-    d = Fault("rotor-thrust-loss", 0.02, 0.05, 0.5, rotor=2, name="d")  # another rotor: fine
-    traj = loop.simulate(rig("ideal"), _hover_plan(faults=(c, d)), _hover(100))
-    assert [e.took_effect for e in traj.faults] == [True, True]
+    d = Fault("rotor-thrust-loss", 0.0, 0.05, 0.5, rotor=1, name="d")
+    quarter = loop.simulate(rig("ideal"), _hover_plan(faults=(c, d)), _hover(100))
+    once = loop.simulate(rig("ideal"), _hover_plan(faults=(Fault("rotor-thrust-loss", 0.0, 0.05, 0.75, rotor=1),)),
+                         _hover(100))
+    np.testing.assert_array_equal(quarter.state, once.state)
 
 
 def test_a_scenario_fault_that_changes_nothing_names_the_file():

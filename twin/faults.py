@@ -305,14 +305,15 @@ def _rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng([seed, 0xFA17, index])
 
 
-def _added_mass_inertial(model: mujoco.MjModel, body: int, mass_kg: float, pos_m: np.ndarray):
-    """Mass, CG, principal inertia and its frame of `body` with a point mass at pos_m (body frame)."""
-    m0 = float(model.body_mass[body])
-    c0 = np.array(model.body_ipos[body], dtype=float)
+def _added_mass_inertial(inertial, mass_kg: float, pos_m: np.ndarray):
+    """(mass, CG, principal inertia, its frame quaternion) of a body with a point mass added at pos_m
+    (body frame); `inertial` is the same tuple before."""
+    m0, c0, inertia0, iquat0 = inertial
+    c0 = np.asarray(c0, dtype=float)
     rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, model.body_iquat[body])
+    mujoco.mju_quat2Mat(rot, np.asarray(iquat0, dtype=float))
     rot = rot.reshape(3, 3)
-    tensor = rot @ np.diag(model.body_inertia[body]) @ rot.T  # about c0, body axes
+    tensor = rot @ np.diag(inertia0) @ rot.T  # about c0, body axes
     m1 = m0 + mass_kg
     c1 = (m0 * c0 + mass_kg * pos_m) / m1
 
@@ -348,9 +349,7 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
     n = len(t_s)
     sch = FaultSchedule(n, delay_base=delay_ticks)
     lo0, hi0 = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
-    events: dict[int, list] = {}
-    scratch = None
-    edited: dict[tuple, tuple[Fault, float, float]] = {}  # model edits set absolute values: no overlaps
+    edits: list[tuple] = []  # (k0, k1, what, target, value) of the model edits
     for i, f in enumerate(faults):
         mask = f.ticks(t_s)
         idx = np.flatnonzero(mask)
@@ -423,20 +422,11 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
                 sch.stuck = np.full((n, 4), np.nan)
             sch.stuck[mask, f.rotor - 1] = s
         elif f.kind in ("rotor-thrust-loss", "friction-change", "added-mass") and idx.size:
-            keys = [(f.kind,)] if f.kind == "added-mass" else \
-                [(f.kind, f.rotor)] if f.kind == "rotor-thrust-loss" else [(f.kind, a) for a in f.axes()]
-            for key in keys:
-                other = edited.get(key)
-                if other is not None and f.start_s < other[2] and other[1] < f.end_s:
-                    raise InputError(f"{where}: start_s", f"a window that does not overlap fault {other[0].name} "
-                                     "(same kind and target)", f.start_s)
-                edited[key] = (f, f.start_s, f.end_s)
             if f.kind == "rotor-thrust-loss":
                 act = rig.thrust_act[f.rotor - 1]
                 g0 = float(model.actuator_gainprm[act, 0])
                 info["gain"] = (g0, g0 * (1 - s))
-                events.setdefault(k0, []).append(lambda m, a=act, g=g0 * (1 - s): m.actuator_gainprm.__setitem__((a, 0), g))
-                events.setdefault(k1, []).append(lambda m, a=act, g=g0: m.actuator_gainprm.__setitem__((a, 0), g))
+                edits.append((k0, k1, "gain", act, 1 - s))
             elif f.kind == "friction-change":
                 dofs = []
                 for a in f.axes():
@@ -448,32 +438,50 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
                     dofs.append(rig.dof_adr[a])
                 fl0 = np.array(model.dof_frictionloss[dofs], dtype=float)
                 info["friction"] = (fl0, fl0 * s)
-                for k, vals in ((k0, fl0 * s), (k1, fl0)):
-                    events.setdefault(k, []).append(
-                        lambda m, d=tuple(dofs), v=vals: m.dof_frictionloss.__setitem__(list(d), v))
+                edits.append((k0, k1, "friction", dofs, s))
             else:
-                body = rig.quad_body
                 rb = model.body_pos[model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
                                                                         f"rotor{f.rotor}")]]
                 arm = np.array([rb[0], rb[1], 0.0])
                 pos = arm / np.linalg.norm(arm) * ADDED_MASS_ARM_M
-                if scratch is None:
-                    scratch = mujoco.MjData(model)
-                before = (float(model.body_mass[body]), np.array(model.body_ipos[body]),
-                          np.array(model.body_inertia[body]), np.array(model.body_iquat[body]))
-                after = _added_mass_inertial(model, body, s, pos)
-                info["mass"] = (before[0], after[0], pos)
-
-                def set_inertial(m, vals, b=body, sd=scratch):
-                    m.body_mass[b], m.body_ipos[b], m.body_inertia[b], m.body_iquat[b] = vals
-                    mujoco.mj_setConst(m, sd)
-
-                events.setdefault(k0, []).append(lambda m, v=after: set_inertial(m, v))
-                events.setdefault(k1, []).append(lambda m, v=before: set_inertial(m, v))
+                info["mass"] = (float(model.body_mass[rig.quad_body]), float(model.body_mass[rig.quad_body]) + s, pos)
+                edits.append((k0, k1, "mass", pos, s))
         sch.per_fault.append(info)
-    events.pop(n, None)  # restoring after the last tick changes nothing
-    sch.events = events or None
+    sch.events = _model_events(model, rig.quad_body, edits, n) if edits else None
     return sch
+
+
+def _model_events(model: mujoco.MjModel, body: int, edits: list, n: int) -> dict:
+    """At every window edge, set the edited model values from the built ones and the faults active
+    from that tick on: thrust gains and friction multiply, added masses add (so windows may overlap)."""
+    gain0 = model.actuator_gainprm[:, 0].copy()
+    friction0 = model.dof_frictionloss.copy()
+    inertial0 = (float(model.body_mass[body]), np.array(model.body_ipos[body]), np.array(model.body_inertia[body]),
+                 np.array(model.body_iquat[body]))
+    masses = any(e[2] == "mass" for e in edits)
+    scratch = mujoco.MjData(model) if masses else None
+    events = {}
+    for b in sorted({k for e in edits for k in e[:2] if k < n}):
+        gain, friction, inertial = gain0.copy(), friction0.copy(), inertial0
+        for k0, k1, what, target, value in edits:
+            if not k0 <= b < k1:
+                continue
+            if what == "gain":
+                gain[target] *= value
+            elif what == "friction":
+                friction[target] *= value
+            else:
+                inertial = _added_mass_inertial(inertial, value, target)
+
+        def apply(m, gain=gain, friction=friction, inertial=inertial):
+            m.actuator_gainprm[:, 0] = gain
+            m.dof_frictionloss[:] = friction
+            if masses:
+                m.body_mass[body], m.body_ipos[body], m.body_inertia[body], m.body_iquat[body] = inertial
+                mujoco.mj_setConst(m, scratch)
+
+        events[b] = [apply]
+    return events
 
 
 def needs_model_copy(faults) -> bool:
