@@ -285,10 +285,11 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         esc_lo = None if sch.lo is None else sch.lo.tolist()
         esc_hi = None if sch.hi is None else sch.hi.tolist()
         stuck = None if sch.stuck is None else [[(i, v) for i, v in enumerate(row) if v == v] for row in sch.stuck.tolist()]
-        req, dly = np.empty((n, 4)), np.empty((n, 4))
+        req_rows, dly_rows = [], []  # lists per tick: cheaper than numpy rows; arrays at the end
+        initial = [float(hover)] * 4 if plan.omega0_rpm is None else [float(v) for v in plan.omega0_rpm]
         applied = -1
     else:
-        req = dly = None
+        req_rows = dly_rows = None
 
     state = np.empty((n, 6))
     measured = np.empty((n, 6))
@@ -320,9 +321,10 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
 
     def trajectory(k: int) -> Trajectory:
         omega_act[:k] *= RPM_PER_RAD_S
+        req = None if req_rows is None else np.array(req_rows[:k], dtype=float).reshape(-1, 4)
+        dly = omega_cmd if dly_rows is None else np.array(dly_rows[:k], dtype=float).reshape(-1, 4)
         effects = () if sch is None else faultlib.effects(
-            plan.faults, sch, t, state[:k], ahrs_raw, measured, rejected, req, dly if dly is not None else omega_cmd,
-            omega_cmd, k, rig.rotors.b)
+            plan.faults, sch, t, state[:k], ahrs_raw, measured, rejected, req, dly, omega_cmd, k, rig.rotors.b)
         cut = (lambda a: None if a is None else a[:k])
         return Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
                           torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz,
@@ -395,13 +397,11 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         clipped = [lo if v < lo else hi if v > hi else v for v in cmd]
         saturated[k] = clipped != cmd
         if cmd_faulty:
-            req[k] = clipped
+            req_rows.append(clipped)
             applied = max(applied, k - delay[k])  # jitter never sends an older command than the last one
-            if applied >= 0:
-                held = req[applied].tolist()
-            else:
-                held = [float(hover)] * 4 if plan.omega0_rpm is None else [float(v) for v in plan.omega0_rpm]
-            dly[k] = held
+            held = req_rows[applied] if applied >= 0 else initial
+            dly_rows.append(held)
+            held = list(held)
             if esc_lo is not None:
                 lo_k, hi_k = esc_lo[k], esc_hi[k]
                 tight = [lo_k[i] if held[i] < lo_k[i] else hi_k[i] if held[i] > hi_k[i] else held[i] for i in range(4)]
