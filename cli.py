@@ -104,6 +104,15 @@ def _check_out(path, folder: bool, option: str = "--out") -> None:
             break
 
 
+MAX_HORIZON_S = 3600.0  # a longer --horizon is the whole-window replay: leave the option out
+
+
+def _horizon(value) -> None:
+    if value is not None and not 0 < value <= MAX_HORIZON_S:
+        raise InputError("--horizon", f"a prediction horizon in (0, {MAX_HORIZON_S:g}] s (leave it out for "
+                         "whole-window replays)", value)
+
+
 def _rate_divides(rig, rate: float, option: str = "--rate") -> None:
     """The controller rate must divide the physics rate (one tick = whole physics steps)."""
     from quad3dof.twin import loop
@@ -411,6 +420,10 @@ def cmd_identify(args) -> int:
 
     extras = _extras(args.extras)
     _check_out(args.out, folder=False)
+    _horizon(args.horizon)
+    if args.variant and len(model.variant_spec(args.variant).free) != 3:
+        raise InputError("--variant", "a variant with all axes free (the Gamma model has all three): "
+                         + ", ".join(v.name for v in model.VARIANTS if len(v.free) == 3), args.variant)
     base_rig = model.build(args.variant or ("ideal" if args.twin else "nominal"))
     gamma0 = linear.rig_gamma(base_rig)
     values = im.default_values(gamma0)
@@ -472,8 +485,7 @@ def cmd_compare(args) -> int:
     from quad3dof.identification import model as im
     from quad3dof.twin import linear, model, outputs
 
-    if args.horizon is not None and not args.horizon > 0:
-        raise InputError("--horizon", "a positive prediction horizon [s]", args.horizon)
+    _horizon(args.horizon)
     _check_out(args.out, folder=True)
     rig = model.build("nominal")
     base = im.default_values(linear.rig_gamma(rig))

@@ -132,7 +132,7 @@ def _columns(arr: np.ndarray, table: dict, src: str, field: str) -> np.ndarray:
 
 def _unit(table: dict, units: dict, src: str, field: str) -> float:
     u = table.get("unit")
-    if u not in units:
+    if not isinstance(u, str) or u not in units:
         raise InputError(f"{src}: {field}.unit", f"one of {', '.join(units)}", u)
     return units[u]
 
