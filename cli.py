@@ -274,6 +274,9 @@ def cmd_run(args) -> int:
           f"saturated {m['saturation_time_s']:.2f} s -> {out}/")
     for f in res.summary["failures"]:
         print(f"  {f}")
+    for f in res.summary.get("faults", []):
+        print(f"  fault {f['name']} ({f['kind']}, {f['start_s']:g}-{f['end_s']:g} s): acted at {f['effect_ticks']} of "
+              f"{f['window_ticks']} ticks; {f['evidence']}")
     if stop():  # the signal came after the last tick: the outputs are complete, the exit says it came
         return stop.exit_code
     return EXIT_OK if res.status == "passed" else EXIT_FAILED
