@@ -445,12 +445,23 @@ def cmd_identify(args) -> int:
         logs = _read_logs(args)
         gamma_start = im.gamma_of(values)
     t0 = time.perf_counter()
+    if args.max_nfev < 1:
+        raise InputError("--max-nfev", "an integer >= 1", args.max_nfev)
+    names = None
+    if args.fit:
+        allowed = [n for n in im.UNITS if n in gamma0.as_dict() or any(n in im.EXTRA_GROUPS[g] for g in extras)]
+        names = tuple(n.strip() for n in args.fit.split(","))
+        bad = [n for n in names if n not in allowed]
+        if bad or len(set(names)) != len(names):
+            raise InputError("--fit", f"distinct names from {', '.join(allowed)} (extras need --extras)",
+                             ",".join(bad) or args.fit)
     try:
         if args.horizon is not None and not args.horizon > 0:
             raise InputError("--horizon", "a positive prediction horizon [s]", args.horizon)
         result = fit.identify(logs, gamma_start, extras=extras, constants=params.constants(values), horizon_s=args.horizon,
                               initial={k: v for k, v in values.items() if k not in gamma0.as_dict()},
-                              b_source="the model file (paper Table 1)" if not args.params else str(args.params))
+                              b_source="the model file (paper Table 1)" if not args.params else str(args.params),
+                              max_nfev=args.max_nfev, names=names)
     except fit.FitError as exc:
         sys.stderr.write(f"quad3dof: identification failed: {exc}\n")
         return EXIT_FAILED
@@ -786,6 +797,10 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument("--horizon", type=_finite_float("--horizon"),
                      help="fit the S-second-ahead prediction from the measured state (multiple shooting) "
                           "instead of whole-window replays")
+    idp.add_argument("--fit", help="comma list of the parameters to fit (default: every one the logs inform); the "
+                     "others stay at their start values, e.g. the coupling terms at the model's inertia")
+    idp.add_argument("--max-nfev", type=_int_at_least("--max-nfev", 1), default=200,
+                     help="residual evaluations per fit stage before it counts as unconverged (default 200)")
     idp.add_argument("--variant", choices=VARIANT_NAMES, help="with --twin (default ideal); the initial model otherwise")
     idp.add_argument("--out", help="write the result TOML here")
     idp.add_argument("--json", action="store_true")
