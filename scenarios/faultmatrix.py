@@ -35,6 +35,7 @@ DEFAULT_DURATION_S = 25.0
 LOST_DEG = 30.0
 HELD_DEG = 5.0
 RECOVERED_DEG = 1.0
+MAX_DURATION_S = 3600.0  # a longer cell is a typo (and its arrays would not fit in memory)
 LEVELS = ("low", "medium", "high")
 MAIN_CONTROLLERS = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc")
 BASE_SCENARIO = "regulation"
@@ -92,6 +93,8 @@ def cells(controllers, kinds, severities, duration_s: float, seed: int) -> list[
         InputError: an unknown kind or level, numbers with several kinds, a fault that does
             not end before the run does.
     """
+    if not 0 < duration_s <= MAX_DURATION_S:
+        raise InputError("--duration", f"a run length in (0, {MAX_DURATION_S:g}] s", duration_s)
     for k in kinds:
         if k not in MATRIX:
             raise InputError("--fault", f"one of {', '.join(MATRIX)}", k)

@@ -305,7 +305,7 @@ def test_faults_command_same_bytes_for_any_jobs_and_bad_options_exit_2(tmp_path,
     assert cells[1]["effect"]["took_effect"] and 0 < cells[1]["lost_after_s"] < 3.0
     capsys.readouterr()
     for bad in (["--fault", "rotor-fire"], ["--severity", "extreme"], ["--severity", "2"],
-                ["--fault", "latency", "--severity", "2.5"], ["--jobs", "0"], ["--duration", "12"],
+                ["--fault", "latency", "--severity", "2.5"], ["--jobs", "0"], ["--duration", "12"], ["--duration", "1e308"],
                 ["--controller", "nope"]):
         try:
             code = main(["faults", "--out", str(tmp_path / "c")] + bad)
