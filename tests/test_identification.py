@@ -334,3 +334,44 @@ def test_parameter_order_does_not_follow_string_hashing():
     want = ("G3", "G8", "G11", "G1", "G5", "G7", "G9", "G2", "G4", "G6", "G10", "k_roll", "k_pitch")
     for order in (lgs, lgs[::-1], lgs[2:] + lgs[:2]):
         assert fit.parameters_for(order, ("cg",)) == want
+
+
+def test_a_parameter_of_locked_axes_only_leaves_the_replay_unchanged():
+    """The fit's Jacobian skips the logs a parameter cannot move (`model.acts_on`): their
+    perturbed replays are the unperturbed ones bit for bit, and the others do move."""
+    im, batch, P = _simulation_case()
+    c = im.Constants()
+    P = {k: v[:1] for k, v in P.items()}
+    base = im.simulate(batch, P, c, window_only=True)[0]
+    for name in P:
+        if name == "tau_motor":
+            continue
+        moved = im.simulate(batch, dict(P, **{name: P[name] * 1.1 + 0.1}), c, window_only=True)[0]
+        changed = 0
+        for i, lg in enumerate(batch.logs):
+            n = batch.n[i]
+            same = np.array_equal(moved[i, :n], base[i, :n])
+            if not im.acts_on(name, lg.free):
+                assert same, (name, lg.source)
+            changed += not same
+        assert changed > 0, name  # (where it acts, it may still not move a log: G11 with no yaw torque)
+
+
+def test_identify_fit_option_holds_the_others_at_their_start(tmp_path, capsys):
+    """--fit G3,G8,G11 and the extras: only those are fitted (the synthetic truth recovered as by
+    the default fit), the coupling terms stay at the start; unknown names exit 2."""
+    truth = json.loads((SAMPLE / "truth.json").read_text())
+    man = tmp_path / "m.toml"
+    man.write_text("".join(f'[[log]]\nfile = "{SAMPLE / n}.csv"\nfree = {list(f)!r}\n\n'.replace("'", '"')
+                           for n, f in FREE.items()))
+    paths = [str(SAMPLE / "I_roll.csv")]
+    names = ["G3", "G8", "G11", "c_roll", "c_pitch", "c_yaw", "tau_motor"]
+    assert main(["identify", "--manifest", str(man), "--extras", "viscous,motor", "--fit", ",".join(names),
+                 "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert set(rep["parameters"]) == set(names)
+    for name in ("G3", "G8", "G11"):
+        assert rep["parameters"][name]["value"] == pytest.approx(truth["gammas"][name], rel=0.02), name
+    assert main(["identify", *paths, "--fit", "G3,k_roll"]) == 2
+    assert "--fit" in capsys.readouterr().err
+    assert main(["identify", *paths, "--fit", "G3,G3"]) == 2
