@@ -193,6 +193,8 @@ def test_fault_validation_names_the_field_and_scenarios_parse_fault_tables():
         Fault("latency", 1.0, 1.0, 2.5)
     with pytest.raises(InputError, match="duration_s"):
         Fault("latency", 1.0, 0.0, 2)
+    with pytest.raises(InputError, match="duration_s"):
+        Fault("latency", 1e308, 1e308, 2)  # the window end would be inf (and not JSON)
     base = {"name": "f", "duration_s": 2.0}
     with pytest.raises(InputError) as err:
         loader.parse("x.toml", {**base, "fault": [{"kind": "rotor-fire", "start_s": 1.0, "duration_s": 1.0}]})

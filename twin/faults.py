@@ -125,8 +125,8 @@ class Fault:
             object.__setattr__(self, key, float(v))
         if self.start_s < 0:
             raise InputError(f"{where}: start_s", "a time >= 0 [s]", self.start_s)
-        if not self.duration_s > 0:
-            raise InputError(f"{where}: duration_s", "a duration > 0 [s]", self.duration_s)
+        if not self.duration_s > 0 or not math.isfinite(self.start_s + self.duration_s):
+            raise InputError(f"{where}: duration_s", "a duration > 0 [s] with a finite window end", self.duration_s)
         if not isinstance(self.name, str):
             raise InputError(f"{where}: name", "a string", self.name)
         if not self.name:
