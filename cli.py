@@ -596,6 +596,7 @@ def cmd_convert(args) -> int:
 
 
 def cmd_tune(args) -> int:
+    import dataclasses
     import time
 
     from quad3dof.identification import tune
@@ -643,7 +644,10 @@ def cmd_tune(args) -> int:
     if not args.no_record:  # the recording first: a gains file on disk means both are written
         from quad3dof import recording
 
-        recording.write_tune(out.with_suffix(".rrd"), f"tune/{args.controller}", args.seed, outcome, best_runs)
+        recording.write_tune(out.with_suffix(".rrd"), f"tune/{args.controller}", args.seed, outcome, best_runs,
+                             settings={"task": dataclasses.asdict(task),  # inputs only: no confirm costs
+                                       **{k: v for k, v in settings.items() if k != "confirm"}},
+                             versions=_versions())
     outputs.write_text(out, text)
     print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "
           f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, {args.jobs} jobs); "

@@ -242,7 +242,8 @@ def _run_series(rec: rr.RecordingStream, root: str, rig: Rig, traj: Trajectory, 
         _scalars(rec, f"{root}/rotors/omega{i + 1}_cmd", times, traj.omega_cmd_rpm[:, i])
 
 
-def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs) -> str:
+def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs, settings: dict | None = None,
+               versions: dict | None = None) -> str:
     """A tuning's recording: the cost of every evaluated candidate and the best so far on an
     "evaluation" timeline, the best cost per "iteration", and the winner's MuJoCo run of each
     scenario on "sim_time".  Returns the recording id.
@@ -253,8 +254,10 @@ def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs) -> st
         seed: the search's seed.
         outcome: `identification.tune.TuneOutcome`.
         best_runs: the winner's `RunResult` per scenario (may be empty: refused winner).
+        settings: the task and search settings (part of the recording id, logged at "provenance").
+        versions: the software versions (logged at "provenance").
     """
-    rid = recording_id(name, seed)
+    rid = recording_id(name, seed, settings)
     rec = _stream(rid)
     costs = np.concatenate(outcome.ant_costs) if outcome.ant_costs else np.zeros(0)
     finite = np.isfinite(costs)
@@ -269,6 +272,7 @@ def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs) -> st
             rrb.Vertical(rrb.TimeSeriesView(origin="cost/evaluations", name="log10 cost per evaluation"),
                          rrb.TimeSeriesView(origin="cost/iterations", name="best cost per iteration")),
             rrb.Vertical(*runs) if runs else rrb.TextDocumentView(origin="best"))))
+        _provenance(rec, settings, versions)
         rec.log("cost/evaluations/candidate", rr.SeriesPoints(names="candidate", marker_sizes=1.5), static=True)
         rec.log("cost/evaluations/best_so_far", rr.SeriesLines(names="best so far"), static=True)
         ev = np.flatnonzero(np.isfinite(log_cost))

@@ -185,3 +185,18 @@ def test_toml_results_carry_versions_their_readers_ignore(tmp_path):
 
     base = im.default_values(linear.rig_gamma(model.build("nominal")))
     assert params.load(fit, base)["G3"] == 30.0  # a fit file with its [versions] table loads
+
+
+def test_tune_recording_is_reproducible_and_its_id_follows_the_task(tmp_path):
+    args = ["tune", "--controller", "lqr", "--ants", "3", "--iterations", "2", "--duration", "3", "--confirm", "1"]
+    assert main([*args, "--out", str(tmp_path / "a.toml")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b.toml")]) == 0
+    assert (tmp_path / "a.toml").read_bytes() == (tmp_path / "b.toml").read_bytes()
+    assert "[versions]" in (tmp_path / "a.toml").read_text()
+    assert recording_content(tmp_path / "a.rrd") == recording_content(tmp_path / "b.rrd")
+    from quad3dof.recording import recording_id
+
+    prov = [c for c in RrdReader(str(tmp_path / "a.rrd")).stream().to_chunks() if str(c.entity_path) == "/provenance"]
+    settings = json.loads(prov[0].to_record_batch().column("TextDocument:text").to_pylist()[0][0])["settings"]
+    assert settings["task"]["duration_s"] == 3.0 and "confirm" not in settings
+    assert RrdReader(str(tmp_path / "a.rrd")).recordings()[0].recording_id == recording_id("tune/lqr", 0, settings)
