@@ -529,7 +529,7 @@ def cmd_compare(args) -> int:
             result["recording_id"] = recording.write_compare(
                 out / "compare.rrd", "compare", logs, preds, args.model,
                 settings={"params": str(args.params), "model": args.model, "logs": [lg.source for lg in logs],
-                          "horizon_s": args.horizon})
+                          "horizon_s": args.horizon}, versions=result["versions"])
         outputs.write_json(out / "compare.json", _json(result))
     if args.json:
         print(json.dumps(_json(result), indent=2, sort_keys=True))

@@ -203,7 +203,8 @@ def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], p
     return rid
 
 
-def write_compare(path: Path | str, name: str, logs, preds, which: str, settings: dict | None = None) -> str:
+def write_compare(path: Path | str, name: str, logs, preds, which: str, settings: dict | None = None,
+                  versions: dict | None = None) -> str:
     """Log and model angles overlaid, one group per log, on a per-log time axis [s] (the
     "rig_log_time" timeline: "log_time" is Rerun's wall clock).  Returns the recording id."""
     rid = recording_id(name, 0, settings)
@@ -222,6 +223,7 @@ def write_compare(path: Path | str, name: str, logs, preds, which: str, settings
             rec.log(f"compare/{stem}", rr.TextDocument(lg.source), static=True)
             views.append(rrb.TimeSeriesView(origin=f"compare/{stem}", name=lg.source.split("/")[-1]))
         _send_blueprint(rec, rid, rrb.Blueprint(rrb.Grid(*views)))
+        _provenance(rec, settings, versions)
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
     return rid
