@@ -613,14 +613,15 @@ def cmd_tune(args) -> int:
             raise InputError(name, f"an integer >= {low}", v)
     if not args.tol > 0:
         raise InputError("--tol", "a tolerance > 0", args.tol)
-    if args.duration is not None and not args.duration > 0:
-        raise InputError("--duration", "a positive duration [s]", args.duration)
     if args.confirm < 0:
         raise InputError("--confirm", "an integer >= 0", args.confirm)
     _check_out(args.out, folder=False)
     from quad3dof.twin import model
 
     _rate_divides(model.build("nominal"), args.rate)
+    if args.duration is not None and not 1.0 / args.rate <= args.duration <= 3600.0:
+        raise InputError("--duration", f"a duration of one controller period (1/{args.rate:g} Hz) to 3600 s "
+                         "per candidate run", args.duration)
     tune.space(args.controller)
     model_kind = args.model or ("fast" if args.controller in tune.FAST_CONTROLLERS and args.cost == "itse" else "twin")
     if model_kind == "fast" and (args.controller not in tune.FAST_CONTROLLERS or args.cost != "itse"):

@@ -55,6 +55,11 @@ def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
     return traj.torque_dist_nm + (om_s**2 - om_w**2) @ mx.torque_matrix.T
 
 
+#: the longest run (controller ticks): 55 h at 50 Hz, ~2 GB of trajectory; a longer --duration
+#: is a typo, not a run (1e308 s overflowed the tick count)
+MAX_TICKS = 10_000_000
+
+
 def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | None = None, preset: str = "twin",
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
                  versions: dict | None = None, warn=sys.stderr,
@@ -85,9 +90,10 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         plan = dataclasses.replace(sc.plan, **changes)
         rig = model.build(variant, path=model_path, perturbation=perturbation)
         loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
-        if plan.n_ticks() < 1:
+        if not 1 <= plan.duration_s * plan.rate_hz <= MAX_TICKS:
             raise InputError("duration_s", f"at least one controller period (1/{plan.rate_hz:g} Hz = "
-                             f"{1.0 / plan.rate_hz:g} s)", plan.duration_s)
+                             f"{1.0 / plan.rate_hz:g} s) and at most {MAX_TICKS:.0e} ticks "
+                             f"({MAX_TICKS / plan.rate_hz / 3600:.3g} h at {plan.rate_hz:g} Hz)", plan.duration_s)
         loop.initial_data(rig, plan, rig.rotors.omega_mean_rpm)  # refuse an initial state outside the stops
     except InputError as exc:
         if exc.where.split(" ")[0] in ("rate_hz", "duration_s", "initial"):
