@@ -7,10 +7,12 @@ In one process, on the shared rig logs (shared/rig-data/manifest.toml):
 1. `model.simulate` (compiled, `identification.fastsim`) and `model.simulate_reference`
    (numpy, a Python loop over rows) timed interleaved on the batches the fit evaluates: the
    Jacobian batch (1 + parameters sets) of the 15 single-axis open-loop runs and of all
-   open-loop runs cut into 0.5 s pieces (`--horizon 0.5`); compiled serial and parallel too.
+   open-loop runs cut into 0.5 s pieces (`--horizon 0.5`); compiled serial and parallel too,
+   and only the trajectories the fit's Jacobian simulates (each parameter on the logs it
+   can move, `model.acts_on`).
 2. `fit.identify` end to end, extras cg and coulomb, on the 15 single-axis runs and on all
-   open-loop runs (0.5 s horizon), with the reference simulation and residuals (the code
-   before the compiled simulation) and with the compiled one, interleaved, and how far
+   open-loop runs (0.5 s horizon), with the reference simulation and residuals of every
+   trajectory (the code before the compiled simulation) and with the compiled one, interleaved, and how far
    apart the fitted values are; all open-loop runs without a horizon (the whole replays)
    with the compiled simulation only (--no-full skips it).
 3. The CLI's wall time for the same commands, and what of it is not the fit (--no-cli skips).
@@ -64,12 +66,18 @@ def bench_simulate(batches: dict, values: dict, repeats: int) -> None:
     rng = np.random.default_rng(1)
     c = im.Constants()
     print("simulate, one Jacobian batch (median of interleaved repeats):")
-    for name, (batch, nb) in batches.items():
+    for name, (batch, names) in batches.items():
+        nb = 1 + len(names)
         P = _param_sets(values, nb, rng)
+        # the pairs the fit's Jacobian simulates: the base set on every log, each perturbed
+        # parameter on the logs it can move
+        active = np.vstack([np.ones((1, len(batch.logs)), dtype=bool),
+                            [[im.acts_on(n, lg.free) for lg in batch.logs] for n in names]])
         ways = {"numpy reference": lambda: im.simulate_reference(batch, P, c),
                 "compiled": lambda: im.simulate(batch, P, c),
                 "compiled, window only": lambda: im.simulate(batch, P, c, window_only=True),
-                "compiled parallel, window only": lambda: im.simulate(batch, P, c, window_only=True, parallel=True)}
+                "compiled parallel, window only": lambda: im.simulate(batch, P, c, window_only=True, parallel=True),
+                "compiled, window only, moved logs": lambda: im.simulate(batch, P, c, window_only=True, active=active)}
         for f in ways.values():  # compile / load the cache
             f()
         ts = {k: [] for k in ways}
@@ -80,10 +88,14 @@ def bench_simulate(batches: dict, values: dict, repeats: int) -> None:
                 ts[k].append(time.perf_counter() - t0)
         base = _median_ms(ts["numpy reference"])
         print(f"  {name}: B={nb} x L={len(batch.n)} logs, {int(np.sum(batch.n))} window rows, "
-              f"{batch.omega_rad_s.shape[1]} padded rows per log")
+              f"{batch.omega_rad_s.shape[1]} padded rows per log; {int(active.sum())} of {active.size} "
+              "trajectories moved by their parameter")
         for k in ways:
             m = _median_ms(ts[k])
-            print(f"    {k:32s} {m:9.2f} ms   x{base / m:6.1f}")
+            print(f"    {k:35s} {m:9.2f} ms   x{base / m:6.1f}")
+
+
+_TARGETS = fit.Targets
 
 
 class _OldTargets:
@@ -91,6 +103,7 @@ class _OldTargets:
 
     def __init__(self, batch):
         self.batch = batch
+        self.log_of = _TARGETS.of(batch).log_of
 
     @classmethod
     def of(cls, batch):
@@ -104,7 +117,8 @@ def _identify(lgs, g0, values, horizon, reference: bool):
     init = {k: v for k, v in values.items() if k not in g0.as_dict()}
     fast_sim, fast_targets = im.simulate, fit.Targets
     if reference:
-        im.simulate = lambda batch, P, c, window_only=False, parallel=False: im.simulate_reference(batch, P, c)
+        im.simulate = lambda batch, P, c, window_only=False, parallel=False, active=None: im.simulate_reference(
+            batch, P, c)  # every trajectory, as before
         fit.Targets = _OldTargets
     try:
         t0 = time.perf_counter()
@@ -179,10 +193,9 @@ def main() -> None:
     every = manifest.read_all(MANIFEST, kind="open-loop")
     t2 = time.perf_counter()
     print(f"reading the logs: {len(single)} single-axis runs {t1 - t0:.2f} s, all {len(every)} open-loop {t2 - t1:.2f} s")
-    n_single = len(fit.parameters_for(fit.usable(single), EXTRAS))
-    n_every = len(fit.parameters_for(fit.usable(every), EXTRAS))
-    batches = {"15 single-axis runs": (im.Batch.pack(fit.usable(single)), 1 + n_single),
-               "all open-loop, 0.5 s pieces": (im.Batch.pack(fit.split(fit.usable(every), 0.5)), 1 + n_every)}
+    batches = {"15 single-axis runs": (im.Batch.pack(fit.usable(single)), fit.parameters_for(fit.usable(single), EXTRAS)),
+               "all open-loop, 0.5 s pieces": (im.Batch.pack(fit.split(fit.usable(every), 0.5)),
+                                               fit.parameters_for(fit.usable(every), EXTRAS))}
     bench_simulate(batches, values, args.repeats)
     bench_fits({"15 single-axis runs": (single, None), "all open-loop runs, --horizon 0.5": (every, 0.5)}, g0, values,
                args.fits)

@@ -131,24 +131,27 @@ def _trajectory(g, x0, om, f0, f1, f2, dt, euler, rows, lag, bdcg, dd, substeps,
 
 
 @numba.njit(cache=True)
-def _run_serial(P, x0, omega, free, dt, euler, rows, lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp, out):
-    """Every (parameter set, log) trajectory: P (B, NPARAM), per log x0 (L, 6), omega (L, N, 4),
-    free (L, 3), dt, euler, rows (L,); out (B, L, N, 6)."""
+def _run_serial(P, x0, omega, free, dt, euler, rows, active, lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp,
+                out):
+    """The active (parameter set, log) trajectories: P (B, NPARAM), per log x0 (L, 6),
+    omega (L, N, 4), free (L, 3), dt, euler, rows (L,); active (B, L); out (B, L, N, 6)."""
     nl = x0.shape[0]
     for job in range(P.shape[0] * nl):
         ib = job // nl
         il = job - ib * nl
-        _trajectory(P[ib], x0[il], omega[il], free[il, 0], free[il, 1], free[il, 2], dt[il], euler[il],
-                    rows[il], lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp, out[ib, il])
+        if active[ib, il]:
+            _trajectory(P[ib], x0[il], omega[il], free[il, 0], free[il, 1], free[il, 2], dt[il], euler[il],
+                        rows[il], lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp, out[ib, il])
 
 
 @numba.njit(cache=True, parallel=True)
-def _run_parallel(P, x0, omega, free, dt, euler, rows, lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp,
-                  out):
+def _run_parallel(P, x0, omega, free, dt, euler, rows, active, lag, bdcg, dd, substeps, smooth, pitch_clamp,
+                  rate_clamp, out):
     """`_run_serial` with the trajectories spread over threads (each one written by one thread)."""
     nl = x0.shape[0]
     for job in numba.prange(P.shape[0] * nl):
         ib = job // nl
         il = job - ib * nl
-        _trajectory(P[ib], x0[il], omega[il], free[il, 0], free[il, 1], free[il, 2], dt[il], euler[il],
-                    rows[il], lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp, out[ib, il])
+        if active[ib, il]:
+            _trajectory(P[ib], x0[il], omega[il], free[il, 0], free[il, 1], free[il, 2], dt[il], euler[il],
+                        rows[il], lag, bdcg, dd, substeps, smooth, pitch_clamp, rate_clamp, out[ib, il])

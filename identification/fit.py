@@ -185,11 +185,12 @@ class Targets:
     index: np.ndarray
     measured: np.ndarray
     weight: np.ndarray
+    log_of: np.ndarray  # the log of each residual
 
     @classmethod
     def of(cls, batch: im.Batch) -> Targets:
         nmax = batch.omega_rad_s.shape[1]
-        index, measured, weight = [], [], []
+        index, measured, weight, log_of = [], [], [], []
         for i, lg in enumerate(batch.logs):
             a, b = lg.window
             rows = np.arange(1, b - a)
@@ -200,7 +201,8 @@ class Targets:
                     index.append((i * nmax + rows) * 6 + col)
                     measured.append(data)
                     weight.append(np.full(len(rows), w))
-        return cls(np.concatenate(index), np.concatenate(measured), np.concatenate(weight))
+                    log_of.append(np.full(len(rows), i))
+        return cls(np.concatenate(index), np.concatenate(measured), np.concatenate(weight), np.concatenate(log_of))
 
     def residuals(self, traj: np.ndarray) -> np.ndarray:
         """(B, M) residuals for trajectories (B, L, N, 6), NaN replaced by 10 (as the fit does)."""
@@ -327,8 +329,13 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
 
     targets = Targets.of(batch)
 
-    def residuals(xs: np.ndarray) -> np.ndarray:
-        return targets.residuals(im.simulate(batch, params(xs), constants, window_only=True))
+    # which logs each parameter's perturbation can move: the others' Jacobian entries are 0
+    # without simulating them (their perturbed replay is the unperturbed one, bit for bit)
+    acts = np.array([[im.acts_on(n, lg.free) for lg in batch.logs] for n in names])
+    still = ~acts[:, targets.log_of]
+
+    def residuals(xs: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        return targets.residuals(im.simulate(batch, params(xs), constants, window_only=True, active=active))
 
     tau_at = names.index("tau_motor") if "tau_motor" in names else None
     last: dict[str, np.ndarray] = {}
@@ -351,10 +358,12 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
         # (the same numbers, unless the batch's perturbed motor lag switches the lag on for x)
         same_lag = tau_at is None or (x[tau_at] > 0) == bool(np.any(xs[:, tau_at] > 0))
         if same_lag and "x" in last and np.array_equal(last["x"], x):
-            res = np.vstack([last["f"][None], residuals(xs[1:])])
+            base, moved = last["f"], residuals(xs[1:], acts)
         else:
-            res = residuals(xs)
-        return ((res[1:] - res[0]) / steps[:, None]).T
+            res = residuals(xs, np.vstack([np.ones((1, len(batch.logs)), dtype=bool), acts]))
+            base, moved = res[0], res[1:]
+        moved = np.where(still, base, moved)
+        return ((moved - base) / steps[:, None]).T
 
     sol = least_squares(fun, x0, jac=jac, bounds=(bounds[:, 0], bounds[:, 1]), method="trf", x_scale=scale,
                         max_nfev=max_nfev)

@@ -174,8 +174,23 @@ def simulate_reference(batch: Batch, params: dict[str, np.ndarray], c: Constants
     return out
 
 
+#: the parameters in each axis's equation of `_rhs`.  A locked axis's equation is multiplied
+#: by 0, so a log's trajectory does not depend on the parameters of its locked axes' equations
+#: alone (its locked rates stay exactly 0 whatever they are); tau_motor is in none, it acts on all.
+EQUATION_PARAMS = {"roll": ("G1", "G2", "G3", "G4", "G5", "k_roll", "c_roll", "f_roll"),
+                   "pitch": ("G6", "G7", "G8", "G9", "k_pitch", "c_pitch", "f_pitch"),
+                   "yaw": ("G10", "G1", "G4", "G11", "c_yaw", "f_yaw")}
+
+
+def acts_on(name: str, free: tuple[str, ...]) -> bool:
+    """Whether parameter `name` can change the trajectory of a log with these free axes."""
+    if not any(name in ps for ps in EQUATION_PARAMS.values()):
+        return True
+    return any(name in EQUATION_PARAMS[a] for a in free)
+
+
 def simulate(batch: Batch, params: dict[str, np.ndarray], c: Constants, window_only: bool = False,
-             parallel: bool = False) -> np.ndarray:
+             parallel: bool = False, active: np.ndarray | None = None) -> np.ndarray:
     """Trajectories for B parameter sets: (B, L, N, 6) of (phi, theta, psi, rate1..3), where
     the rates are Euler rates for logs whose rates are Euler rates, body rates otherwise.
 
@@ -184,23 +199,24 @@ def simulate(batch: Batch, params: dict[str, np.ndarray], c: Constants, window_o
     window_only: simulate each log only over its window (rows batch.n[i]); the padded rows
     after it are NaN.  parallel: spread the trajectories over numba's threads; the result
     does not depend on it (off by default: on the loaded 2-core machine the fit's batches
-    ran no faster with it, bench/identify_speed.py).
+    ran no faster with it, bench/identify_speed.py).  active: (B, L) bool, simulate only
+    these trajectories (the others are NaN); the motor lag is still switched on for the whole
+    batch when any parameter set has tau_motor > 0, as without it.
     """
     bsz = max(np.size(params[k]) for k in fastsim.PARAM_NAMES)
     P = np.empty((bsz, len(fastsim.PARAM_NAMES)))
     for j, k in enumerate(fastsim.PARAM_NAMES):
         P[:, j] = np.asarray(params[k], dtype=float).reshape(-1)
     nl, nmax = batch.omega_rad_s.shape[:2]
-    if window_only:
-        rows = np.asarray(batch.n, dtype=np.int64)
-        out = np.full((bsz, nl, nmax, 6), np.nan)
-    else:
-        rows = np.full(nl, nmax, dtype=np.int64)
-        out = np.empty((bsz, nl, nmax, 6))
+    rows = np.asarray(batch.n, dtype=np.int64) if window_only else np.full(nl, nmax, dtype=np.int64)
+    out = np.full((bsz, nl, nmax, 6), np.nan) if window_only or active is not None else np.empty((bsz, nl, nmax, 6))
+    active = np.ones((bsz, nl), dtype=np.bool_) if active is None else np.ascontiguousarray(active, dtype=np.bool_)
+    if active.shape != (bsz, nl):
+        raise ValueError(f"active: shape {active.shape}, not (parameter sets, logs) = {(bsz, nl)}")
     run = fastsim._run_parallel if parallel else fastsim._run_serial
     run(P, np.ascontiguousarray(batch.x0, dtype=float), np.ascontiguousarray(batch.omega_rad_s, dtype=float),
         np.ascontiguousarray(batch.free, dtype=float), np.ascontiguousarray(batch.dt, dtype=float),
-        np.ascontiguousarray(batch.euler_out, dtype=np.bool_), rows, bool(np.any(P[:, fastsim.TAU] > 0)),
+        np.ascontiguousarray(batch.euler_out, dtype=np.bool_), rows, active, bool(np.any(P[:, fastsim.TAU] > 0)),
         c.b * c.d_cg, float(c.d), SUBSTEPS, COULOMB_SMOOTH, PITCH_CLAMP, RATE_CLAMP, out)
     return out
 
