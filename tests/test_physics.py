@@ -142,3 +142,24 @@ def test_gyroscopic_sign_isolated():
     _set(r, data, (0, 0, 0), (2.0, 0.0, 0.0), omega)
     acc = _body_acc(r, data)
     np.testing.assert_allclose(acc[1], -I_ROTOR * o_r * 2.0 / IYY, rtol=1e-3)
+
+
+def test_added_masses_sit_where_the_table_says():
+    """The added-mass variant's joint-space inertia at zero attitude exceeds nominal's by the
+    point masses' m r^2 from ADDED_MASSES (50 g at 0.1 m on roll, 100 g at 0.1 m on pitch)."""
+    import mujoco
+
+    from quad3dof.twin import model
+
+    def gimbal_inertia(rig):
+        data = mujoco.MjData(rig.model)
+        mujoco.mj_forward(rig.model, data)
+        full = np.zeros((rig.model.nv, rig.model.nv))
+        mujoco.mj_fullM(rig.model, data, full)
+        return np.array([full[a, a] for a in rig.dof_adr])
+
+    nominal, added = model.build("nominal"), model.build("added-mass")
+    expect = np.zeros(3)  # roll (x), pitch (y), yaw (z) about the pivot
+    for _, m, (x, y, z) in model.ADDED_MASSES:
+        expect += m * np.array([y * y + z * z, x * x + z * z, x * x + y * y])
+    assert gimbal_inertia(added) - gimbal_inertia(nominal) == pytest.approx(expect, abs=1e-8)  # + 1e-9 each

@@ -145,6 +145,7 @@ def _added_mass(spec: mujoco.MjSpec) -> None:
         child = quad.add_body(name=name, pos=list(pos_m))
         child.mass = mass_kg
         child.inertia = [1e-9] * 3  # a point mass (MuJoCo needs a positive inertia)
+        child.ipos = [0.0, 0.0, 0.0]  # at the body's origin (MjSpec's default NaN put it at 2 pos_m)
         child.explicitinertial = True
 
 
