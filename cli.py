@@ -117,10 +117,15 @@ def _rate_divides(rig, rate: float, option: str = "--rate") -> None:
     """The controller rate must divide the physics rate (one tick = whole physics steps)."""
     from quad3dof.twin import loop
 
+    from quad3dof.control.registry import MIN_RATE_HZ
+
     try:
         loop.steps_per_tick(rig.timestep_s, rate)
     except InputError as exc:
         raise InputError(option, exc.expected, exc.found) from None
+    if rate < MIN_RATE_HZ:
+        raise InputError(option, f"a controller rate >= {MIN_RATE_HZ:g} Hz (the sampled designs overflow below)",
+                         rate)
 
 
 def _write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, seed: int, **overlay) -> None:

@@ -158,7 +158,11 @@ def _solve(a, b, q, r, r_d, b_d, discrete: bool) -> GameDesign:
     except (np.linalg.LinAlgError, ValueError) as exc:
         kind = "sampled game" if discrete else "game"
         raise InfeasibleGame(f"the {kind} Riccati equation has no stabilizing solution ({exc})") from None
-    return _finish(a, b, b_d, r, r_d, p, discrete, same)
+    try:
+        return _finish(a, b, b_d, r, r_d, p, discrete, same)
+    except np.linalg.LinAlgError as exc:  # R_d within rounding of R: the gains' system is singular
+        raise InfeasibleGame(f"the game is numerically singular ({exc}): R_d too close to R, no usable saddle "
+                             "point") from None
 
 
 def four_state_augmentation(channel_a, channel_b) -> tuple[np.ndarray, np.ndarray]:

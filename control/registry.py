@@ -43,6 +43,9 @@ CONTROLLERS = {
     "dobc": "PID inner loop with a disturbance observer (Q-filter)",
 }
 PRESETS = ("twin", "paper")
+#: the slowest controller rate designed for [Hz] (the rig runs at 50 Hz): below about 0.1 Hz
+#: the pendulum mode grows by e^(k T) per tick and the sampled designs overflow
+MIN_RATE_HZ = 1.0
 GAMMA_SOURCES = ("model", "paper")
 INPUT_UNITS = ("acceleration", "torque")
 
@@ -372,6 +375,9 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
         raise InputError("--units", f"one of {', '.join(INPUT_UNITS)}", units)
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise InputError("--rate", "a positive controller rate [Hz]", rate_hz)
+    if rate_hz < MIN_RATE_HZ:
+        raise InputError("--rate", f"a controller rate >= {MIN_RATE_HZ:g} Hz (the sampled designs overflow below)",
+                         rate_hz)
     period = 1.0 / rate_hz
     dm = design_model(rig, gammas)
     u_max = PAPER_U_MAX.get(name) if preset == "paper" else None

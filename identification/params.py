@@ -21,6 +21,10 @@ KNOWN = set(GAMMA_NAMES) | {n for g in im.EXTRA_GROUPS.values() for n in g} | {"
 POSITIVE = {"b": "a thrust factor > 0 [N s^2/rad^2]", "d": "a drag factor > 0 [N m s^2/rad^2]",
             "d_cg": "an arm length > 0 [m]"}
 NON_NEGATIVE = {"tau_motor": "a motor time constant >= 0 [s]"}
+#: plausible inverse inertias G3, G8, G11 [1/(kg m^2)] (this rig: 18 to 42); outside, the
+#: designs' Riccati solvers overflow (G3 = 1e-300 gave NaN gains, not an error)
+INVERSE_INERTIA_RANGE = (1e-2, 1e4)
+MAX_MAGNITUDE = 1e4  # any value, in its unit (the rig's are below 100); k_roll = 1e300 made the design unstabilizable
 
 
 def load(path: Path | str, base: dict[str, float]) -> dict[str, float]:
@@ -36,15 +40,23 @@ def load(path: Path | str, base: dict[str, float]) -> dict[str, float]:
             raise InputError(f"{path}: values.{k}", f"a model value ({', '.join(sorted(KNOWN))})", "unknown name")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise InputError(f"{path}: values.{k}", "a finite number", v)
+        if not abs(v) <= MAX_MAGNITUDE:
+            raise InputError(f"{path}: values.{k}", f"a magnitude <= {MAX_MAGNITUDE:g} ({im.UNITS.get(k, 'SI units')})", v)
         if k in POSITIVE and not v > 0:
             raise InputError(f"{path}: values.{k}", POSITIVE[k], v)
         if k in NON_NEGATIVE and not v >= 0:
             raise InputError(f"{path}: values.{k}", NON_NEGATIVE[k], v)
         out[k] = float(v)
+    lo, hi = INVERSE_INERTIA_RANGE
     for n in ("G3", "G8", "G11"):
         if n in table and not out[n] > 0:
             raise InputError(f"{path}: values.{n}", "an inverse inertia > 0 [1/(kg m^2)] (the inertia must be "
                              "positive)", out[n])
+        if n in table and not lo <= out[n] <= hi:
+            raise InputError(f"{path}: values.{n}", f"an inverse inertia of {lo:g} to {hi:g} 1/(kg m^2)", out[n])
+    if all(n in out for n in ("G3", "G4", "G11")) and not out["G4"] ** 2 < out["G3"] * out["G11"]:
+        raise InputError(f"{path}: values.G4", f"G4^2 < G3 G11 = {out['G3'] * out['G11']:.6g} (the roll-yaw inverse "
+                         "inertia must be positive definite)", out["G4"])
     try:
         Gamma(**{n: out[n] for n in GAMMA_NAMES})
     except ValueError as exc:

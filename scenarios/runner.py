@@ -90,6 +90,9 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         plan = dataclasses.replace(sc.plan, **changes)
         rig = model.build(variant, path=model_path, perturbation=perturbation)
         loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
+        if plan.rate_hz < registry.MIN_RATE_HZ:
+            raise InputError("rate_hz", f"a controller rate >= {registry.MIN_RATE_HZ:g} Hz (the sampled designs "
+                             "overflow below)", plan.rate_hz)
         if not 1 <= plan.duration_s * plan.rate_hz <= MAX_TICKS:
             raise InputError("duration_s", f"at least one controller period (1/{plan.rate_hz:g} Hz = "
                              f"{1.0 / plan.rate_hz:g} s) and at most {MAX_TICKS:.0e} ticks "
