@@ -102,6 +102,18 @@ def test_recording_ids_follow_the_settings():
 
 # --- crash safety ------------------------------------------------------------------------------
 
+@pytest.fixture
+def children():
+    """Subprocesses to kill if a test fails before they end (a failing stop must not leave a
+    3600 s run behind)."""
+    procs: list[subprocess.Popen] = []
+    yield procs
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     """A long run in a subprocess, returned once its loop has ticked (its stderr says so)."""
     p = subprocess.Popen([sys.executable, "-m", "quad3dof", "run", "regulation", "--duration", "3600",
@@ -113,9 +125,10 @@ def _start(out: Path, *extra: str) -> subprocess.Popen:
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_signal_leaves_a_readable_partial_run(tmp_path, sig, code):
+def test_signal_leaves_a_readable_partial_run(tmp_path, children, sig, code):
     out = tmp_path / "out"
     p = _start(out)
+    children.append(p)
     time.sleep(0.4)  # ~60 s simulated
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
@@ -132,9 +145,10 @@ def test_signal_leaves_a_readable_partial_run(tmp_path, sig, code):
     assert not list(out.glob(".*.part"))
 
 
-def test_sigkill_while_writing_leaves_no_final_file(tmp_path):
+def test_sigkill_while_writing_leaves_no_final_file(tmp_path, children):
     out = tmp_path / "out"
     p = _start(out)
+    children.append(p)
     time.sleep(1.0)  # ~150 s simulated: the recording takes a while to write
     p.send_signal(signal.SIGINT)  # stop simulating and start writing ...
     deadline = time.monotonic() + 30
@@ -148,13 +162,14 @@ def test_sigkill_while_writing_leaves_no_final_file(tmp_path):
     assert all(x.name.endswith(".part") for x in out.iterdir())
 
 
-def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path):
+def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path, children):
     comp = tmp_path / "long.toml"
     comp.write_text('kind = "comparison"\nname = "long"\ncontrollers = ["lqr", "pid"]\n'
                     'scenarios = ["regulation"]\nsamples = 50\nseed = 0\n')
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "quad3dof", "run", str(comp), "--jobs", "2", "--duration", "20",
                           "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    children.append(p)
     line = p.stderr.readline()
     assert "100 runs in 2 processes" in line, line + p.stderr.read()
     time.sleep(1.0)
