@@ -296,7 +296,10 @@ def cmd_replay(args) -> int:
     log = logio.read_csv(args.log)
     variant = args.variant or "nominal"
     free = model.parse_axes(args.free, "--free") if args.free else None
-    rig = model.build(variant, free=free, path=args.model)
+    try:
+        rig = model.build(variant, free=free, path=args.model)
+    except InputError as exc:  # the free axes came from --free
+        raise (InputError("--free", exc.expected, exc.found) if exc.where == "free" else exc) from None
     dt = np.diff(log.t_s)
     if len(log.t_s) < 2 or np.max(np.abs(dt - dt.mean())) > 1e-6 * max(1.0, dt.mean()) + 1e-9:
         raise InputError(f"{args.log}: column t_s", "evenly spaced rows (one row per controller tick)",

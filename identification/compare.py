@@ -45,6 +45,8 @@ def _stitch(log: Log, parts: list[tuple[tuple[int, int], np.ndarray]]) -> np.nda
 
 def predict_gamma(logs: list[Log], values: dict[str, float], horizon_s: float | None = None) -> list[np.ndarray]:
     """Gamma-model predictions (n_i, 6) over each log's window (rates as the log holds them)."""
+    if not logs:  # e.g. a compare of closed-loop logs only: nothing to replay open loop
+        return []
     pieces = [(i, c) for i, lg in enumerate(logs) for c in _chunks(lg, horizon_s)]
     batch = im.Batch.pack([c for _, c in pieces])
     params = {k: np.array([v]) for k, v in values.items() if k not in ("b", "d", "d_cg")}

@@ -286,6 +286,8 @@ CLI_CASES = [
                                      "--out", "OUT"), ["--horizon", "3600"]),
     ("cli-identify-out-is-a-folder", cli("identify", "--twin", "--out", "."), ["--out", "is a folder"]),
     ("cli-replay-free", cli("replay", str(SAMPLE / "I_roll.csv"), "--free", "rol", "--out", "OUT"), ["--free", "rol"]),
+    ("cli-replay-free-locked-by-variant", cli("replay", str(SAMPLE / "I_roll.csv"), "--variant", "roll", "--free", "pitch",
+                                              "--out", "OUT"), ["--free", "variant 'roll'", "pitch"]),
     ("cli-compare-bare-mat", cli("compare", str(MAT), "--params", "paper", "--out", "OUT"), ["Scenario_I.mat", "--manifest"]),
     ("cli-model-not-mjcf", cli("model", "--model", "FILE"), ["file.txt", "MJCF"]),
     ("cli-convert-missing-arguments", cli("convert", str(MAT)), ["convert", "--describe"]),
@@ -501,3 +503,11 @@ def test_controller_weights_refused_at_the_boundary():
     with pytest.raises(game.InfeasibleGame, match=r"not stabilizable.*integral\(rate\)"):
         game.lqir_dg(a4, b4, (1.0, 1.0, 1.0, 1.0), 1.0, 2.0)
     assert lqr.augmented_continuous(ch)[0].shape == (3, 3)  # the well-posed 3-state reading
+
+
+def test_compare_of_closed_loop_logs_only_records_without_a_traceback(tmp_path, capsys):
+    """No open-loop log to replay: the recording holds none (an empty batch raised ValueError)."""
+    argv = ["compare", "--manifest", str(RIG / "manifest.toml"), "--params", "paper", "--kind", "closed-loop",
+            "--match", "*PID_d_1*", "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    assert (tmp_path / "out" / "compare.json").exists() and (tmp_path / "out" / "compare.rrd").exists()
