@@ -65,7 +65,7 @@ def main() -> None:
                               warn=None)
     t_mj = time.perf_counter() - t0
     m = res.summary["metrics"]
-    c_mj = m["itse"] + 10.0 * m["saturation_time_s"]
+    c_mj = tune.run_cost(task, res)
     steps = plan.n_ticks() * 20
     budget = 15 * 10000
     print(f"{args.duration:g} s regulation, LQIR-DG twin preset")

@@ -20,7 +20,7 @@ from quad3dof.scenarios import loader, runner
 
 def _row(res) -> str:
     m = res.summary["metrics"]
-    cost = m["itse"] + tune.SATURATION_PENALTY * m["saturation_time_s"]
+    cost = m["itse"] + tune.SATURATION_PENALTY * m["saturation_depth_s"]
     radius = max(d.get("spectral_radius_running", d.get("spectral_radius", float("nan")))
                  for d in res.summary["design"].values() if isinstance(d, dict))
     r = m["rmse_deg"]
@@ -45,7 +45,7 @@ def main() -> None:
             res = runner.run_scenario(loader.find(s), controller=controller, plan_changes={"rate_hz": args.rate,
                                       "record_poses": False}, warn=None, **kw)
             m = res.summary["metrics"]
-            total += m["itse"] + tune.SATURATION_PENALTY * m["saturation_time_s"]
+            total += m["itse"] + tune.SATURATION_PENALTY * m["saturation_depth_s"]
             cells.append(_row(res))
         print(f"| {label} | " + " | ".join(cells) + f" | {total:.4g} |")
 

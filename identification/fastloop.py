@@ -9,7 +9,8 @@ rotor-speed disturbances; semi-implicit Euler at the physics step, like MuJoCo's
 no stops and no ring dynamics beyond their share of the inertia at zero attitude, so its
 costs track the MuJoCo twin's closely but not exactly (the tuner confirms on MuJoCo).
 
-Compiled with numba; `cost` returns ITSE (eq. 28) plus the saturation penalty.
+Compiled with numba; `cost` returns ITSE (eq. 28) plus the saturation penalty on the
+depth-weighted saturation time (`twin.metrics.saturation_depth_s`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 
 from quad3dof.twin import linear
 from quad3dof.twin.loop import RunPlan, steps_per_tick
+from quad3dof.twin.metrics import SATURATION_FULL_RPM
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import Rig
 from quad3dof.twin.schedule import rotor_disturbance_rpm
@@ -96,7 +98,7 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
     n = ref.shape[0]
     itse = 0.0
     prev = 0.0
-    sat = 0
+    sat = 0.0
     alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
     hover2 = (hover * to_rad) ** 2
     for k in range(n):
@@ -129,20 +131,19 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
         u1 = to_torque[1, 0] * a0 + to_torque[1, 1] * a1 + to_torque[1, 2] * a2
         u2 = to_torque[2, 0] * a0 + to_torque[2, 1] * a1 + to_torque[2, 2] * a2
         cmd = np.empty(4)
-        clipped = False
+        depth = 0.0
         for i in range(4):
             w2 = hover2 + mixer[i, 0] * u0 + mixer[i, 1] * u1 + mixer[i, 2] * u2
             rpm = math.sqrt(w2) / to_rad if w2 > 0 else 0.0
             rpm += rotor_dist[k, i]
             if rpm < lo:
+                depth = max(depth, lo - rpm)
                 rpm = lo
-                clipped = True
             elif rpm > hi:
+                depth = max(depth, rpm - hi)
                 rpm = hi
-                clipped = True
             cmd[i] = rpm * to_rad
-        if clipped:
-            sat += 1
+        sat += min(1.0, depth / SATURATION_FULL_RPM)  # as twin.metrics.saturation_depth_s
         for _ in range(nstep):
             for i in range(4):
                 om[i] += alpha * (cmd[i] - om[i])
@@ -168,7 +169,8 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
 
 
 def cost(plant: FastPlant, gains: np.ndarray, to_torque: np.ndarray, penalty: float) -> float:
-    """ITSE of eq. (28) plus penalty per second of rotor saturation; inf when it diverges."""
+    """ITSE of eq. (28) plus penalty per second of (depth-weighted) rotor saturation; inf when
+    it diverges."""
     return float(_run(plant.gamma, plant.mgh, plant.friction, plant.rotor, plant.mixer, plant.x0, plant.ref,
                       plant.noise, plant.rotor_dist, plant.dt, plant.nstep, plant.period,
                       np.ascontiguousarray(gains[:, :3], dtype=float), np.ascontiguousarray(to_torque, dtype=float),

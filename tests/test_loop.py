@@ -166,3 +166,17 @@ def test_ahrs_wraps_yaw_and_noise_is_seeded():
     noise = AhrsConfig(rate_bias_dps=(1.0, -2.0, 3.0)).noise(20000, np.random.default_rng(0))
     np.testing.assert_allclose(np.degrees(noise[:, 3:].mean(axis=0)), [1.0, -2.0, 3.0], atol=0.01)
     np.testing.assert_allclose(np.degrees(noise[:, :3].std(axis=0)), 0.05, rtol=0.03)
+
+
+def test_saturation_depth_weighs_each_tick_by_how_far_it_was_clipped():
+    """Commands 6030, 6000 + 250, then inside the range: clips of 30, 250 and 0 rpm count
+    0.3, 1 and 0 ticks (100 rpm = a whole tick); the tick count says 2."""
+    from quad3dof.twin import metrics
+
+    r = rig("nominal")
+    rows = [[6030.0, 2000, 2000, 2000]] * 3 + [[2000.0, 2000, 1050.0, 2000]] * 3 + [[2000.0] * 4] * 4
+    traj = loop.simulate(r, _playback_plan(), loop.Playback(np.array(rows)))
+    np.testing.assert_allclose(traj.clip_rpm, [30.0] * 3 + [250.0] * 3 + [0.0] * 4)
+    dt = 1.0 / 50.0
+    assert metrics.saturation_depth_s(traj) == pytest.approx((3 * 0.3 + 3 * 1.0) * dt)
+    assert np.count_nonzero(traj.saturated) == 6

@@ -151,6 +151,8 @@ class Trajectory:
         omega_req_rpm: rotor commands after disturbance and clipping, before command faults
             (latency, jitter, saturation, stuck rotor) (n, 4) [rpm]; None without them.
         faults: per fault, whether it took effect and the evidence.
+        clip_rpm: per tick, the largest amount a rotor command was clipped by (n,) [rpm];
+            None for trajectories not made by `simulate`.
     """
 
     t_s: np.ndarray
@@ -169,6 +171,7 @@ class Trajectory:
     ahrs_rejected: np.ndarray | None = None
     omega_req_rpm: np.ndarray | None = None
     faults: tuple[FaultEffect, ...] = ()
+    clip_rpm: np.ndarray | None = None
 
 
 class DivergedRun(DivergenceError):
@@ -297,6 +300,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     omega_act = np.empty((n, 4))
     torque_cmd = np.empty((n, 3))
     saturated = np.zeros(n, dtype=bool)
+    clip_rpm = np.zeros(n)
     body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in RECORDED_BODIES]
     if body_ids == list(range(body_ids[0], body_ids[0] + len(body_ids))):
         body_ids = slice(body_ids[0], body_ids[0] + len(body_ids))  # a view, cheaper than fancy indexing
@@ -328,7 +332,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         cut = (lambda a: None if a is None else a[:k])
         return Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
                           torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz,
-                          cut(ahrs_raw), cut(rejected), cut(req), effects)
+                          cut(ahrs_raw), cut(rejected), cut(req), effects, clip_rpm[:k])
 
     def fail(k: int, reason: str, kind: type = DivergedRun, quantity: str = "") -> DivergedRun | InterruptedRun:
         if kind is DivergedRun:
@@ -395,7 +399,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             reason, quantity = _non_finite_command(u, cmd)
             raise fail(k, reason, quantity=quantity)
         clipped = [lo if v < lo else hi if v > hi else v for v in cmd]
-        saturated[k] = clipped != cmd
+        if clipped != cmd:
+            saturated[k] = True
+            clip_rpm[k] = max(abs(a - b) for a, b in zip(cmd, clipped))
         if cmd_faulty:
             req_rows.append(clipped)
             applied = max(applied, k - delay[k])  # jitter never sends an older command than the last one
@@ -405,7 +411,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             if esc_lo is not None:
                 lo_k, hi_k = esc_lo[k], esc_hi[k]
                 tight = [lo_k[i] if held[i] < lo_k[i] else hi_k[i] if held[i] > hi_k[i] else held[i] for i in range(4)]
-                saturated[k] = saturated[k] or tight != held
+                if tight != held:
+                    saturated[k] = True
+                    clip_rpm[k] = max(clip_rpm[k], max(abs(a - b) for a, b in zip(held, tight)))
                 held = tight
             if stuck is not None:
                 for i, v in stuck[k]:

@@ -96,6 +96,19 @@ def settling_time_s(t_s: np.ndarray, ref: np.ndarray, err: np.ndarray, band_frac
     return float(t_s[last + 1] - t_s[k0])
 
 
+SATURATION_FULL_RPM = 100.0  # [rpm] a clip this deep counts as a whole saturated tick
+
+
+def saturation_depth_s(traj) -> float:
+    """Saturation time weighted by depth [s]: each tick counts min(1, clip / 100 rpm) periods,
+    with clip the largest amount a rotor command was cut by.  Unlike the count of clipped
+    ticks it is continuous in the gains, so a tuner cannot gain by sitting on the ESC limit,
+    where the last bit of a command decides between no penalty and a full tick."""
+    if getattr(traj, "clip_rpm", None) is None:
+        return float(np.count_nonzero(traj.saturated) / traj.rate_hz)
+    return float(np.sum(np.minimum(traj.clip_rpm / SATURATION_FULL_RPM, 1.0)) / traj.rate_hz)
+
+
 def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.0,
             game: GameWeights | None = None, disturbance_torque_nm: np.ndarray | None = None) -> dict:
     """Metrics of a run, free axes only, in interface units (deg, s).
@@ -125,5 +138,6 @@ def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.
         dist = traj.torque_dist_nm if disturbance_torque_nm is None else disturbance_torque_nm
         out["game_cost"] = game_cost(traj, game, dist)
     out["saturation_time_s"] = float(np.count_nonzero(traj.saturated) * dt)
+    out["saturation_depth_s"] = saturation_depth_s(traj)
     out["duration_s"] = float(len(e) * dt)
     return out
