@@ -636,16 +636,24 @@ def cmd_tune(args) -> int:
         raise InputError("--model", f"twin for {args.controller} with --cost {args.cost} "
                          f"(the fast model covers {', '.join(tune.FAST_CONTROLLERS)} with itse)", "fast")
     task = tune.Task(args.controller, scenarios, args.rate, args.cost, args.duration, model_kind)
+    from quad3dof.interrupt import StopRequest
+
+    stop = StopRequest(f"tune {args.controller}: searching ({args.iterations} iterations of {args.ants} ants); SIGINT "
+                       "(Ctrl-C) or SIGTERM ends it after the current iteration and writes the best point so far")
     t0 = time.perf_counter()
-    outcome = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
-                        jobs=args.jobs, progress=_tune_progress)
+    with stop.installed():  # SIGINT/SIGTERM: end after this iteration, write the best so far, exit 128 + signal
+        outcome = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
+                            jobs=args.jobs, progress=_tune_progress, should_stop=stop)
     elapsed = time.perf_counter() - t0
     if sys.stderr.isatty():
         sys.stderr.write("\n")  # after the progress bar
     result = outcome.result
     settings = {"seed": args.seed, "ants": args.ants, "iterations": args.iterations, "tol": args.tol}
-    best_runs = tune.scenario_runs(tune.twin_task(task), result.x)  # the winner on MuJoCo, for the recording
-    if model_kind == "fast":  # confirm the winner and a sample of the searched candidates on MuJoCo
+    if stop.signum is not None:
+        settings["interrupted"] = stop.name
+    # the winner on MuJoCo, for the recording (skipped when interrupted: the user asked to stop)
+    best_runs = [] if stop.signum is not None else tune.scenario_runs(tune.twin_task(task), result.x)
+    if model_kind == "fast" and stop.signum is None:  # confirm the winner and a sample on MuJoCo
         winner = (float(result.fun), sum(tune.run_cost(task, r) for r in best_runs) if best_runs else math.inf)
         settings["confirm"] = [winner] + tune.confirm(task, outcome.searched_sample(args.confirm))
     text = tune.gains_toml(task, result, outcome.best_cost, settings) + _versions_toml()
@@ -661,6 +669,10 @@ def cmd_tune(args) -> int:
     print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "
           f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, {args.jobs} jobs); "
           f"{result.message} -> {out}" + ("" if args.no_record else f" and {out.with_suffix('.rrd')}"))
+    if stop.signum is not None:
+        sys.stderr.write(f"quad3dof: tune interrupted by {stop.name} after {result.nit} iterations; {out} holds the "
+                         "best point so far (complete = false)\n")
+        return stop.exit_code
     return EXIT_OK
 
 

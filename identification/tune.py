@@ -18,6 +18,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import math
+import signal
 
 import numpy as np
 
@@ -30,7 +31,7 @@ from quad3dof.scenarios import loader, runner
 from quad3dof.twin.errors import InputError
 
 COSTS = ("itse", "itae")
-SATURATION_PENALTY = 10.0  # cost per second of rotor saturation
+SATURATION_PENALTY = 10.0  # cost per second of rotor saturation (depth-weighted, twin.metrics.saturation_depth_s)
 ITAE_WEIGHTS = (10.0, 2.0, 10.0, 2.0, 2.0, 1.0)  # authors' cost block: (phi, p, theta, q, psi, r)
 TUNABLE = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc")
 
@@ -195,7 +196,7 @@ def scenario_runs(task: Task, x: np.ndarray) -> list:
 def run_cost(task: Task, res) -> float:
     """One scenario's share of the cost: ITSE (or ITAE) + saturation penalty."""
     m = res.summary["metrics"]
-    return (m["itse"] if task.cost == "itse" else _itae(res.trajectory)) + SATURATION_PENALTY * m["saturation_time_s"]
+    return (m["itse"] if task.cost == "itse" else _itae(res.trajectory)) + SATURATION_PENALTY * m["saturation_depth_s"]
 
 
 def evaluate(task: Task, x: np.ndarray) -> float:
@@ -236,14 +237,22 @@ class TuneOutcome:
         return [xs[i] for i in pick]
 
 
+def _worker_init() -> None:
+    """Workers leave SIGINT to the parent, which stops the search between iterations."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4, seed: int = 0, jobs: int = 1,
-         progress=None) -> TuneOutcome:
-    """Run TCACS over the task's cost; `progress(iteration, iterations, best_cost)` after each iteration."""
+         progress=None, should_stop=None) -> TuneOutcome:
+    """Run TCACS over the task's cost; `progress(iteration, iterations, best_cost)` after each
+    iteration; `should_stop()` true ends the search after the current iteration (the result
+    then has status 2, "stopped by the callback")."""
     names, bounds = space(task.controller)
     history: list[float] = []
     batches: list[np.ndarray] = []
     points: list[np.ndarray] = []
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    pool = (concurrent.futures.ProcessPoolExecutor(max_workers=jobs, initializer=_worker_init) if jobs > 1
+            else None)
 
     def fun(xs: np.ndarray) -> np.ndarray:
         if pool is None:
@@ -260,6 +269,7 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
         history.append(float(res.fun))
         if progress:
             progress(res.nit, iterations, float(res.fun))
+        return bool(should_stop is not None and should_stop())
 
     try:
         result = tcacs.minimize(fun, bounds, n_ants=ants, max_iter=iterations, tol=tol, seed=seed, callback=callback,
@@ -291,7 +301,10 @@ def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
              f"seed = {settings['seed']}", f"ants = {settings['ants']}", f"iterations = {settings['iterations']}",
              f"tol = {settings['tol']!r}", f'model = "{task.model}"', f"best_cost = {float(result.fun)!r}",
              f"nfev = {int(result.nfev)}",
-             f"nit = {int(result.nit)}", f'message = "{result.message}"', "", "[search]"]
+             f"nit = {int(result.nit)}", f'message = "{result.message}"',
+             f"complete = {'false' if settings.get('interrupted') else 'true'}"
+             + (f'  # stopped by {settings["interrupted"]}: the best point found so far' if settings.get("interrupted")
+                else ""), "", "[search]"]
     for n, v, b in zip(names, result.x, bounds):
         lines.append(f"{n} = {float(v)!r}  # bounds [{b[0]}, {b[1]}]")
     lines += ["", "[weights]"]

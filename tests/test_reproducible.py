@@ -215,3 +215,30 @@ def test_tune_recording_is_reproducible_and_its_id_follows_the_task(tmp_path):
     settings = json.loads(prov[0].to_record_batch().column("TextDocument:text").to_pylist()[0][0])["settings"]
     assert settings["task"]["duration_s"] == 3.0 and "confirm" not in settings
     assert RrdReader(str(tmp_path / "a.rrd")).recordings()[0].recording_id == recording_id("tune/lqr", 0, settings)
+
+
+def test_sigint_ends_a_tune_with_the_best_point_so_far(tmp_path, children):
+    """Ctrl-C reaches the whole process group (the workers ignore it): the search ends after
+    the current iteration, the gains file says complete = false and loads, exit 130."""
+    import tomllib
+
+    from quad3dof.identification import tune
+
+    out = tmp_path / "g.toml"
+    p = subprocess.Popen([sys.executable, "-m", "quad3dof", "tune", "--controller", "lqir-dg", "--iterations", "100000",
+                          "--duration", "5", "--jobs", "2", "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, cwd=tmp_path, start_new_session=True)
+    children.append(p)
+    line = p.stderr.readline()
+    assert "searching (100000 iterations" in line, line + p.stderr.read()
+    time.sleep(0.5)
+    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: parent and workers
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted by SIGINT" in err
+    doc = tomllib.loads(out.read_text())
+    assert doc["tune"]["complete"] is False and 0 < doc["tune"]["nit"] < 100000
+    assert doc["tune"]["message"] == "stopped by the callback"
+    assert len(doc["history"]["best_cost"]) == doc["tune"]["nit"]
+    assert tune.load_gains(out)[0] == "lqir-dg"
+    assert out.with_suffix(".rrd").exists() and not list(tmp_path.glob(".*.part"))

@@ -29,7 +29,7 @@ def test_tune_same_seed_same_file_with_any_jobs_and_it_loads(tmp_path, capsys):
     out = tmp_path / "run"
     main(["run", "regulation", "--gains", str(tmp_path / "a.toml"), "--duration", "4", "--no-record", "--out", str(out)])
     m = json.loads((out / "regulation.json").read_text())["metrics"]
-    assert m["itse"] + tune.SATURATION_PENALTY * m["saturation_time_s"] == pytest.approx(doc["tune"]["best_cost"], rel=1e-9)
+    assert m["itse"] + tune.SATURATION_PENALTY * m["saturation_depth_s"] == pytest.approx(doc["tune"]["best_cost"], rel=1e-9)
     assert main(["gains", "--controller", "lqir-dg", "--gains", str(tmp_path / "a.toml"), "--json"]) == 0
 
 
