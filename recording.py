@@ -9,6 +9,7 @@ Rerun is a sink: the run is simulated first, then whole series are sent with
     rates/<p|q|r>[ _measured | _log ]          [deg/s]
     rotors/omega<i>_cmd, rotors/omega<i>_actual [rpm]
     torques/u_<axis> [N m], disturbance/... [N m, rpm]
+    faults/<name> (1 inside the fault's window), fault_evidence/<name> (text)
 
 Reproducible content: the recording id is derived from the run's name, seed and settings
 (equal runs, equal ids; runs that differ in anything, e.g. two cells of a comparison run
@@ -41,13 +42,15 @@ TIMELINE = "sim_time"
 _RATES = ("p", "q", "r")
 
 
-def _blueprint(replay: bool) -> rrb.Blueprint:
+def _blueprint(replay: bool, faults: bool = False) -> rrb.Blueprint:
     series = [rrb.TimeSeriesView(origin="angles", name="Euler angles [deg]"),
               rrb.TimeSeriesView(origin="rates", name="rates [deg/s]"),
               rrb.TimeSeriesView(origin="rotors", name="rotor speeds [rpm]")]
     if not replay:
         series.append(rrb.TimeSeriesView(origin="torques", name="control torques [N m]"))
         series.append(rrb.TimeSeriesView(origin="disturbance", name="disturbances"))
+    if faults:
+        series.append(rrb.TimeSeriesView(origin="faults", name="faults (1 = window open)"))
     return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/", contents=["rig/**", "log_rig/**"], name="rig"),
                                         rrb.Vertical(*series), column_shares=[2, 3]),
                          collapse_panels=True)
@@ -131,7 +134,7 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
     rec = _stream(rid)
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
-        _send_blueprint(rec, rid, _blueprint(log_attitude_rad is not None))
+        _send_blueprint(rec, rid, _blueprint(log_attitude_rad is not None, bool(traj.faults)))
         _provenance(rec, settings, versions)
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
@@ -163,6 +166,12 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
             _scalars(rec, f"rotors/omega{i + 1}_actual", times, traj.omega_rpm[:, i])
             if log_attitude_rad is None:
                 _scalars(rec, f"disturbance/rotor{i + 1}_rpm", times, traj.rotor_dist_rpm[:, i])
+        for f in traj.faults:  # each fault's window, and what it changed
+            active = ((traj.t_s >= f.start_s) & (traj.t_s < f.end_s)).astype(float)
+            _scalars(rec, f"faults/{f.name}", times, active)
+            rec.log(f"fault_evidence/{f.name}", rr.TextDocument(
+                f"{f.kind} [{f.start_s:g}, {f.end_s:g}) s: acted on {f.effect_ticks} of {f.window_ticks} ticks; "
+                f"{f.evidence}"), static=True)
         if log_attitude_rad is not None and traj.poses is not None:
             _log_meshes(rec, rig, "log_rig", ("quad",), alpha=0.35)
             # ghost of the logged attitude: the rig's base frame times ZYX Euler angles

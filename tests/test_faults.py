@@ -381,3 +381,24 @@ def test_non_finite_state_is_named_even_if_mujoco_did_not_warn(monkeypatch):
         loop.simulate(r, _hover_plan(0.5, 50.0), _hover(25))
     assert err.value.quantity == "state q" and err.value.t_s == pytest.approx(0.14)
     assert len(err.value.trajectory.t_s) == 7 and np.all(np.isfinite(err.value.trajectory.state))
+
+
+def test_the_recording_shows_each_fault_window_and_its_evidence(tmp_path):
+    """scenarios/faults.toml: 5 s of prop damage and 2 s of dropout are 250 and 100 ticks at
+    1 on /faults/<name>, and each fault's evidence is a text next to it."""
+    from rerun.chunk import RrdReader
+
+    from quad3dof.cli import main
+
+    assert main(["run", "faults", "--out", str(tmp_path)]) == 0
+    ones: dict[str, float] = {}
+    texts = set()
+    for chunk in RrdReader(str(tmp_path / "faults.rrd")).store().stream().to_chunks():
+        path = str(chunk.entity_path)
+        if path.startswith("/faults/") and not chunk.is_static:
+            col = chunk.to_record_batch().column("Scalars:scalars")
+            ones[path] = ones.get(path, 0.0) + float(sum(sum(v) for v in col.to_pylist() if v))
+        if path.startswith("/fault_evidence/"):
+            texts.add(path)
+    assert ones == {"/faults/prop-damage": 250.0, "/faults/link-dropout": 100.0}
+    assert texts == {"/fault_evidence/prop-damage", "/fault_evidence/link-dropout"}
