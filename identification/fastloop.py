@@ -3,7 +3,10 @@
 The same loop as `twin.loop.simulate` with a state-feedback controller, but on the
 corrected Gamma model instead of MuJoCo: the variant's Gamma (from its MuJoCo inertia),
 its pendulum moments, its Coulomb joint friction (saturated linear near zero rate), the first-order motor
-lag, the rotors' gyroscopic terms, the mixer of eq. (5-8) with the ESC clip, the
+lag (on Omega^2 for thrust and drag, as MuJoCo's filtered thrust actuators, and on Omega for
+the spin), the rotors' gyroscopic terms and the reaction torque of their spin-up,
+I_r dOmega_r/dt about z_B (MuJoCo's spin servos push back on the body; the paper's model
+lacks it, and at the first tick of a regulation it is as large as the drag torques), the mixer of eq. (5-8) with the ESC clip, the
 zero-order hold at the controller rate, the same AHRS noise (same seed) and the same
 rotor-speed disturbances; semi-implicit Euler at the physics step, like MuJoCo's.  It has
 no stops and no ring dynamics beyond their share of the inertia at zero attitude, so its
@@ -93,7 +96,9 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
     b, d, dcg, ir, tau, lo, hi, hover = rotor
     to_rad = math.pi / 30.0
     phi, th, psi, p, q, r = x0
-    om = np.full(4, hover * to_rad)
+    om = np.full(4, hover * to_rad)  # spin [rad/s] (gyroscopic terms)
+    w2f = np.full(4, (hover * to_rad) ** 2)  # filtered Omega^2 (thrust, drag), as MuJoCo's FILTEREXACT
+    o_r_prev = 0.0  # Omega_r at equal rotor speeds
     z = np.zeros(3)
     n = ref.shape[0]
     itse = 0.0
@@ -147,12 +152,15 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
         for _ in range(nstep):
             for i in range(4):
                 om[i] += alpha * (cmd[i] - om[i])
-            w1, w2_, w3, w4 = om[0] * om[0], om[1] * om[1], om[2] * om[2], om[3] * om[3]
+                w2f[i] += alpha * (cmd[i] * cmd[i] - w2f[i])
+            w1, w2_, w3, w4 = w2f[0], w2f[1], w2f[2], w2f[3]
             o_r = om[0] - om[1] + om[2] - om[3]
+            o_r_dot = (o_r - o_r_prev) / dt  # the rotors' spin-up pushes back on the body
+            o_r_prev = o_r
             sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
             L = b * dcg * (w2_ - w4) + mgh[0] * sp * ct - friction[0] * _clip1(p / FRICTION_SMOOTH)
             M = b * dcg * (w1 - w3) + mgh[1] * st - friction[1] * _clip1(q / FRICTION_SMOOTH)
-            N = d * (w1 - w2_ + w3 - w4) - friction[2] * _clip1(r / FRICTION_SMOOTH)
+            N = d * (w1 - w2_ + w3 - w4) - friction[2] * _clip1(r / FRICTION_SMOOTH) + ir * o_r_dot
             pd = g1 * p * q - g2 * q * r + g3 * L + g4 * N + g5 * q * o_r
             qd = g6 * p * r - g7 * (p * p - r * r) + g8 * M - g9 * p * o_r
             rd = g10 * p * q - g1 * q * r + g4 * L + g11 * N
