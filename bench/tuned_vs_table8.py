@@ -24,7 +24,7 @@ def _row(res) -> str:
     radius = max(d.get("spectral_radius_running", d.get("spectral_radius", float("nan")))
                  for d in res.summary["design"].values() if isinstance(d, dict))
     r = m["rmse_deg"]
-    return f"{cost:.4g} / {r['roll']:.2f}, {r['pitch']:.2f} deg / {radius:.4f} ({res.status})"
+    return f"{cost:.4g} / {r['roll']:.2f}, {r['pitch']:.2f} deg / {radius:.6f} ({res.status})"
 
 
 def main() -> None:
