@@ -117,6 +117,14 @@ class Task:
 _PLANTS: dict = {}
 
 
+def _plan_changes(task: Task) -> dict:
+    """The RunPlan fields a task overrides in its scenarios."""
+    changes = {"record_poses": False, "rate_hz": task.rate_hz}
+    if task.duration_s is not None:
+        changes["duration_s"] = task.duration_s
+    return changes
+
+
 def _plants(task: Task):
     """Per process: the fast plants of the task's scenarios, the design model and its
     discrete channels (which do not depend on the weights)."""
@@ -129,9 +137,7 @@ def _plants(task: Task):
         out = []
         for name in task.scenarios:
             sc = loader.find(name)
-            changes = {"record_poses": False, "rate_hz": task.rate_hz}
-            if task.duration_s is not None:
-                changes["duration_s"] = task.duration_s
+            changes = _plan_changes(task)
             rig = model.build(sc.design_variant or sc.variant if len(model.variant_spec(sc.variant).free) == 3
                               else "nominal")
             run_rig = model.build(sc.variant) if len(model.variant_spec(sc.variant).free) == 3 else rig
@@ -179,9 +185,7 @@ def scenario_runs(task: Task, x: np.ndarray) -> list:
     runs = []
     for name in task.scenarios:
         sc = loader.find(name)
-        changes = {"record_poses": False, "rate_hz": task.rate_hz}
-        if task.duration_s is not None:
-            changes["duration_s"] = task.duration_s
+        changes = _plan_changes(task)
         try:
             res = runner.run_scenario(sc, controller=task.controller, plan_changes=changes, warn=None,
                                       weights=weights)

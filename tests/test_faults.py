@@ -238,18 +238,26 @@ def test_huge_torque_is_a_named_mujoco_warning_not_a_silent_reset():
     assert len(err.value.trajectory.t_s) == 6
 
 
-def test_every_mujoco_warning_stops_the_run(monkeypatch):
-    """Not only BADQACC: a full constraint buffer (raised here by hand after the 5th tick) too."""
+def _after_step(monkeypatch, call: int, action) -> None:
+    """Make mujoco.mj_step run `action(data)` after its call number `call` (1-based)."""
     step = mujoco.mj_step
     calls = []
 
-    def step_and_warn(m, d, nstep=1):
+    def patched(m, d, nstep=1):
         step(m, d, nstep)
         calls.append(1)
-        if len(calls) == 5:
-            d.warning[int(mujoco.mjtWarning.mjWARN_CNSTRFULL)].number += 1
+        if len(calls) == call:
+            action(d)
 
-    monkeypatch.setattr(mujoco, "mj_step", step_and_warn)
+    monkeypatch.setattr(mujoco, "mj_step", patched)
+
+
+def test_every_mujoco_warning_stops_the_run(monkeypatch):
+    """Not only BADQACC: a full constraint buffer (raised here by hand after the 5th tick) too."""
+    def warn(d):
+        d.warning[int(mujoco.mjtWarning.mjWARN_CNSTRFULL)].number += 1
+
+    _after_step(monkeypatch, 5, warn)
     with pytest.raises(loop.DivergedRun) as err:
         loop.simulate(rig("nominal"), _hover_plan(0.5, 50.0), _hover(25))
     assert err.value.quantity == "MuJoCo warning CNSTRFULL" and err.value.t_s == pytest.approx(0.1)
@@ -367,16 +375,11 @@ def test_a_scenario_fault_that_changes_nothing_names_the_file():
 
 def test_non_finite_state_is_named_even_if_mujoco_did_not_warn(monkeypatch):
     r = rig("nominal")
-    step = mujoco.mj_step
-    calls = []
 
-    def step_and_poison(m, d, nstep=1):
-        step(m, d, nstep)
-        calls.append(1)
-        if len(calls) == 7:
-            d.qvel[r.dof_adr[1]] = np.nan  # the pitch joint's rate, behind MuJoCo's back
+    def poison(d):
+        d.qvel[r.dof_adr[1]] = np.nan  # the pitch joint's rate, behind MuJoCo's back
 
-    monkeypatch.setattr(mujoco, "mj_step", step_and_poison)
+    _after_step(monkeypatch, 7, poison)
     with pytest.raises(loop.DivergedRun) as err:
         loop.simulate(r, _hover_plan(0.5, 50.0), _hover(25))
     assert err.value.quantity == "state q" and err.value.t_s == pytest.approx(0.14)
