@@ -34,15 +34,19 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _versions() -> dict:
-    import control as ct
-    import mujoco
-    import rerun
+    """The software that makes a result, from the installed distributions' metadata (importing
+    rerun only to read its version cost 0.7-1.8 s of every command)."""
+    from importlib import metadata
 
-    import scipy
-
-    return {"quad3dof": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
-            "python-control": ct.__version__, "rerun-sdk": rerun.__version__,
-            "python": platform.python_version()}
+    dists = {"mujoco": "mujoco", "numpy": "numpy", "scipy": "scipy", "python-control": "control",
+             "rerun-sdk": "rerun-sdk"}
+    out = {"quad3dof": __version__, "python": platform.python_version()}
+    for key, dist in dists.items():
+        try:
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[key] = "not installed"
+    return out
 
 
 def _versions_toml() -> str:
