@@ -571,11 +571,25 @@ def _json(obj):
     return json_ready(obj)
 
 
+def _default_manifest(log: str | None) -> Path:
+    """Without --describe: the nearest manifest.toml above the log, else the shared one beside
+    the checkout or the working folder (../shared/rig-data/manifest.toml)."""
+    candidates = [d / "manifest.toml" for d in Path(log).resolve().parents] if log else []
+    candidates += [REPO_SHARED_MANIFEST, Path.cwd().parent / "shared" / "rig-data" / "manifest.toml"]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise InputError("--describe", "a manifest TOML (none above the log, none at ../shared/rig-data/manifest.toml)",
+                     "missing")
+
+
 def cmd_convert(args) -> int:
     from quad3dof.identification import manifest
     from quad3dof.twin import outputs
 
-    describe = Path(args.describe) if args.describe else REPO_SHARED_MANIFEST
+    if not args.all and (not args.log or not args.out):
+        raise InputError("convert", "LOG.mat --describe MANIFEST.toml --out LOG.csv (or --all)", "missing arguments")
+    describe = Path(args.describe) if args.describe else _default_manifest(args.log)
     entries = manifest.load(describe)
     if args.all:
         out_dir = Path(args.out or "runs/converted")
@@ -592,8 +606,6 @@ def cmd_convert(args) -> int:
             done += 1
         print(f"converted {done} logs -> {out_dir}/; skipped {len(skipped)} without rotor commands")
         return EXIT_OK
-    if not args.log or not args.out:
-        raise InputError("convert", "LOG.mat --describe MANIFEST.toml --out LOG.csv (or --all)", "missing arguments")
     _check_out(args.out, folder=False)
     target = Path(args.log).resolve()
     match = [e for e in entries if (describe.parent / e["file"]).resolve() == target]

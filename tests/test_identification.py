@@ -98,6 +98,10 @@ def test_mat_to_csv_round_trip(tmp_path):
     np.testing.assert_allclose(via_csv.attitude[:, :2], direct.attitude[:, :2], atol=1e-8)
     np.testing.assert_allclose(via_csv.omega_rpm, direct.omega_rpm, rtol=1e-8)
     np.testing.assert_allclose(via_csv.t_s, direct.t_s)
+    # without --describe, the manifest above the log describes it (also for an installed package)
+    again = tmp_path / "again.csv"
+    assert main(["convert", str(src), "--out", str(again)]) == 0
+    assert again.read_bytes() == out.read_bytes()
 
 
 def _one_entry_manifest(tmp_path, mat: dict, **over) -> object:
