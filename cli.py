@@ -121,7 +121,7 @@ def _rate_divides(rig, rate: float, option: str = "--rate") -> None:
     """The controller rate must divide the physics rate (one tick = whole physics steps)."""
     from quad3dof.twin import loop
 
-    from quad3dof.control.registry import MIN_RATE_HZ
+    from quad3dof.control.names import MIN_RATE_HZ
 
     try:
         loop.steps_per_tick(rig.timestep_s, rate)
@@ -727,7 +727,7 @@ def cmd_faults(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from quad3dof.control.registry import CONTROLLERS
+    from quad3dof.control.names import CONTROLLERS
     from quad3dof.scenarios import loader
     from quad3dof.twin.model import VARIANTS
 
@@ -784,7 +784,7 @@ def cmd_model(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quad3dof.control.registry import CONTROLLERS, INPUT_UNITS, PRESETS
+    from quad3dof.control.names import CONTROLLERS, INPUT_UNITS, PRESETS
     from quad3dof.twin.model import MODEL_PATH, VARIANT_NAMES
 
     p = _Parser(prog="quad3dof", description="MuJoCo digital twin of a 3-DoF gimballed quadrotor rig")

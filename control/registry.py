@@ -26,28 +26,13 @@ from quad3dof.control.adrc import Adrc, AdrcGains
 from quad3dof.control.base import CHANNELS, ChannelModel, Controller, acceleration_to_torque, channel_models
 from quad3dof.control.dobc import Dobc, DobcGains
 from quad3dof.control.feedback import MimoFeedback, StateFeedback
+from quad3dof.control.names import CONTROLLERS, GAMMA_SOURCES, INPUT_UNITS, MIN_RATE_HZ, PRESETS  # noqa: F401
 from quad3dof.control.pid import Pid, PidGains
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE10, Gamma
 from quad3dof.twin.linear import hover_physics, rig_gamma
 from quad3dof.twin.model import Rig, build
 
-CONTROLLERS = {
-    "lqr": "LQR on (rate, angle), no integral action (python-control lqr / dlqr)",
-    "lqir": "LQR with integral action on (rate, angle, integral) (lqr / dlqr)",
-    "lqir-dg": "zero-sum game LQIR-DG: control against the worst-case input disturbance (paper eq. 21-25)",
-    "lqir-dg-mimo": "LQIR-DG as one coupled MIMO game on 9 states, torque inputs (B couples roll and yaw via G4)",
-    "lqir-dg-authors": "the authors' computation: open-loop Nash Riccati ODEs over 15 s, 4-state (rig files' gains)",
-    "pid": "PID per axis with derivative filter and anti-windup (paper Table 12)",
-    "adrc": "linear ADRC: extended-state observer, bandwidth parametrization",
-    "dobc": "PID inner loop with a disturbance observer (Q-filter)",
-}
-PRESETS = ("twin", "paper")
-#: the slowest controller rate designed for [Hz] (the rig runs at 50 Hz): below about 0.1 Hz
-#: the pendulum mode grows by e^(k T) per tick and the sampled designs overflow
-MIN_RATE_HZ = 1.0
-GAMMA_SOURCES = ("model", "paper")
-INPUT_UNITS = ("acceleration", "torque")
 
 # Table 8 (R = 1), listed (angle, rate, int angle, int rate); the 3-state reading takes
 # (entry 2, entry 1, entry 3) on (rate, angle, integral) (conventions.md).
