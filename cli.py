@@ -706,19 +706,32 @@ def cmd_faults(args) -> int:
     kinds = tuple(dict.fromkeys(args.fault or faultmatrix.MATRIX))
     severities = tuple(dict.fromkeys(args.severity or faultmatrix.LEVELS))
     cell_list = faultmatrix.cells(controllers, kinds, severities, args.duration, args.seed)
+    from quad3dof.interrupt import StopRequest
+
+    stop = StopRequest(f"faults: {len(cell_list)} cells in {args.jobs} process{'es' if args.jobs > 1 else ''}; "
+                       "SIGINT (Ctrl-C) or SIGTERM starts no more cells and writes the finished ones")
     t0 = time.perf_counter()
-    rows = faultmatrix.run(cell_list, args.model, jobs=args.jobs, progress=_progress)
+    with stop.installed():
+        rows = faultmatrix.run(cell_list, args.model, jobs=args.jobs, progress=_progress, should_stop=stop)
     elapsed = time.perf_counter() - t0
     out = Path(args.out) if args.out else Path("runs") / "faults"
     md = faultmatrix.markdown(rows, args.duration, args.seed)
+    if stop.signum is not None:
+        md = f"**Incomplete: stopped by {stop.name} after {len(rows)} of {len(cell_list)} cells.**\n\n" + md
     outputs.write_text(out / "faults.csv", faultmatrix.to_csv(rows))
     outputs.write_text(out / "faults.md", md)
     settings = {"controllers": list(controllers), "faults": list(kinds), "severities": list(severities),
                 "duration_s": args.duration, "seed": args.seed, "fault_start_s": faultmatrix.FAULT_START_S,
                 "base_scenario": faultmatrix.BASE_SCENARIO, "bounds_deg": {"held": faultmatrix.HELD_DEG,
                 "recovered": faultmatrix.RECOVERED_DEG, "lost": faultmatrix.LOST_DEG}, "model": str(args.model)}
-    outputs.write_json(out / "faults.json", {"settings": settings, "versions": _versions(), "cells": rows})
+    outputs.write_json(out / "faults.json", {"settings": settings, "versions": _versions(), "cells": rows,
+                                            "complete": stop.signum is None, "cells_done": len(rows),
+                                            "cells_total": len(cell_list)})
     print(md)
+    if stop.signum is not None:
+        sys.stderr.write(f"quad3dof: faults interrupted by {stop.name}: {len(rows)} of {len(cell_list)} cells "
+                         f"written to {out}/ (complete: false)\n")
+        return stop.exit_code
     bad = [r for r in rows if r["verdict"] == "no-effect"]
     print(f"{len(rows)} cells in {elapsed:.1f} s with {args.jobs} jobs -> {out}/")
     for r in bad:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import math
-import signal
 
 import numpy as np
 
@@ -27,7 +26,7 @@ from quad3dof.control.adrc import AdrcGains
 from quad3dof.control.dobc import DobcGains
 from quad3dof.control.pid import PidGains
 from quad3dof.identification import tcacs
-from quad3dof.scenarios import loader, runner
+from quad3dof.scenarios import batch, loader, runner
 from quad3dof.twin.errors import InputError
 
 COSTS = ("itse", "itae")
@@ -241,11 +240,6 @@ class TuneOutcome:
         return [xs[i] for i in pick]
 
 
-def _worker_init() -> None:
-    """Workers leave SIGINT to the parent, which stops the search between iterations."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4, seed: int = 0, jobs: int = 1,
          progress=None, should_stop=None) -> TuneOutcome:
     """Run TCACS over the task's cost; `progress(iteration, iterations, best_cost)` after each
@@ -255,7 +249,7 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
     history: list[float] = []
     batches: list[np.ndarray] = []
     points: list[np.ndarray] = []
-    pool = (concurrent.futures.ProcessPoolExecutor(max_workers=jobs, initializer=_worker_init) if jobs > 1
+    pool = (concurrent.futures.ProcessPoolExecutor(max_workers=jobs, initializer=batch.ignore_sigint) if jobs > 1
             else None)
 
     def fun(xs: np.ndarray) -> np.ndarray:

@@ -8,17 +8,15 @@ designed for the unperturbed variant.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import math
-import signal
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from quad3dof.control.registry import CONTROLLERS
-from quad3dof.scenarios import loader, runner
+from quad3dof.scenarios import batch, loader, runner
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import MODEL_PATH, Perturbation
 
@@ -173,12 +171,6 @@ def run_member(m: Member) -> dict:
             "perturbation": None if m.perturbation is None else dataclasses.asdict(m.perturbation)}
 
 
-def _worker_init() -> None:
-    """Workers leave SIGINT (Ctrl-C reaches the whole process group) to the parent, which
-    decides what stops."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run(comp: Comparison, jobs: int = 1, plan_changes: dict | None = None, model_path=MODEL_PATH,
         progress=None, should_stop=None) -> list[dict]:
     """Run every member, in `jobs` processes; rows in member order whatever the job count.
@@ -186,32 +178,7 @@ def run(comp: Comparison, jobs: int = 1, plan_changes: dict | None = None, model
     `should_stop` is asked between members: once it answers True no member starts, the
     running ones finish, and the rows of the finished members come back (in member order,
     fewer than `len(members(...))`)."""
-    ms = members(comp, plan_changes, model_path)
-    stop = should_stop or (lambda: False)
-    if jobs <= 1:
-        rows = []
-        for i, m in enumerate(ms):
-            if stop():
-                break
-            rows.append(run_member(m))
-            if progress:
-                progress(i + 1, len(ms))
-        return rows
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, initializer=_worker_init) as pool:
-        futures = [pool.submit(run_member, m) for m in ms]
-        pending, done = set(futures), 0
-        while pending:
-            finished, pending = concurrent.futures.wait(pending, timeout=0.2,
-                                                        return_when=concurrent.futures.FIRST_COMPLETED)
-            done += len(finished)
-            if finished and progress:
-                progress(done, len(ms))
-            if pending and stop():
-                for f in pending:
-                    f.cancel()
-                concurrent.futures.wait(pending)
-                break
-        return [f.result() for f in futures if f.done() and not f.cancelled()]
+    return batch.run_all(run_member, members(comp, plan_changes, model_path), jobs, progress, should_stop)
 
 
 def table(rows: list[dict]) -> dict:

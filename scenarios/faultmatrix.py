@@ -18,7 +18,6 @@ not depend on --jobs, and the files hold no timing (same seed, same bytes).
 
 from __future__ import annotations
 
-import concurrent.futures
 import csv
 import dataclasses
 import functools
@@ -27,6 +26,7 @@ import math
 
 import numpy as np
 
+from quad3dof.scenarios import batch
 from quad3dof.twin import faults as faultlib
 from quad3dof.twin.errors import InputError
 
@@ -210,22 +210,10 @@ def _run_star(args) -> dict:
     return run_cell(*args)
 
 
-def run(cell_list: list[Cell], model_path: str, jobs: int = 1, progress=None) -> list[dict]:
-    """Every cell, in `jobs` processes; rows in cell order whatever the job count."""
-    work = [(c, str(model_path)) for c in cell_list]
-    rows = []
-    if jobs <= 1:
-        for i, w in enumerate(work):
-            rows.append(_run_star(w))
-            if progress:
-                progress(i + 1, len(work))
-        return rows
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
-        for i, row in enumerate(pool.map(_run_star, work, chunksize=max(1, len(work) // (8 * jobs)))):
-            rows.append(row)
-            if progress:
-                progress(i + 1, len(work))
-    return rows
+def run(cell_list: list[Cell], model_path: str, jobs: int = 1, progress=None, should_stop=None) -> list[dict]:
+    """Every cell, in `jobs` processes; rows in cell order whatever the job count (`batch.run_all`:
+    after `should_stop()` answers True, the rows of the finished cells only)."""
+    return batch.run_all(_run_star, [(c, str(model_path)) for c in cell_list], jobs, progress, should_stop)
 
 
 def _fmt(v, spec=".3f") -> str:

@@ -242,3 +242,23 @@ def test_sigint_ends_a_tune_with_the_best_point_so_far(tmp_path, children):
     assert len(doc["history"]["best_cost"]) == doc["tune"]["nit"]
     assert tune.load_gains(out)[0] == "lqir-dg"
     assert out.with_suffix(".rrd").exists() and not list(tmp_path.glob(".*.part"))
+
+
+def test_sigterm_stops_the_fault_matrix_and_keeps_the_finished_cells(tmp_path, children):
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "quad3dof", "faults", "--jobs", "2", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    children.append(p)
+    line = p.stderr.readline()
+    assert "276 cells in 2 processes" in line, line + p.stderr.read()
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    assert "Traceback" not in err and "interrupted by SIGTERM" in err
+    summary = json.loads((out / "faults.json").read_text())
+    assert summary["complete"] is False and summary["cells_total"] == 276
+    assert summary["cells_done"] == len(summary["cells"]) < 276
+    assert len((out / "faults.csv").read_text().splitlines()) == 1 + summary["cells_done"]
+    assert (out / "faults.md").read_text().startswith("**Incomplete: stopped by SIGTERM")
+    assert not list(out.glob(".*.part"))
