@@ -624,7 +624,7 @@ def cmd_tune(args) -> int:
     import time
 
     from quad3dof.identification import tune
-    from quad3dof.scenarios import loader
+    from quad3dof.scenarios import loader, runner
     from quad3dof.twin import outputs
 
     scenarios = tuple(args.scenario or ["regulation"])
@@ -652,36 +652,55 @@ def cmd_tune(args) -> int:
         raise InputError("--model", f"twin for {args.controller} with --cost {args.cost} "
                          f"(the fast model covers {', '.join(tune.FAST_CONTROLLERS)} with itse)", "fast")
     task = tune.Task(args.controller, scenarios, args.rate, args.cost, args.duration, model_kind)
+    if model_kind == "fast":  # the plants are built here, so that what the fast model lacks is refused up front
+        try:
+            tune.fast_plants(task)
+        except InputError:
+            if args.model == "fast":
+                raise
+            task = tune.twin_task(task)
+            model_kind = "twin"
+            sys.stderr.write(f"quad3dof: tune: {', '.join(scenarios)} need the MuJoCo twin (the fast model lacks "
+                             "faults, torque pulses, delay, set rotor speeds or Euler-rate AHRS); --model twin\n")
+    for name in scenarios:  # one MuJoCo run with the preset weights: a scenario error is the user's, not a refusal
+        runner.run_scenario(loader.find(name), controller=args.controller, plan_changes=tune.plan_changes(task),
+                            warn=None)
     from quad3dof.interrupt import StopRequest
 
     stop = StopRequest(f"tune {args.controller}: searching ({args.iterations} iterations of {args.ants} ants); SIGINT "
                        "(Ctrl-C) or SIGTERM ends it after the current iteration and writes the best point so far")
     t0 = time.perf_counter()
-    with stop.installed():  # SIGINT/SIGTERM: end after this iteration, write the best so far, exit 128 + signal
+    with stop.installed():  # SIGINT/SIGTERM: end the search after this iteration, write the best so far
         outcome = tune.tune(task, ants=args.ants, iterations=args.iterations, tol=args.tol, seed=args.seed,
                             jobs=args.jobs, progress=_tune_progress, should_stop=stop)
-    elapsed = time.perf_counter() - t0
-    if sys.stderr.isatty():
-        sys.stderr.write("\n")  # after the progress bar
-    result = outcome.result
-    settings = {"seed": args.seed, "ants": args.ants, "iterations": args.iterations, "tol": args.tol}
-    if stop.signum is not None:
-        settings["interrupted"] = stop.name
-    # the winner on MuJoCo, for the recording (skipped when interrupted: the user asked to stop)
-    best_runs = [] if stop.signum is not None else tune.scenario_runs(tune.twin_task(task), result.x)
-    if model_kind == "fast" and stop.signum is None:  # confirm the winner and a sample on MuJoCo
-        winner = (float(result.fun), sum(tune.run_cost(task, r) for r in best_runs) if best_runs else math.inf)
-        settings["confirm"] = [winner] + tune.confirm(task, outcome.searched_sample(args.confirm))
-    text = tune.gains_toml(task, result, outcome.best_cost, settings) + _versions_toml()
-    out = Path(args.out) if args.out else Path("runs") / "tune" / f"{args.controller}_gains.toml"
-    if not args.no_record:  # the recording first: a gains file on disk means both are written
-        from quad3dof import recording
+        elapsed = time.perf_counter() - t0
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")  # after the progress bar
+        result = outcome.result
+        if not math.isfinite(result.fun):
+            sys.stderr.write(f"quad3dof: tune: all {result.nfev} candidates were refused (infeasible games, unstable "
+                             "sampled loops or diverged runs); no gains file written\n")
+            return EXIT_FAILED
+        settings = {"seed": args.seed, "ants": args.ants, "iterations": args.iterations, "tol": args.tol}
+        if stop.signum is not None:
+            settings["interrupted"] = stop.name
+        # the winner on MuJoCo, for the recording and the confirmation (skipped once interrupted)
+        best_runs = [] if stop.signum is not None or (args.no_record and model_kind != "fast") else \
+            tune.scenario_runs(tune.twin_task(task), result.x)
+        if model_kind == "fast" and stop.signum is None:  # confirm the winner and a sample on MuJoCo
+            winner = (tune.evaluate_fast(task, result.x),  # the search's cost, reproduced
+                      sum(tune.run_cost(task, r) for r in best_runs) if best_runs else math.inf)
+            settings["confirm"] = [winner] + tune.confirm(task, outcome.searched_sample(args.confirm))
+        text = tune.gains_toml(task, result, outcome.best_cost, settings) + _versions_toml()
+        out = Path(args.out) if args.out else Path("runs") / "tune" / f"{args.controller}_gains.toml"
+        if not args.no_record:  # the recording first: a gains file on disk means both are written
+            from quad3dof import recording
 
-        recording.write_tune(out.with_suffix(".rrd"), f"tune/{args.controller}", args.seed, outcome, best_runs,
-                             settings={"task": dataclasses.asdict(task),  # inputs only: no confirm costs
-                                       **{k: v for k, v in settings.items() if k != "confirm"}},
-                             versions=_versions())
-    outputs.write_text(out, text)
+            recording.write_tune(out.with_suffix(".rrd"), f"tune/{args.controller}", args.seed, outcome, best_runs,
+                                 settings={"task": dataclasses.asdict(task),  # inputs only: no confirm costs
+                                           **{k: v for k, v in settings.items() if k != "confirm"}},
+                                 versions=_versions())
+        outputs.write_text(out, text)
     print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "
           f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, {args.jobs} jobs); "
           f"{result.message} -> {out}" + ("" if args.no_record else f" and {out.with_suffix('.rrd')}"))

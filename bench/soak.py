@@ -35,7 +35,6 @@ import argparse
 import concurrent.futures
 import dataclasses
 import io
-import json
 import math
 import multiprocessing
 import os
@@ -50,10 +49,11 @@ import numpy as np
 
 from quad3dof.control.registry import CONTROLLERS
 from quad3dof.scenarios import loader, runner
+from quad3dof.twin import outputs
 from quad3dof.twin.units import DEG_PER_RAD
 
 #: bytes per tick that simulate() preallocates, and the part of it written tick by tick
-BYTES_PER_TICK = 8 * (1 + 3 + 6 + 4 + 3) + 8 * (6 + 6 + 4 + 4 + 3) + 1
+BYTES_PER_TICK = 8 * (1 + 3 + 6 + 4 + 3) + 8 * (6 + 6 + 4 + 4 + 3) + 1 + 8  # + clip_rpm (zeros, written when clipped)
 BYTES_PER_TICK_WRITTEN = 8 * (6 + 6 + 4 + 4 + 3) + 1
 SKIP_S = 60.0
 DRIFT_TOLERANCE = 0.10
@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(table(results))
     if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+        outputs.write_json(args.json, results)
     return 0 if all(r.get("ok") for r in results) else 1
 
 

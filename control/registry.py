@@ -34,6 +34,11 @@ from quad3dof.twin.linear import hover_physics, rig_gamma
 from quad3dof.twin.model import Rig, build
 
 
+class InfeasibleWeights(InputError):
+    """Weights whose game has no saddle point (or no stabilizing sampled design): bad input at
+    the CLI, a refused candidate for the tuner."""
+
+
 # Table 8 (R = 1), listed (angle, rate, int angle, int rate); the 3-state reading takes
 # (entry 2, entry 1, entry 3) on (rate, angle, integral) (conventions.md).
 TABLE8 = {"roll": (0.02, 65.96, 83.04, 0.0), "pitch": (435.01, 262.60, 262.60, 0.0), "yaw": (4e-4, 0.0, 0.133, 0.0)}
@@ -396,7 +401,8 @@ def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: st
             report = {"gains": dataclasses.asdict(g), "spectral_radius_running": rho}
             d = Design(ctl, report, rho < 1.0)
     except game.InfeasibleGame as exc:
-        raise InputError("--rd" if r_d is not None else f"{name} {preset} weights", "a feasible game", str(exc)) from None
+        raise InfeasibleWeights("--rd" if r_d is not None else f"{name} {preset} weights", "a feasible game",
+                                str(exc)) from None
     d.report.update(controller=name, preset=preset, gammas=dm.source, rate_hz=rate_hz, stable=d.stable)
     return dataclasses.replace(d, report=json_ready(d.report))
 

@@ -8,7 +8,8 @@ the spin), the rotors' gyroscopic terms and the reaction torque of their spin-up
 I_r dOmega_r/dt about z_B (MuJoCo's spin servos push back on the body; the paper's model
 lacks it, and at the first tick of a regulation it is as large as the drag torques), the mixer of eq. (5-8) with the ESC clip, the
 zero-order hold at the controller rate, the same AHRS noise (same seed) and the same
-rotor-speed disturbances; semi-implicit Euler at the physics step, like MuJoCo's.  It has
+rotor-speed disturbances, locked axes held at their angle (their body rate held at zero, an
+approximation: a locked yaw's body rate is -q tan(phi)); semi-implicit Euler at the physics step, like MuJoCo's.  It has
 no stops and no ring dynamics beyond their share of the inertia at zero attitude, so its
 costs track the MuJoCo twin's closely but not exactly (the tuner confirms on MuJoCo).
 
@@ -25,10 +26,11 @@ import numba
 import numpy as np
 
 from quad3dof.twin import linear
-from quad3dof.twin.loop import RunPlan, steps_per_tick
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.loop import PITCH_LIMIT_DEG, RunPlan, steps_per_tick
 from quad3dof.twin.metrics import SATURATION_FULL_RPM
 from quad3dof.twin.mixer import Mixer
-from quad3dof.twin.model import Rig
+from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import rotor_disturbance_rpm
 
 FRICTION_SMOOTH = 1e-3  # [rad/s], below it Coulomb friction is linear in the rate
@@ -60,39 +62,55 @@ class FastPlant:
     dt: float
     nstep: int
     period: float
-    euler_rates: bool
+    free: np.ndarray  # (3,) 1 for a free axis, 0 for a locked one
+    limits: np.ndarray  # (2,) SATURATION_FULL_RPM [rpm], the divergence pitch [rad]
 
     @classmethod
-    def build(cls, rig: Rig, plan: RunPlan) -> FastPlant:
-        """From a rig variant (all axes free) and a run plan."""
+    def build(cls, rig: Rig, plan: RunPlan, free: tuple[str, ...] = AXES, where: str = "the scenario") -> FastPlant:
+        """From a rig variant (all axes free), a run plan and the axes the run leaves free.
+
+        Raises:
+            InputError: the plan has something the compiled loop does not model (`unsupported`).
+        """
+        why = unsupported(plan)
+        if why is not None:
+            raise InputError("--model", f"twin for {where} (the fast model has no {why})", "fast")
         g = linear.rig_gamma(rig)
         hp = linear.hover_physics(rig)
         r = rig.rotors
         fr = np.array([rig.model.dof_frictionloss[a] if a >= 0 else 0.0 for a in rig.dof_adr])
         n = plan.n_ticks()
         t = np.arange(n) / plan.rate_hz
+        mask = np.array([1.0 if a in free else 0.0 for a in AXES])
         from quad3dof.twin.gamma import GAMMA_NAMES
 
         return cls(gamma=np.array([getattr(g, k) for k in GAMMA_NAMES]), mgh=np.array(hp.mgh_nm), friction=fr,
                    rotor=np.array([r.b, r.d, r.d_cg, r.inertia, r.tau_s, r.omega_min_rpm, r.omega_max_rpm,
                                    r.omega_mean_rpm]),
-                   mixer=Mixer(r).matrix.copy(), x0=np.concatenate([np.radians(plan.attitude0_deg), np.radians(
-                       linear_body_rates(plan))]),
+                   mixer=Mixer(r).matrix.copy(), x0=np.concatenate([np.radians(plan.attitude0_deg),
+                                                                    np.radians(plan.rates0_dps)]) * np.tile(mask, 2),
                    ref=plan.setpoint.evaluate_rad(t), noise=plan.ahrs.noise(n, np.random.default_rng(plan.seed)),
                    rotor_dist=rotor_disturbance_rpm(plan.rotor_steps, t), dt=rig.timestep_s,
-                   nstep=steps_per_tick(rig.timestep_s, plan.rate_hz), period=1.0 / plan.rate_hz,
-                   euler_rates=plan.ahrs.rates == "euler")
+                   nstep=steps_per_tick(rig.timestep_s, plan.rate_hz), period=1.0 / plan.rate_hz, free=mask,
+                   limits=np.array([SATURATION_FULL_RPM, math.radians(PITCH_LIMIT_DEG)]))
 
 
-def linear_body_rates(plan: RunPlan) -> np.ndarray:
-    """The plan's initial body rates [deg/s]."""
-    return np.asarray(plan.rates0_dps, dtype=float)
+def unsupported(plan: RunPlan) -> str | None:
+    """What of a plan the compiled loop does not model, or None."""
+    missing = [what for what, present in (("faults", bool(plan.faults)), ("torque pulses", bool(plan.torque_pulses)),
+                                          ("computation delay", bool(plan.delay_ticks)),
+                                          ("initial rotor speeds", plan.omega0_rpm is not None),
+                                          ("Euler-rate AHRS", plan.ahrs.rates == "euler")) if present]
+    return ", ".join(missing) if missing else None
 
 
 @numba.njit(cache=True, fastmath=FASTMATH)
 def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nstep, period, gains, to_torque,
-         penalty):
+         penalty, free, limits):
     g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11 = gamma
+    fr0, fr1, fr2 = free
+    full_rpm, pitch_limit = limits
+    cmd = np.empty(4)
     b, d, dcg, ir, tau, lo, hi, hover = rotor
     to_rad = math.pi / 30.0
     phi, th, psi, p, q, r = x0
@@ -135,7 +153,6 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
         u0 = to_torque[0, 0] * a0 + to_torque[0, 1] * a1 + to_torque[0, 2] * a2
         u1 = to_torque[1, 0] * a0 + to_torque[1, 1] * a1 + to_torque[1, 2] * a2
         u2 = to_torque[2, 0] * a0 + to_torque[2, 1] * a1 + to_torque[2, 2] * a2
-        cmd = np.empty(4)
         depth = 0.0
         for i in range(4):
             w2 = hover2 + mixer[i, 0] * u0 + mixer[i, 1] * u1 + mixer[i, 2] * u2
@@ -148,7 +165,7 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
                 depth = max(depth, rpm - hi)
                 rpm = hi
             cmd[i] = rpm * to_rad
-        sat += min(1.0, depth / SATURATION_FULL_RPM)  # as twin.metrics.saturation_depth_s
+        sat += min(1.0, depth / full_rpm)  # as twin.metrics.saturation_depth_s
         for _ in range(nstep):
             for i in range(4):
                 om[i] += alpha * (cmd[i] - om[i])
@@ -164,14 +181,14 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
             pd = g1 * p * q - g2 * q * r + g3 * L + g4 * N + g5 * q * o_r
             qd = g6 * p * r - g7 * (p * p - r * r) + g8 * M - g9 * p * o_r
             rd = g10 * p * q - g1 * q * r + g4 * L + g11 * N
-            p += dt * pd
-            q += dt * qd
-            r += dt * rd
+            p += dt * pd * fr0
+            q += dt * qd * fr1
+            r += dt * rd * fr2
             s = q * sp + r * cp
-            phi += dt * (p + s * st / ct)
-            th += dt * (q * cp - r * sp)
-            psi += dt * (s / ct)
-        if not (abs(th) < 1.48 and math.isfinite(phi + p + q + r)):
+            phi += dt * (p + s * st / ct) * fr0  # a locked gimbal joint keeps its angle
+            th += dt * (q * cp - r * sp) * fr1
+            psi += dt * (s / ct) * fr2
+        if not (abs(th) < pitch_limit and math.isfinite(phi + p + q + r)):
             return math.inf
     return itse + penalty * sat * period
 
@@ -182,4 +199,4 @@ def cost(plant: FastPlant, gains: np.ndarray, to_torque: np.ndarray, penalty: fl
     return float(_run(plant.gamma, plant.mgh, plant.friction, plant.rotor, plant.mixer, plant.x0, plant.ref,
                       plant.noise, plant.rotor_dist, plant.dt, plant.nstep, plant.period,
                       np.ascontiguousarray(gains[:, :3], dtype=float), np.ascontiguousarray(to_torque, dtype=float),
-                      penalty))
+                      penalty, plant.free, plant.limits))

@@ -92,6 +92,7 @@ class RigChain:
             for i, a in enumerate(AXES):
                 g = c.get(f"disturbance_gains_{a}", [])
                 self.kd[i, :len(g)] = g
+        self.k_total = self.k + self.kd  # what the rig's u = K x_a + d applied
         self.u_max = float(c.get("u_saturation", math.inf) or math.inf)
         self.t_int = float(c.get("integrator_enable_s", 0.0) or 0.0)
         self.t_int_yaw = float(c.get("yaw_integrator_enable_s", self.t_int) or self.t_int)
@@ -113,7 +114,7 @@ class RigChain:
         t = k * self.period_s
         e = ref - y[:3]
         edot = -y[3:]
-        kk = self.k + self.kd
+        kk = self.k_total
         u = kk[:, 0] * e + kk[:, 1] * edot + kk[:, 2] * self.z + kk[:, 3] * self.zr
         u = np.where(self.free, np.clip(u, -self.u_max, self.u_max), 0.0)
         on = np.array([t > self.t_int, t > self.t_int, t > self.t_int_yaw])

@@ -116,7 +116,7 @@ class Task:
 _PLANTS: dict = {}
 
 
-def _plan_changes(task: Task) -> dict:
+def plan_changes(task: Task) -> dict:
     """The RunPlan fields a task overrides in its scenarios."""
     changes = {"record_poses": False, "rate_hz": task.rate_hz}
     if task.duration_s is not None:
@@ -124,7 +124,7 @@ def _plan_changes(task: Task) -> dict:
     return changes
 
 
-def _plants(task: Task):
+def fast_plants(task: Task):
     """Per process: the fast plants of the task's scenarios, the design model and its
     discrete channels (which do not depend on the weights)."""
     key = (task.controller, task.scenarios, task.rate_hz, task.duration_s)
@@ -136,11 +136,12 @@ def _plants(task: Task):
         out = []
         for name in task.scenarios:
             sc = loader.find(name)
-            changes = _plan_changes(task)
+            changes = plan_changes(task)
             rig = model.build(sc.design_variant or sc.variant if len(model.variant_spec(sc.variant).free) == 3
                               else "nominal")
             run_rig = model.build(sc.variant) if len(model.variant_spec(sc.variant).free) == 3 else rig
-            plant = fastloop.FastPlant.build(run_rig, dataclasses.replace(sc.plan, **changes))
+            plant = fastloop.FastPlant.build(run_rig, dataclasses.replace(sc.plan, **changes),
+                                             free=model.variant_spec(sc.variant).free, where=f"scenario {name!r}")
             dm = registry.design_model(rig)
             period = 1.0 / task.rate_hz
             disc = lqr.discrete if task.controller == "lqr" else lqr.augmented_discrete
@@ -169,7 +170,7 @@ def evaluate_fast(task: Task, x: np.ndarray) -> float:
 
     w = preset_from(task.controller, x)
     total = 0.0
-    for plant, dm, channels in _plants(task):
+    for plant, dm, channels in fast_plants(task):
         gains = _fast_gains(task.controller, w, channels)
         if gains is None:
             return math.inf
@@ -184,11 +185,11 @@ def scenario_runs(task: Task, x: np.ndarray) -> list:
     runs = []
     for name in task.scenarios:
         sc = loader.find(name)
-        changes = _plan_changes(task)
+        changes = plan_changes(task)
         try:
             res = runner.run_scenario(sc, controller=task.controller, plan_changes=changes, warn=None,
                                       weights=weights)
-        except InputError:  # infeasible game
+        except registry.InfeasibleWeights:  # refused candidate; any other input error is the user's
             return []
         if not res.summary["design"].get("stable", False) or res.status == "diverged":
             return []
@@ -280,7 +281,7 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
 
 def confirm(task: Task, points: list[np.ndarray]) -> list[tuple[float, float]]:
     """(fast cost, MuJoCo cost) of search points: how closely the fast model tracks the twin."""
-    twin = dataclasses.replace(task, model="twin")
+    twin = twin_task(task)
     return [(evaluate_fast(task, x), evaluate(twin, x)) for x in points]
 
 
@@ -320,7 +321,8 @@ def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
         lines += ["", "[confirm]  # the fast model's cost against a MuJoCo run of the same candidate",
                   "fast = [" + ", ".join(repr(float(a)) for a, _ in pairs) + "]",
                   "twin = [" + ", ".join(repr(float(b)) for _, b in pairs) + "]",
-                  f"max_relative_difference = {max(abs(a / b - 1) for a, b in pairs if math.isfinite(a + b) and b):.6g}"]
+                  f"max_relative_difference = "
+                  f"{max((abs(a / b - 1) for a, b in pairs if math.isfinite(a + b) and b), default=math.inf):.6g}"]
     lines += ["", "[history]", "best_cost = [" + ", ".join(repr(float(h)) for h in history) + "]"]
     return "\n".join(lines) + "\n"
 

@@ -154,8 +154,8 @@ def verdict(t_s: np.ndarray, err_deg: np.ndarray, fault_end_s: float, diverged_a
         fault_end_s: fault end [s].
         diverged_at_s: when the run diverged, or None.
     """
-    peak = float(err_deg.max()) if err_deg.size else math.nan
-    rms = float(np.sqrt(np.mean(err_deg ** 2))) if err_deg.size else math.nan
+    peak = float(err_deg.max()) if err_deg.size else None  # None: no tick after the fault start (JSON-safe)
+    rms = float(np.sqrt(np.mean(err_deg ** 2))) if err_deg.size else None
     over = np.flatnonzero(err_deg > LOST_DEG)
     lost_at = float(t_s[over[0]]) if over.size else diverged_at_s
     after = t_s >= fault_end_s - 1e-9
@@ -165,7 +165,7 @@ def verdict(t_s: np.ndarray, err_deg: np.ndarray, fault_end_s: float, diverged_a
         recovery = 0.0 if out.size == 0 else float(t_s[out[-1] + 1] - fault_end_s)
     if lost_at is not None:
         v = "lost"
-    elif peak <= HELD_DEG and recovery is not None:
+    elif peak is not None and peak <= HELD_DEG and recovery is not None:
         v = "held"
     else:
         v = "degraded"
