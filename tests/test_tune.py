@@ -119,3 +119,19 @@ def test_compiled_design_matches_the_scipy_designs(controller):
     assert feasible > 30
     if controller == "lqir-dg":
         assert infeasible > 3  # the refusals were exercised
+
+
+def test_what_the_fast_model_lacks_is_refused_and_scenario_errors_are_not_refusals(tmp_path, capsys):
+    """scenarios/faults.toml has faults: --model fast is bad input naming --model, the default
+    falls back to MuJoCo; a duration that ends before the faults is the user's error (exit 2),
+    not a search whose every candidate costs infinity."""
+    out = str(tmp_path / "g.toml")
+    base = ["tune", "--controller", "lqir", "--scenario", "faults", "--ants", "2", "--iterations", "1", "--confirm", "0",
+            "--no-record", "--out", out]
+    assert main([*base, "--model", "fast"]) == 2
+    assert "--model: expected twin for scenario 'faults'" in capsys.readouterr().err
+    assert main([*base, "--duration", "5"]) == 2
+    assert "fault prop-damage" in capsys.readouterr().err and not (tmp_path / "g.toml").exists()
+    assert main(base) == 0
+    assert "need the MuJoCo twin" in capsys.readouterr().err
+    assert tomllib.loads((tmp_path / "g.toml").read_text())["tune"]["model"] == "twin"
