@@ -524,7 +524,8 @@ def cmd_compare(args) -> int:
     for lg in logs:
         if lg.omega_rpm is None:
             raise InputError(lg.source, "rotor commands to replay", "a log without them")
-    result = compare.compare(logs, values, args.model, args.horizon) if logs else {"model": args.model, "logs": []}
+    result, replayed, preds = (compare.compare(logs, values, args.model, args.horizon) if logs
+                               else ({"model": args.model, "logs": []}, [], []))
     cl_values = None
     if closed:
         cl_values = None if args.params in ("paper", "authors") and args.model == "twin" else values
@@ -537,10 +538,9 @@ def cmd_compare(args) -> int:
         if not args.no_record:  # the recording first: the JSON on disk means both are written
             from quad3dof import recording
 
-            preds = (compare.predict_gamma if args.model == "gamma" else compare.predict_twin)(logs, values, None)
             result["recording_id"] = recording.write_compare(
-                out / "compare.rrd", "compare", logs, preds, args.model,
-                settings={"params": str(args.params), "model": args.model, "logs": [lg.source for lg in logs],
+                out / "compare.rrd", "compare", replayed, preds, args.model,
+                settings={"params": str(args.params), "model": args.model, "logs": [lg.source for lg in replayed],
                           "horizon_s": args.horizon}, versions=result["versions"])
         outputs.write_json(out / "compare.json", _json(result))
     if args.json:

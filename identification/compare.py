@@ -170,10 +170,15 @@ def score(logs: list[Log], preds: list[np.ndarray]) -> list[dict]:
     return out
 
 
-def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", horizon_s: float | None = None) -> dict:
+def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", horizon_s: float | None = None
+            ) -> tuple[dict, list[Log], list[np.ndarray]]:
     """Open-loop replay scores, and with a horizon the S-ahead prediction scores too.
 
     Logs without free motion between the stops are left out and listed under "skipped".
+
+    Returns:
+        (result, replayed logs, their open-loop predictions): the last two for a recording,
+        so that nothing is simulated twice.
     """
     skipped = [lg.source for lg in logs if lg.window[1] - lg.window[0] < fitmod.MIN_WINDOW_ROWS]
     logs = [lg for lg in logs if lg.source not in skipped]
@@ -181,11 +186,12 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
         raise InputError(skipped[0], f"free motion to replay (a window of {fitmod.MIN_WINDOW_ROWS} or more rows "
                          "between the stops)", "a shorter log or window")
     predict = predict_gamma if which == "gamma" else predict_twin
-    result = {"model": which, "logs": score(logs, predict(logs, values, None)), "skipped": skipped}
+    preds = predict(logs, values, None)
+    result = {"model": which, "logs": score(logs, preds), "skipped": skipped}
     if horizon_s is not None:
         result["horizon_s"] = horizon_s
         result["horizon_logs"] = score(logs, predict(logs, values, horizon_s))
-    return result
+    return result, logs, preds
 
 
 def physics_step_for(period_s: float, timestep_s: float) -> float:
