@@ -162,21 +162,29 @@ def test_sigkill_while_writing_leaves_no_final_file(tmp_path, children):
     assert all(x.name.endswith(".part") for x in out.iterdir())
 
 
-def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path, children):
-    comp = tmp_path / "long.toml"
-    comp.write_text('kind = "comparison"\nname = "long"\ncontrollers = ["lqr", "pid"]\n'
-                    'scenarios = ["regulation"]\nsamples = 50\nseed = 0\n')
-    out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "quad3dof", "run", str(comp), "--jobs", "2", "--duration", "20",
-                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+def _sigterm_after_start(children, cwd, started: str, *args: str) -> str:
+    """Start `quad3dof ARGS`, wait for its start line, SIGTERM it 1 s later; its stderr (exit 143,
+    no traceback asserted)."""
+    p = subprocess.Popen([sys.executable, "-m", "quad3dof", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, cwd=cwd)
     children.append(p)
     line = p.stderr.readline()
-    assert "100 runs in 2 processes" in line, line + p.stderr.read()
+    assert started in line, line + p.stderr.read()
     time.sleep(1.0)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 143, err
     assert "Traceback" not in err
+    return err
+
+
+def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path, children):
+    comp = tmp_path / "long.toml"
+    comp.write_text('kind = "comparison"\nname = "long"\ncontrollers = ["lqr", "pid"]\n'
+                    'scenarios = ["regulation"]\nsamples = 50\nseed = 0\n')
+    out = tmp_path / "out"
+    err = _sigterm_after_start(children, tmp_path, "100 runs in 2 processes",
+                               "run", str(comp), "--jobs", "2", "--duration", "20", "--out", str(out))
     summary = json.loads((out / "long.json").read_text())
     assert summary["complete"] is False and summary["runs_total"] == 100
     assert summary["runs_done"] == len(summary["runs"]) < 100
@@ -246,16 +254,9 @@ def test_sigint_ends_a_tune_with_the_best_point_so_far(tmp_path, children):
 
 def test_sigterm_stops_the_fault_matrix_and_keeps_the_finished_cells(tmp_path, children):
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "quad3dof", "faults", "--jobs", "2", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    children.append(p)
-    line = p.stderr.readline()
-    assert "276 cells in 2 processes" in line, line + p.stderr.read()
-    time.sleep(1.0)
-    p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == 143, err
-    assert "Traceback" not in err and "interrupted by SIGTERM" in err
+    err = _sigterm_after_start(children, tmp_path, "276 cells in 2 processes", "faults", "--jobs", "2",
+                               "--out", str(out))
+    assert "interrupted by SIGTERM" in err
     summary = json.loads((out / "faults.json").read_text())
     assert summary["complete"] is False and summary["cells_total"] == 276
     assert summary["cells_done"] == len(summary["cells"]) < 276
