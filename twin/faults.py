@@ -301,7 +301,9 @@ class FaultSchedule:
 
 
 def _rng(seed: int, index: int) -> np.random.Generator:
-    """The fault's own stream: adding a fault does not change the AHRS noise or other faults."""
+    """The fault's own stream, keyed by the run's seed and the fault's position in the list:
+    adding a fault does not change the AHRS noise or the faults before it (those after it move
+    one position and draw other numbers)."""
     return np.random.default_rng([seed, 0xFA17, index])
 
 
