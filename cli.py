@@ -467,9 +467,7 @@ def cmd_identify(args) -> int:
         if bad or len(set(names)) != len(names):
             raise InputError("--fit", f"distinct names from {', '.join(allowed)} (extras need --extras)",
                              ",".join(bad) or args.fit)
-    try:
-        if args.horizon is not None and not args.horizon > 0:
-            raise InputError("--horizon", "a positive prediction horizon [s]", args.horizon)
+    try:  # --horizon was checked by _horizon above
         result = fit.identify(logs, gamma_start, extras=extras, constants=params.constants(values), horizon_s=args.horizon,
                               initial={k: v for k, v in values.items() if k not in gamma0.as_dict()},
                               b_source="the model file (paper Table 1)" if not args.params else str(args.params),
@@ -922,7 +920,8 @@ def build_parser() -> argparse.ArgumentParser:
     fa.add_argument("--fault", action="append", metavar="KIND", help="a fault kind, repeatable (default all)")
     fa.add_argument("--severity", action="append", help="low, medium or high, repeatable (default all three); "
                     "with one --fault also a number in that kind's unit")
-    fa.add_argument("--duration", type=_finite_float("--duration"), default=25.0, help="run length [s] (faults start at 10 s)")
+    fa.add_argument("--duration", type=_finite_float("--duration"), default=25.0,  # faultmatrix.DEFAULT_DURATION_S
+                    help="run length [s] (faults start at 10 s)")
     fa.add_argument("--seed", type=_seed, default=1)
     fa.add_argument("--jobs", type=int, default=1)
     fa.add_argument("--out", help="output folder (default runs/faults/)")

@@ -92,7 +92,6 @@ def _itae(traj) -> float:
     return float(np.sum((y[1:] + y[:-1]) * np.diff(traj.t_s)) / 2.0) if len(y) > 1 else 0.0
 
 
-MODELS = ("fast", "twin")
 FAST_CONTROLLERS = ("lqir-dg", "lqir", "lqr")
 
 

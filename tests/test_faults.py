@@ -405,3 +405,16 @@ def test_the_recording_shows_each_fault_window_and_its_evidence(tmp_path):
             texts.add(path)
     assert ones == {"/faults/prop-damage": 250.0, "/faults/link-dropout": 100.0}
     assert texts == {"/fault_evidence/prop-damage", "/fault_evidence/link-dropout"}
+
+
+def test_cli_defaults_follow_the_modules_the_parser_must_not_import():
+    """The parser keeps python-control out of start-up, so it spells some values itself: they
+    must stay those of faultmatrix and tune."""
+    from quad3dof.cli import build_parser
+    from quad3dof.identification import tune
+    from quad3dof.scenarios import faultmatrix
+
+    p = build_parser()
+    assert p.parse_args(["faults"]).duration == faultmatrix.DEFAULT_DURATION_S
+    tune_parser = next(a for a in p._subparsers._group_actions[0].choices["tune"]._actions if a.dest == "controller")
+    assert tuple(tune_parser.choices) == tune.TUNABLE
