@@ -18,7 +18,7 @@ import numpy as np
 from quad3dof.identification import fit as fitmod
 from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log, body_rates
-from quad3dof.twin import loop, model
+from quad3dof.twin import logio, loop, model
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import AXES
@@ -117,10 +117,7 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
             att = np.where(free, lg.attitude[a], 0.0)[None]
             rates = lg.rates[a:a + 1]
             if lg.rate_kind != "euler_rates":  # to Euler rates, so that locked axes get exactly 0
-                phi, th = lg.attitude[a, 0], lg.attitude[a, 1]
-                p, q, r = rates[0]
-                s = q * math.sin(phi) + r * math.cos(phi)
-                rates = np.array([[p + s * math.tan(th), q * math.cos(phi) - r * math.sin(phi), s / math.cos(th)]])
+                rates = logio.euler_rates(lg.attitude[a:a + 1], rates)
             pqr = body_rates(att, np.where(free, rates, 0.0))[0]
             x0 = [math.degrees(v) for v in att[0]]
             w0 = [math.degrees(v) for v in pqr]
@@ -137,10 +134,7 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
             st = traj.state
             pred[:k, 3:] = st[:, 3:]
             if lg.rate_kind == "euler_rates":
-                phi, th = st[:, 0], st[:, 1]
-                p, q, r = st[:, 3], st[:, 4], st[:, 5]
-                s = q * np.sin(phi) + r * np.cos(phi)
-                pred[:k, 3:] = np.column_stack([p + s * np.tan(th), q * np.cos(phi) - r * np.sin(phi), s / np.cos(th)])
+                pred[:k, 3:] = logio.euler_rates(st[:, :3], st[:, 3:])
             if k < b - a:  # diverged (stop, gimbal lock): hold the last state
                 pred[k:] = pred[k - 1] if k else 0.0
             # locked axes: the model holds them at 0, the log reads a constant
