@@ -1,10 +1,12 @@
-"""Fault injection: faults as data, compiled once into per-tick arrays for the one loop.
+"""Fault injection: faults as data, compiled once into per-tick arrays and run as loop hooks.
 
 A fault is a named kind with a window [start_s, start_s + duration_s) and a severity whose
 meaning and unit depend on the kind (`KINDS`).  `compile_faults` turns a plan's faults into
-a `FaultSchedule` (per-tick masks and arrays, plus model edits at the window edges) that
-`twin.loop.simulate` applies; `effects` then checks, for every fault, that it changed the
-signal or the model it acts on during its window.  A fault that changes nothing (a window
+a `FaultSchedule` (per-tick masks and arrays, plus model edits at the window edges);
+`FaultHooks.compile` wraps it in the hooks `twin.loop.simulate` calls at its three stages
+(`AhrsFaults`, `CommandFaults`, `ModelEvents`; None at a stage no fault acts on); `effects`
+then checks, for every fault, that it changed the signal or the model it acts on during its
+window.  A fault that changes nothing (a window
 past the run, a frozen AHRS on a rig at rest without noise, a saturation that never binds,
 extra friction on a frictionless joint) is an error, `IneffectiveFault`, not a silent pass.
 
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -574,3 +577,193 @@ def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req
             ev = f"body mass {m0:.4g} -> {m1:.4g} kg, point mass at {np.array2string(pos, precision=3)} m (body frame)"
         out.append(FaultEffect(f.name, f.kind, f.start_s, f.end_s, win, eff, eff > 0, ev))
     return tuple(out)
+
+
+class NoGoodSample(Exception):
+    """The AHRS guard rejected a sample and has no earlier good one to hold (the loop ends the run)."""
+
+
+class AhrsFaults:
+    """The AHRS-stage hook: the sample's faults, then the sample guard.
+
+    Called once per tick with the AHRS output after the noise (yaw wrapped), before the
+    controller sees it.  Keeps the output before the faults (`raw`) and the samples the
+    guard rejected (`rejected`), one row per tick.
+
+    Args:
+        sch: the compiled schedule (its AHRS arrays).
+    """
+
+    __slots__ = ("raw", "rejected", "_noise_add", "_rate_scale", "_hold", "_g_chan", "_g_val", "_prev", "_last_good")
+
+    def __init__(self, sch: FaultSchedule) -> None:
+        self.raw = np.empty((sch.n, 6))  # AHRS output before the faults [rad, rad/s]
+        self.rejected = np.zeros(sch.n, dtype=bool)
+        self._noise_add, self._rate_scale, self._hold = sch.noise_add, sch.rate_scale, sch.hold
+        self._g_chan, self._g_val = sch.garbage_chan, sch.garbage_val
+        self._prev: np.ndarray | None = None  # the previous output (what a held sample repeats)
+        self._last_good: np.ndarray | None = None  # the last sample the guard passed
+
+    def __call__(self, k: int, y: np.ndarray, noise_k: np.ndarray) -> np.ndarray:
+        """The sample the controller gets at tick k.
+
+        Args:
+            k: tick index.
+            y: AHRS output (6,) [rad, rad/s], yaw wrapped; may be changed in place.
+            noise_k: the AHRS noise of this tick (6,), so that gyro-scale scales the rate alone.
+
+        Raises:
+            NoGoodSample: the guard rejected the sample and no good one came before.
+        """
+        self.raw[k] = y
+        if self._rate_scale is not None:
+            y[3:] += self._rate_scale[k] * (y[3:] - noise_k[3:])
+        if self._noise_add is not None:
+            y += self._noise_add[k]
+            y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
+        if self._hold is not None and self._hold[k] and self._prev is not None:
+            y = self._prev.copy()
+        self._prev = y
+        if self._g_chan is not None and self._g_chan[k] >= 0:
+            y = y.copy()
+            y[self._g_chan[k]] = self._g_val[k]
+        # the sample guard: a non-finite or impossible sample never reaches the controller
+        angle_max, rate_max = math.pi, RATE_RANGE_RAD_S
+        if not (math.isfinite(y.sum()) and abs(y[0]) <= angle_max and abs(y[1]) <= angle_max
+                and abs(y[2]) <= angle_max and abs(y[3]) <= rate_max and abs(y[4]) <= rate_max
+                and abs(y[5]) <= rate_max):
+            self.rejected[k] = True
+            if self._last_good is None:
+                raise NoGoodSample(f"AHRS sample {y.tolist()} is not finite or out of range and there is no good "
+                                   "sample to hold")
+            return self._last_good.copy()
+        self._last_good = y
+        return y
+
+
+class CommandFaults:
+    """The command-stage hook: delay (the plan's, latency, jitter), tighter ESC range, stuck rotor.
+
+    Called once per tick with the rotor commands after disturbance and ESC clipping; returns
+    what the motors get.  Keeps, per tick, the commands it was given (`requested`) and the
+    ones after the delay (`delayed`).
+
+    Args:
+        sch: the compiled schedule (its command arrays).
+        delay_ticks: the plan's computation delay, used when no latency or jitter fault exists.
+        initial_rpm: rotor speeds (4,) [rpm] held before the first delayed command arrives.
+    """
+
+    __slots__ = ("_delay", "_lo", "_hi", "_stuck", "_initial", "_applied", "_req", "_dly")
+
+    def __init__(self, sch: FaultSchedule, delay_ticks: int, initial_rpm: list[float]) -> None:
+        delay = sch.delay if sch.delay is not None else np.full(sch.n, delay_ticks, dtype=np.int64)
+        self._delay = delay.tolist()  # lists per tick: cheaper than numpy rows in the loop
+        self._lo = None if sch.lo is None else sch.lo.tolist()
+        self._hi = None if sch.hi is None else sch.hi.tolist()
+        self._stuck = None if sch.stuck is None else [[(i, v) for i, v in enumerate(row) if v == v]
+                                                       for row in sch.stuck.tolist()]
+        self._initial = [float(v) for v in initial_rpm]
+        self._applied = -1  # the newest tick whose command has reached the motors
+        self._req: list[list[float]] = []
+        self._dly: list[list[float]] = []
+
+    def __call__(self, k: int, clipped: list[float]) -> tuple[list[float], float | None]:
+        """Rotor commands (4,) [rpm] sent at tick k, and by how much the tighter ESC range cut
+        them (the largest cut [rpm]; None when it did not cut)."""
+        self._req.append(clipped)
+        self._applied = applied = max(self._applied, k - self._delay[k])  # jitter never sends an older command
+        held = self._req[applied] if applied >= 0 else self._initial
+        self._dly.append(held)
+        held = list(held)
+        cut = None
+        if self._lo is not None:
+            lo_k, hi_k = self._lo[k], self._hi[k]
+            tight = [lo_k[i] if held[i] < lo_k[i] else hi_k[i] if held[i] > hi_k[i] else held[i] for i in range(4)]
+            if tight != held:
+                cut = max(abs(a - b) for a, b in zip(held, tight))
+            held = tight
+        if self._stuck is not None:
+            for i, v in self._stuck[k]:
+                held[i] = v
+        return held, cut
+
+    def requested(self, k: int) -> np.ndarray:
+        """Commands given to the hook over the first k ticks (k, 4) [rpm]."""
+        return np.array(self._req[:k], dtype=float).reshape(-1, 4)
+
+    def delayed(self, k: int) -> np.ndarray:
+        """The same after the delay, before range and stuck rotor (k, 4) [rpm]."""
+        return np.array(self._dly[:k], dtype=float).reshape(-1, 4)
+
+
+class ModelEvents:
+    """The model-event hook: at a window edge, the model edits of the faults active from then on.
+
+    Args:
+        events: tick -> edits, each a callable on the MjModel the run steps (a copy of the rig's).
+    """
+
+    __slots__ = ("_events",)
+
+    def __init__(self, events: dict[int, list[Callable[[mujoco.MjModel], None]]]) -> None:
+        self._events = events
+
+    def __call__(self, k: int, model: mujoco.MjModel) -> None:
+        """Apply the edits of tick k (at the top of the tick, before the state is read)."""
+        edits = self._events.get(k)
+        if edits is not None:
+            for edit in edits:
+                edit(model)
+
+
+@dataclasses.dataclass(frozen=True)
+class FaultHooks:
+    """A plan's faults as the loop's hooks, one run's worth (the hooks keep that run's records).
+
+    Attributes:
+        faults: the plan's faults.
+        schedule: their compiled per-tick arrays.
+        ahrs: the AHRS-stage hook, or None (no AHRS fault: no guard either).
+        command: the command-stage hook, or None.
+        model: the model-event hook, or None.
+        torque_add: (n, 3) body torque the torque-pulse faults add to the disturbance [N m], or None.
+    """
+
+    faults: tuple[Fault, ...]
+    schedule: FaultSchedule
+    ahrs: AhrsFaults | None
+    command: CommandFaults | None
+    model: ModelEvents | None
+    torque_add: np.ndarray | None
+
+    def __post_init__(self) -> None:
+        if len(self.faults) != len(self.schedule.per_fault):
+            raise ValueError(f"FaultHooks: {len(self.faults)} faults but {len(self.schedule.per_fault)} compiled")
+
+    @classmethod
+    def compile(cls, faults: tuple[Fault, ...], rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, seed: int,
+                delay_ticks: int, hover_rpm: float, initial_rpm: list[float]) -> FaultHooks:
+        """The hooks of a plan's faults (arguments as `compile_faults`; initial_rpm as `CommandFaults`)."""
+        sch = compile_faults(faults, rig, model, t_s, seed, delay_ticks, hover_rpm)
+        return cls(tuple(faults), sch, AhrsFaults(sch) if sch.ahrs else None,
+                   CommandFaults(sch, delay_ticks, initial_rpm) if sch.command else None,
+                   None if sch.events is None else ModelEvents(sch.events), sch.torque_add)
+
+    def effects(self, t_s: np.ndarray, state: np.ndarray, measured: np.ndarray, sent: np.ndarray, n_done: int,
+                b_thrust: float) -> tuple[FaultEffect, ...]:
+        """`effects` of the faults over the first n_done ticks, from the hooks' records.
+
+        Args:
+            t_s: tick times (n,) [s].
+            state: true state (n_done, 6) [rad, rad/s].
+            measured: what the controller got (n, 6).
+            sent: rotor commands sent (n, 4) [rpm].
+            n_done: ticks run.
+            b_thrust: thrust factor b [N s^2/rad^2].
+        """
+        raw, rejected = (None, None) if self.ahrs is None else (self.ahrs.raw, self.ahrs.rejected)
+        req, dly = (None, sent) if self.command is None else (self.command.requested(n_done),
+                                                              self.command.delayed(n_done))
+        return effects(self.faults, self.schedule, t_s, state, raw, measured, rejected, req, dly, sent, n_done,
+                       b_thrust)

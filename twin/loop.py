@@ -10,11 +10,20 @@ with a zero-order hold, optionally one tick late (computation delay).  Each tick
 5. refuse to go on when anything is non-finite, MuJoCo warned (any mjtWarning: MuJoCo
    resets a bad state and goes on; the run stops instead), or an angle left its range.
 
-Faults (twin/faults.py) are compiled into per-tick arrays before the loop and act at three
-stages: the AHRS sample (followed by a guard that rejects non-finite or out-of-range
-samples and holds the last good one), the rotor commands (delay, tighter ESC range, stuck
-rotor), and the model (thrust gain, friction, mass edited at the window edges on a copy of
-the model).  Without faults the loop runs the same code as before them.
+The loop is extended through hooks, one per fault stage, called only when a fault acts
+there (twin/faults.py builds them, `FaultHooks.compile`, from per-tick arrays compiled
+before the loop):
+
+- model events (`ModelEvents`), at the top of a tick: thrust gain, friction, mass edited at
+  the window edges on a copy of the model;
+- the AHRS sample (`AhrsFaults`), after the noise and before the controller: the sample's
+  faults, then the guard that rejects non-finite or out-of-range samples and holds the last
+  good one;
+- the rotor command (`CommandFaults`), between the commander and the motors: delay
+  (latency, jitter, and then the plan's delay too), tighter ESC range, stuck rotor.
+
+Torque-pulse faults add to the body-torque disturbance.  Without faults no hook exists and
+the loop runs the same code as before them.
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import (RotorSpeedStep, Setpoint, TorquePulse, rotor_disturbance_rpm,
                                     torque_disturbance_nm)
 from quad3dof.twin.state import attitude, set_attitude
-from quad3dof.twin.gamma import euler_rates
+from quad3dof.twin.kinematics import euler_rates
 from quad3dof.twin.units import RPM_PER_RAD_S
 
 #: |pitch| beyond which a run is declared diverged: the ZYX gimbal locks at 90 deg [deg].
@@ -260,91 +269,36 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     hover = rig.rotors.omega_mean_rpm if hover_rpm is None else hover_rpm
     data = initial_data(rig, plan, hover)
     commander.reset()
-
-    t = np.arange(n) * dt_tick
-    ref = plan.setpoint.evaluate_rad(t)
-    noise = plan.ahrs.noise(n, np.random.default_rng(plan.seed))
-    rotor_dist = rotor_disturbance_rpm(plan.rotor_steps, t)
-    torque_dist = torque_disturbance_nm(plan.torque_pulses, t)
-    has_torque_dist = bool(np.any(torque_dist))
-    euler_output = plan.ahrs.rates == "euler"
-    sch = faultlib.compile_faults(plan.faults, rig, model, t, plan.seed, plan.delay_ticks, hover) if plan.faults else None
-    if sch is not None and sch.torque_add is not None:
-        torque_dist = torque_dist + sch.torque_add
-        has_torque_dist = True
-    ahrs_faulty = sch is not None and sch.ahrs
-    cmd_faulty = sch is not None and sch.command
-    events = None if sch is None else sch.events
-    if ahrs_faulty:
-        noise_add, rate_scale, hold, g_chan, g_val = sch.noise_add, sch.rate_scale, sch.hold, sch.garbage_chan, sch.garbage_val
-        ahrs_raw, rejected = np.empty((n, 6)), np.zeros(n, dtype=bool)
-        prev_out = last_good = None
-        angle_max, rate_max = math.pi, faultlib.RATE_RANGE_RAD_S
-    else:
-        ahrs_raw = rejected = None
-    if cmd_faulty:
-        delay = sch.delay if sch.delay is not None else np.full(n, plan.delay_ticks, dtype=np.int64)
-        delay = delay.tolist()
-        esc_lo = None if sch.lo is None else sch.lo.tolist()
-        esc_hi = None if sch.hi is None else sch.hi.tolist()
-        stuck = None if sch.stuck is None else [[(i, v) for i, v in enumerate(row) if v == v] for row in sch.stuck.tolist()]
-        req_rows, dly_rows = [], []  # lists per tick: cheaper than numpy rows; arrays at the end
-        initial = [float(hover)] * 4 if plan.omega0_rpm is None else [float(v) for v in plan.omega0_rpm]
-        applied = -1
-    else:
-        req_rows = dly_rows = None
-
-    state = np.empty((n, 6))
-    measured = np.empty((n, 6))
-    omega_cmd = np.empty((n, 4))
-    omega_act = np.empty((n, 4))
-    torque_cmd = np.empty((n, 3))
-    saturated = np.zeros(n, dtype=bool)
-    clip_rpm = np.zeros(n)
-    body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in RECORDED_BODIES]
-    if body_ids == list(range(body_ids[0], body_ids[0] + len(body_ids))):
-        body_ids = slice(body_ids[0], body_ids[0] + len(body_ids))  # a view, cheaper than fancy indexing
-    nb = len(RECORDED_BODIES)
-    pose_pos, pose_quat = (np.empty((n, nb, 3)), np.empty((n, nb, 4))) if plan.record_poses else (None, None)
-    xpos_view, xquat_view = data.xpos[body_ids], data.xquat[body_ids]  # views when body_ids is a slice
-
-    lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
-    rotor_dof = np.asarray(rig.rotor_dof_adr)
-    quad = rig.quad_body
-    pitch_limit = math.radians(PITCH_LIMIT_DEG)
-    warn = data.warning
+    rec = _Records(rig, plan, model, data, n)
+    t, ref, noise, rotor_dist, torque_dist = rec.t_s, rec.ref, rec.noise, rec.rotor_dist, rec.torque_dist
     held = [float(hover)] * 4 if plan.omega0_rpm is None else [float(v) for v in plan.omega0_rpm]
+    hooks = None if not plan.faults else faultlib.FaultHooks.compile(
+        plan.faults, rig, model, t, plan.seed, plan.delay_ticks, hover, held)
+    ahrs_hook, command_hook, model_hook = (None, None, None) if hooks is None else (hooks.ahrs, hooks.command,
+                                                                                    hooks.model)
+    has_torque_dist, has_rotor_dist = bool(np.any(torque_dist)), bool(np.any(rotor_dist))
+    if hooks is not None and hooks.torque_add is not None:  # torque-pulse faults act as a disturbance
+        torque_dist = rec.torque_dist = torque_dist + hooks.torque_add
+        has_torque_dist = True
+    euler_output, delayed = plan.ahrs.rates == "euler", bool(plan.delay_ticks)
+    state, measured, omega_cmd, omega_act, torque_cmd = rec.state, rec.measured, rec.omega_cmd, rec.omega_act, rec.torque_cmd
+    saturated, clip_rpm, pose_pos, pose_quat = rec.saturated, rec.clip_rpm, rec.pose_pos, rec.pose_quat
+    xpos, xquat = rec.xpos_view, rec.xquat_view  # views when the bodies are contiguous, else None
+    lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
+    rotor_dof, quad, pitch_limit = np.asarray(rig.rotor_dof_adr), rig.quad_body, math.radians(PITCH_LIMIT_DEG)
+    ctrl, b, thrust_act, spin_act = data.ctrl, rig.rotors.b, rig.thrust_act, rig.spin_act
+    warn_count = data.warning.number  # a view: every mjtWarning, not only BADQACC
     pending = list(held)
-    has_rotor_dist = bool(np.any(rotor_dist))
-    ctrl, b = data.ctrl, rig.rotors.b
-    thrust_act, spin_act = rig.thrust_act, rig.spin_act
-    warn_count = warn.number  # a view: every mjtWarning, not only BADQACC
-
-    def poses_upto(k: int) -> np.ndarray | None:
-        return None if pose_pos is None else np.concatenate([pose_pos[:k], pose_quat[:k]], axis=2)
-
-    def trajectory(k: int) -> Trajectory:
-        omega_act[:k] *= RPM_PER_RAD_S
-        req = None if req_rows is None else np.array(req_rows[:k], dtype=float).reshape(-1, 4)
-        dly = omega_cmd if dly_rows is None else np.array(dly_rows[:k], dtype=float).reshape(-1, 4)
-        effects = () if sch is None else faultlib.effects(
-            plan.faults, sch, t, state[:k], ahrs_raw, measured, rejected, req, dly, omega_cmd, k, rig.rotors.b)
-        cut = (lambda a: None if a is None else a[:k])
-        return Trajectory(t[:k], state[:k], measured[:k], ref[:k], omega_cmd[:k], omega_act[:k], torque_cmd[:k],
-                          torque_dist[:k], rotor_dist[:k], saturated[:k], poses_upto(k), plan.rate_hz,
-                          cut(ahrs_raw), cut(rejected), cut(req), effects, clip_rpm[:k])
 
     def fail(k: int, reason: str, kind: type = DivergedRun, quantity: str = "") -> DivergedRun | InterruptedRun:
-        if kind is DivergedRun:
-            return DivergedRun(k * dt_tick, reason, trajectory(k), quantity)
-        return kind(k * dt_tick, reason, trajectory(k))
+        t_fail, traj = k * dt_tick, rec.trajectory(k, hooks)
+        return DivergedRun(t_fail, reason, traj, quantity) if kind is DivergedRun else kind(t_fail, reason, traj)
 
     for k in range(n):
         if should_stop is not None and should_stop():
             raise fail(k, "stop requested", InterruptedRun)
-        if events is not None and k in events:
-            for edit in events[k]:
-                edit(model)
+        if model_hook is not None:  # fault stage 1: model edits at window edges
+            model_hook(k, model)
         x = attitude(rig, data)
         if not math.isfinite(x.sum()):
             bad = ("phi", "theta", "psi", "p", "q", "r")[int(np.argmin(np.isfinite(x)))]
@@ -355,41 +309,17 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         state[k] = x
         y = x + noise[k]
         if euler_output:
-            y[3:] = euler_rates(x[0], x[1], x[3:]) + noise[k, 3:]
+            y[3:] = np.add(euler_rates(x[0], x[1], x[3], x[4], x[5]), noise[k, 3:])
         y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
-        if ahrs_faulty:
-            ahrs_raw[k] = y
-            if rate_scale is not None:
-                y[3:] += rate_scale[k] * (y[3:] - noise[k, 3:])
-            if noise_add is not None:
-                y += noise_add[k]
-                y[2] = (y[2] + math.pi) % (2.0 * math.pi) - math.pi
-            if hold is not None and hold[k] and prev_out is not None:
-                y = prev_out.copy()
-            prev_out = y
-            if g_chan is not None and g_chan[k] >= 0:
-                y = y.copy()
-                y[g_chan[k]] = g_val[k]
-            # the sample guard: a non-finite or impossible sample never reaches the controller
-            if not (math.isfinite(y.sum()) and abs(y[0]) <= angle_max and abs(y[1]) <= angle_max
-                    and abs(y[2]) <= angle_max and abs(y[3]) <= rate_max and abs(y[4]) <= rate_max
-                    and abs(y[5]) <= rate_max):
-                rejected[k] = True
-                if last_good is None:
-                    raise fail(k, f"AHRS sample {y.tolist()} is not finite or out of range and there is no good "
-                               "sample to hold", quantity="AHRS sample")
-                y = last_good.copy()
-            else:
-                last_good = y
+        if ahrs_hook is not None:  # fault stage 2: the AHRS sample's faults and the sample guard
+            try:
+                y = ahrs_hook(k, y, noise[k])
+            except faultlib.NoGoodSample as exc:
+                raise fail(k, str(exc), quantity="AHRS sample") from None
         measured[k] = y
         omega_act[k] = data.qvel[rotor_dof]
         if pose_pos is not None:
-            if isinstance(body_ids, slice):
-                pose_pos[k] = xpos_view
-                pose_quat[k] = xquat_view
-            else:
-                pose_pos[k] = data.xpos[body_ids]
-                pose_quat[k] = data.xquat[body_ids]
+            pose_pos[k], pose_quat[k] = (xpos, xquat) if xpos is not None else rec.poses_now()
 
         cmd, u = commander.command(k, y, ref[k])
         torque_cmd[k] = u
@@ -402,23 +332,12 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         if clipped != cmd:
             saturated[k] = True
             clip_rpm[k] = max(abs(a - b) for a, b in zip(cmd, clipped))
-        if cmd_faulty:
-            req_rows.append(clipped)
-            applied = max(applied, k - delay[k])  # jitter never sends an older command than the last one
-            held = req_rows[applied] if applied >= 0 else initial
-            dly_rows.append(held)
-            held = list(held)
-            if esc_lo is not None:
-                lo_k, hi_k = esc_lo[k], esc_hi[k]
-                tight = [lo_k[i] if held[i] < lo_k[i] else hi_k[i] if held[i] > hi_k[i] else held[i] for i in range(4)]
-                if tight != held:
-                    saturated[k] = True
-                    clip_rpm[k] = max(clip_rpm[k], max(abs(a - b) for a, b in zip(held, tight)))
-                held = tight
-            if stuck is not None:
-                for i, v in stuck[k]:
-                    held[i] = v
-        elif plan.delay_ticks:
+        if command_hook is not None:  # fault stage 3: delay, tighter ESC range, stuck rotor
+            held, cut = command_hook(k, clipped)
+            if cut is not None:
+                saturated[k] = True
+                clip_rpm[k] = max(clip_rpm[k], cut)
+        elif delayed:
             held, pending = pending, clipped
         else:
             held = clipped
@@ -428,17 +347,66 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             ctrl[thrust_act[i]] = b * w * w
             ctrl[spin_act[i]] = w
         if has_torque_dist:
-            xmat = data.xmat[quad].reshape(3, 3)
-            data.xfrc_applied[quad, 3:] = xmat @ torque_dist[k]
+            data.xfrc_applied[quad, 3:] = data.xmat[quad].reshape(3, 3) @ torque_dist[k]
         mujoco.mj_step(model, data, nstep)
         if warn_count.any():
-            reason, quantity = _warning(model, warn)
+            reason, quantity = _warning(model, data.warning)
             raise fail(k + 1, reason, quantity=quantity)
-    traj = trajectory(n)
+    traj = rec.trajectory(n, hooks)
     for e in traj.faults:
         if not e.took_effect:
             raise faultlib.IneffectiveFault(e, traj)
     return traj
+
+
+class _Records:
+    """One run's inputs per tick and its preallocated output rows (the loop writes row k at tick k).
+
+    Args:
+        rig: the variant.
+        plan: the run plan.
+        model: the model the run steps (for the recorded bodies' ids).
+        data: the run's MjData (pose views into it).
+        n: ticks.
+    """
+
+    def __init__(self, rig: Rig, plan: RunPlan, model: mujoco.MjModel, data: mujoco.MjData, n: int) -> None:
+        self.rig, self.plan, self.data = rig, plan, data
+        self.t_s = np.arange(n) * (1.0 / plan.rate_hz)  # as simulate's dt_tick
+        self.ref = plan.setpoint.evaluate_rad(self.t_s)
+        self.noise = plan.ahrs.noise(n, np.random.default_rng(plan.seed))
+        self.rotor_dist = rotor_disturbance_rpm(plan.rotor_steps, self.t_s)
+        self.torque_dist = torque_disturbance_nm(plan.torque_pulses, self.t_s)
+        self.state, self.measured = np.empty((n, 6)), np.empty((n, 6))
+        self.omega_cmd, self.omega_act, self.torque_cmd = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 3))
+        self.saturated, self.clip_rpm = np.zeros(n, dtype=bool), np.zeros(n)
+        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in RECORDED_BODIES]
+        self.body_ids = ids
+        self.xpos_view = self.xquat_view = None
+        if ids == list(range(ids[0], ids[0] + len(ids))):  # a view, cheaper than fancy indexing
+            sl = slice(ids[0], ids[0] + len(ids))
+            self.xpos_view, self.xquat_view = data.xpos[sl], data.xquat[sl]
+        nb = len(RECORDED_BODIES)
+        self.pose_pos, self.pose_quat = (np.empty((n, nb, 3)), np.empty((n, nb, 4))) if plan.record_poses else (
+            None, None)
+
+    def poses_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (7, 3) [m] and quaternions (7, 4) of RECORDED_BODIES now (bodies not contiguous)."""
+        return self.data.xpos[self.body_ids], self.data.xquat[self.body_ids]
+
+    def trajectory(self, k: int, hooks: faultlib.FaultHooks | None) -> Trajectory:
+        """The first k rows as a Trajectory (the actual rotor speeds turned into rpm in place)."""
+        self.omega_act[:k] *= RPM_PER_RAD_S
+        ahrs = None if hooks is None else hooks.ahrs
+        command = None if hooks is None else hooks.command
+        effects = () if hooks is None else hooks.effects(self.t_s, self.state[:k], self.measured, self.omega_cmd, k,
+                                                         self.rig.rotors.b)
+        poses = None if self.pose_pos is None else np.concatenate([self.pose_pos[:k], self.pose_quat[:k]], axis=2)
+        return Trajectory(self.t_s[:k], self.state[:k], self.measured[:k], self.ref[:k], self.omega_cmd[:k],
+                          self.omega_act[:k], self.torque_cmd[:k], self.torque_dist[:k], self.rotor_dist[:k],
+                          self.saturated[:k], poses, self.plan.rate_hz,
+                          None if ahrs is None else ahrs.raw[:k], None if ahrs is None else ahrs.rejected[:k],
+                          None if command is None else command.requested(k), effects, self.clip_rpm[:k])
 
 
 _WARNING_TEXT = {
