@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad3dof.control.registry import CONTROLLERS
+from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.scenarios import loader, runner
 from quad3dof.twin import outputs
 from quad3dof.twin.units import DEG_PER_RAD

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import mujoco
 
-from quad3dof import recording
-from quad3dof.control import registry
+from quad3dof.cli import recording
+from quad3dof.control import designs
 from quad3dof.control.base import TorqueCommander
 from quad3dof.twin import loop, model
 from quad3dof.twin.mixer import Mixer
@@ -45,7 +45,7 @@ def main() -> None:
     plan = loop.RunPlan(duration_s=args.sim_s, attitude0_deg=(10.0, -8.0, 20.0), seed=1, record_poses=False)
     nstep = loop.steps_per_tick(rig.timestep_s, plan.rate_hz)
     n_ticks = plan.n_ticks()
-    ctl = registry.make("lqir", rig, plan.rate_hz)
+    ctl = designs.make("lqir", rig, plan.rate_hz)
     commander = TorqueCommander(ctl, Mixer(rig.rotors))
 
     def raw():

@@ -14,8 +14,8 @@ import argparse
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from quad3dof.identification import tcacs
-from quad3dof.identification import testfunctions as tf
+from quad3dof.tuning import tcacs
+from quad3dof.tuning import testfunctions as tf
 
 
 def main() -> None:

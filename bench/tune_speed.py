@@ -17,8 +17,8 @@ import time
 import quad3dof  # noqa: F401  first: one BLAS thread, as the CLI runs
 import numpy as np
 
-from quad3dof.control import game, lqr, registry
-from quad3dof.identification import fastdesign, fastloop, tune
+from quad3dof.control import designs, game, lqr
+from quad3dof.tuning import fastdesign, fastloop, tune
 from quad3dof.scenarios import loader, runner
 from quad3dof.twin import model
 
@@ -32,7 +32,7 @@ def main() -> None:
     rig = model.build("nominal")
     plan = dataclasses.replace(sc.plan, duration_s=args.duration, record_poses=False)
     plant = fastloop.FastPlant.build(rig, plan)
-    d = registry.design("lqir-dg", rig, plan.rate_hz)
+    d = designs.design("lqir-dg", rig, plan.rate_hz)
     fastloop.cost(plant, d.controller.gains, d.controller._to_torque, 10.0)  # compile
     t0 = time.perf_counter()
     for _ in range(args.repeats):
@@ -47,7 +47,7 @@ def main() -> None:
     t_eval = (time.perf_counter() - t0) / args.repeats
     # the per-candidate design: compiled SDA against the scipy designs, interleaved
     w = tune.preset_from("lqir-dg", x)
-    dm = registry.design_model(rig)
+    dm = designs.design_model(rig)
     chans = [lqr.augmented_discrete(ch, 1.0 / plan.rate_hz) for ch in dm.channels]
     t_c, t_s = [], []
     for _ in range(args.repeats):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 import quad3dof  # noqa: F401  first: one BLAS thread, as the CLI runs
-from quad3dof.identification import tune
+from quad3dof.tuning import tune
 from quad3dof.scenarios import loader, runner
 
 

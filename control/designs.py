@@ -1,4 +1,4 @@
-"""Controllers by name and preset, designed for a rig variant at a rate.
+"""Controller designs: the design model of a rig and the design functions the registry names.
 
 A `DesignModel` is the linear model a design starts from: a Gamma set (the variant's own,
 `model`, or the paper's Table 10, `paper`), the per-channel (rate, angle) models with unit
@@ -26,12 +26,14 @@ from quad3dof.control.adrc import Adrc, AdrcGains
 from quad3dof.control.base import CHANNELS, ChannelModel, Controller, acceleration_to_torque, channel_models
 from quad3dof.control.dobc import Dobc, DobcGains
 from quad3dof.control.feedback import MimoFeedback, StateFeedback
-from quad3dof.control.names import CONTROLLERS, GAMMA_SOURCES, INPUT_UNITS, MIN_RATE_HZ, PRESETS  # noqa: F401
+from quad3dof.control import registry
 from quad3dof.control.pid import Pid, PidGains
+from quad3dof.control.registry import GAMMA_SOURCES, INPUT_UNITS, MIN_RATE_HZ, PRESETS
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE10, Gamma
 from quad3dof.twin.linear import hover_physics, rig_gamma
 from quad3dof.twin.model import Rig, build
+from quad3dof.twin.outputs import json_ready
 
 
 class InfeasibleWeights(InputError):
@@ -122,32 +124,26 @@ class DesignModel:
         return acceleration_to_torque(self.gamma)
 
 
-def design_model(rig: Rig, gammas: str = "model") -> DesignModel:
-    """The design model of a rig; locked-axis variants use the same rig with all axes free.
-
-    `gammas` may also be an identified parameter file (quad3dof identify --out): its Gamma,
-    and its pendulum (k_roll, k_pitch) and viscous (c_*) terms, which are already in the
-    channels' acceleration units.
+def design_model(rig: Rig, gammas: str | DesignModel = "model") -> DesignModel:
+    """The design model of a rig: "model" (the variant's own Gamma, pendulum and damping;
+    locked-axis variants use the same rig with all axes free), "paper" (Table 10), or a
+    DesignModel the caller made (e.g. from an identified parameter file) passed through.
     """
+    if isinstance(gammas, DesignModel):
+        return gammas
     if gammas not in GAMMA_SOURCES:
-        from pathlib import Path
-
-        if not Path(gammas).is_file():
-            raise InputError("--gammas", f"one of {', '.join(GAMMA_SOURCES)} or an identified parameter file", gammas)
-        from quad3dof.identification import model as im
-        from quad3dof.identification import params
-
-        vals = params.load(gammas, im.default_values(rig_gamma(build("nominal"))))
-        g = im.gamma_of(vals)
-        chans = tuple(ChannelModel(a=np.array([[-vals[f"c_{ax}"], vals.get(f"k_{ax}", 0.0)], [1.0, 0.0]]),
-                                   b=np.array([[1.0], [0.0]])) for ax in CHANNELS)
-        return DesignModel(g, chans, str(gammas))
+        raise InputError("gammas", f"one of {', '.join(GAMMA_SOURCES)} or an identified parameter file", gammas)
     if gammas == "paper":
         return DesignModel(TABLE10, channel_models(TABLE10), "paper")
     full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass") else "nominal")
     hp = hover_physics(full)
     g = rig_gamma(full)
     return DesignModel(g, channel_models(g, hp.mgh_nm, hp.damping), "model")
+
+
+def check_rate(rig: Rig, rate_hz: float) -> int:
+    """`registry.check_rate` on the rig's physics timestep."""
+    return registry.check_rate(rig.timestep_s, rate_hz)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -339,91 +335,101 @@ def _linear_check(ctl: Controller, dm: DesignModel, period_s: float) -> float:
     return float((norms[n - 1] / norms[m]) ** (1.0 / max(1, n - 1 - m)))
 
 
-def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: str = "model",
+@dataclasses.dataclass(frozen=True)
+class DesignOptions:
+    """What a design function needs besides the model, the period and the preset.
+
+    Attributes:
+        r_d: override of the game's R_d (LQIR-DG only; None: the preset's).
+        units: read the weights as "acceleration" (the authors' reading) or "torque" weights.
+        weights: weights or gains replacing the preset's (StateWeights, PidGains, AdrcGains or
+            DobcGains, e.g. from a tuned gains file); designed like the `twin` preset.
+    """
+
+    r_d: float | None = None
+    units: str = "acceleration"
+    weights: object = None
+
+
+def _table(preset: str, options: DesignOptions, name: str) -> dict:
+    table = dict(PAPER if preset == "paper" else TWIN)
+    if options.weights is not None:
+        table[name] = options.weights
+        if name == "lqir-dg-mimo":
+            table["lqir-dg"] = options.weights
+    return table
+
+
+def _with_rd(w: StateWeights, options: DesignOptions) -> StateWeights:
+    return w if options.r_d is None else dataclasses.replace(w, r_d=float(options.r_d))
+
+
+def state_feedback(name: str, dm: DesignModel, period_s: float, preset: str, options: DesignOptions) -> Design:
+    """LQR, LQIR and LQIR-DG per channel (the registry's design function for them)."""
+    w = _with_rd(_table(preset, options, name)[name], options)
+    return _state_feedback(name, w, dm, period_s, sampled=preset == "twin" or options.weights is not None,
+                           units=options.units, u_max=PAPER_U_MAX.get(name) if preset == "paper" else None)
+
+
+def mimo(name: str, dm: DesignModel, period_s: float, preset: str, options: DesignOptions) -> Design:
+    """The coupled 9-state LQIR-DG (weights of `lqir-dg`)."""
+    w = _with_rd(_table(preset, options, name)["lqir-dg"], options)
+    return _mimo(w, dm, period_s, sampled=preset == "twin")
+
+
+def authors_nash(name: str, dm: DesignModel, period_s: float, preset: str, options: DesignOptions) -> Design:
+    """The authors' Nash Riccati ODEs (the rig files' weights under both presets)."""
+    del name
+    return _authors(dm, period_s, PAPER_U_MAX["lqir-dg-authors"] if preset == "paper" else None, pendulum=False)
+
+
+def observer_loop(name: str, dm: DesignModel, period_s: float, preset: str, options: DesignOptions) -> Design:
+    """PID, ADRC and DOBC: gains as given, their sampled loop checked on the linear channels."""
+    g = _table(preset, options, name)[name]
+    cls = {"pid": Pid, "adrc": Adrc, "dobc": Dobc}[name]
+    ctl = cls(g, dm.to_torque, period_s)
+    rho = _linear_check(ctl, dm, period_s)
+    return Design(ctl, {"gains": dataclasses.asdict(g), "spectral_radius_running": rho}, rho < 1.0)
+
+
+def design(name: str, rig: Rig, rate_hz: float, preset: str = "twin", gammas: str | DesignModel = "model",
            r_d: float | None = None, units: str = "acceleration", weights=None) -> Design:
-    """Design the named controller.
+    """Design the named controller (the registry's design function for it).
 
     Args:
-        name: one of CONTROLLERS.
-        rig: the variant it will run on (its design model, unless gammas = "paper").
+        name: a registered controller (`control.registry.NAMES`).
+        rig: the variant it will run on (its design model, unless gammas says otherwise).
         rate_hz: controller rate [Hz].
         preset: "twin" or "paper".
-        gammas: "model" or "paper".
+        gammas: "model", "paper" or a DesignModel (e.g. from an identified parameter file).
         r_d: override of the game's R_d (LQIR-DG only).
         units: read the weights as acceleration (the authors' reading) or torque weights.
-        weights: weights or gains replacing the preset's (a StateWeights, PidGains,
-            AdrcGains or DobcGains, e.g. from a tuned gains file); designed like `twin`.
+        weights: weights or gains replacing the preset's (see DesignOptions).
 
     Raises:
-        InputError: unknown name, preset, source or units; infeasible game weights.
+        InputError: unknown name ("controller"), preset, gammas or units, a bad rate_hz or r_d;
+            InfeasibleWeights for weights whose game has no saddle point.
     """
-    if name not in CONTROLLERS:
-        raise InputError("--controller", f"one of {', '.join(CONTROLLERS)}", name)
+    entry = registry.get(name)
     if preset not in PRESETS:
-        raise InputError("--preset", f"one of {', '.join(PRESETS)}", preset)
+        raise InputError("preset", f"one of {', '.join(PRESETS)}", preset)
     if units not in INPUT_UNITS:
-        raise InputError("--units", f"one of {', '.join(INPUT_UNITS)}", units)
-    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-        raise InputError("--rate", "a positive controller rate [Hz]", rate_hz)
-    if rate_hz < MIN_RATE_HZ:
-        raise InputError("--rate", f"a controller rate >= {MIN_RATE_HZ:g} Hz (the sampled designs overflow below)",
-                         rate_hz)
-    period = 1.0 / rate_hz
-    dm = design_model(rig, gammas)
-    u_max = PAPER_U_MAX.get(name) if preset == "paper" else None
+        raise InputError("units", f"one of {', '.join(INPUT_UNITS)}", units)
+    registry.check_design_rate(rate_hz)
     if r_d is not None and name not in ("lqir-dg", "lqir-dg-mimo"):
-        raise InputError("--rd", "only with --controller lqir-dg or lqir-dg-mimo", r_d)
+        raise InputError("r_d", "only with the controller lqir-dg or lqir-dg-mimo", r_d)
     if r_d is not None and not (isinstance(r_d, (int, float)) and math.isfinite(r_d) and r_d > 0):
-        raise InputError("--rd", "a finite disturbance weight R_d > R (R = 1)", r_d)
+        raise InputError("r_d", "a finite disturbance weight R_d > R (R = 1)", r_d)
+    dm = design_model(rig, gammas)
     try:
-        table = dict(PAPER if preset == "paper" else TWIN)
-        if weights is not None:
-            table[name] = weights
-            table["lqir-dg"] = weights if name == "lqir-dg-mimo" else table["lqir-dg"]
-        if name in ("lqr", "lqir", "lqir-dg"):
-            w = table[name]
-            if r_d is not None:
-                w = dataclasses.replace(w, r_d=float(r_d))
-            d = _state_feedback(name, w, dm, period, sampled=preset == "twin" or weights is not None, units=units,
-                                u_max=u_max)
-        elif name == "lqir-dg-mimo":
-            w = table["lqir-dg"]
-            if r_d is not None:
-                w = dataclasses.replace(w, r_d=float(r_d))
-            d = _mimo(w, dm, period, sampled=preset == "twin")
-        elif name == "lqir-dg-authors":
-            d = _authors(dm, period, u_max, pendulum=False)
-        else:
-            g = table[name]
-            cls = {"pid": Pid, "adrc": Adrc, "dobc": Dobc}[name]
-            ctl = cls(g, dm.to_torque, period)
-            rho = _linear_check(ctl, dm, period)
-            report = {"gains": dataclasses.asdict(g), "spectral_radius_running": rho}
-            d = Design(ctl, report, rho < 1.0)
+        d = entry.design_function()(name, dm, 1.0 / rate_hz, preset, DesignOptions(r_d, units, weights))
     except game.InfeasibleGame as exc:
-        raise InfeasibleWeights("--rd" if r_d is not None else f"{name} {preset} weights", "a feasible game",
+        raise InfeasibleWeights("r_d" if r_d is not None else f"{name} {preset} weights", "a feasible game",
                                 str(exc)) from None
     d.report.update(controller=name, preset=preset, gammas=dm.source, rate_hz=rate_hz, stable=d.stable)
     return dataclasses.replace(d, report=json_ready(d.report))
 
 
-def json_ready(obj):
-    """Plain Python types for JSON: numpy scalars and arrays converted, non-finite floats None."""
-    if isinstance(obj, dict):
-        return {str(k): json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_ready(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_ready(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
-
-
-def make(name: str, rig: Rig, rate_hz: float, gammas: str = "model", preset: str = "twin") -> Controller:
+def make(name: str, rig: Rig, rate_hz: float, gammas: str | DesignModel = "model", preset: str = "twin") -> Controller:
     """The controller of `design` (for callers that need only the controller)."""
     return design(name, rig, rate_hz, preset=preset, gammas=gammas).controller

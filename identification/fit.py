@@ -10,7 +10,6 @@ whether the logs identify it; an unconverged fit raises FitError.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -68,6 +67,17 @@ class FitError(RuntimeError):
 
 
 MIN_WINDOW_ROWS = 10
+
+
+def unusable_reason(log: Log) -> str | None:
+    """Why a log cannot be fitted (None when it can)."""
+    if log.omega_rpm is None:
+        return "no rotor commands"
+    n = log.window[1] - log.window[0]
+    if n < MIN_WINDOW_ROWS:
+        return (f"its fit window holds {n} rows of free motion, fewer than {MIN_WINDOW_ROWS} (it rests on or "
+                "bounces off a stop)")
+    return None
 
 
 def usable(logs: list[Log]) -> list[Log]:
@@ -129,6 +139,7 @@ class Parameter:
     at_bound: bool
     identifiable: bool
     initial: float
+    reason: str = ""  # why it is not identifiable on its own ("" when it is)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,6 +164,7 @@ class FitResult:
     njev: int
     message: str
     b_fixed: tuple[float, str]
+    skipped: tuple[tuple[str, str], ...] = ()  # (log, why) of the logs left out
 
     def values(self) -> dict[str, float]:
         """Every model value, fitted ones included."""
@@ -260,7 +272,11 @@ def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), const
     state (the windows split by `split`); per-log fits are still reported over the whole
     window.  Other arguments as `identify_once`.
     """
-    logs = usable(logs)
+    skipped = tuple((lg.source, why) for lg in logs if (why := unusable_reason(lg)) is not None)
+    logs = [lg for lg in usable(logs) if unusable_reason(lg) is None]
+    if skipped:
+        return dataclasses.replace(identify(logs, gamma0, extras, constants, names, initial, b_source, max_nfev,
+                                            horizon_s), skipped=skipped)
     if horizon_s is not None:
         whole = logs
         res = identify(split(logs, horizon_s), gamma0, extras, constants, names, initial, b_source, max_nfev)
@@ -390,9 +406,18 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
         at_bound = bool(sol.x[k] - bounds[k, 0] < tol or bounds[k, 1] - sol.x[k] < tol)
         ci = 1.96 * sd[k]
         others = np.abs(np.delete(corr[k], k)) if p > 1 else np.zeros(0)
-        ident = bool(rank_ok and not at_bound and np.isfinite(ci) and ci < 0.5 * max(abs(sol.x[k]), 1e-12)
-                     and (others.size == 0 or others.max() < 0.99))
-        params_out.append(Parameter(n, float(sol.x[k]), float(ci), im.UNITS[n], at_bound, ident, float(x0[k])))
+        reasons = []
+        if not rank_ok:
+            reasons.append("the Jacobian is rank deficient (some combination of parameters does not change the fit)")
+        if at_bound:
+            reasons.append(f"it sits on a bound [{bounds[k, 0]:.6g}, {bounds[k, 1]:.6g}]")
+        if not (np.isfinite(ci) and ci < 0.5 * max(abs(sol.x[k]), 1e-12)):
+            reasons.append(f"its 95 % interval +-{ci:.3g} is wider than half its value")
+        if others.size and others.max() >= 0.99:
+            j_other = [n2 for k2, n2 in enumerate(names) if k2 != k][int(np.argmax(others))]
+            reasons.append(f"it correlates at {others.max():.3f} with {j_other}")
+        params_out.append(Parameter(n, float(sol.x[k]), float(ci), im.UNITS[n], at_bound, not reasons, float(x0[k]),
+                                    "; ".join(reasons)))
     best = im.simulate(batch, params(sol.x[None]), constants, window_only=True)[0]
     fixed = {k: float(v) for k, v in values.items() if k not in names}
     fixed.update(b=constants.b, d=constants.d, d_cg=constants.d_cg)
@@ -401,26 +426,16 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
                      b_fixed=(constants.b, b_source))
 
 
-def to_toml(result: FitResult, logs: list[Log], extras: tuple[str, ...]) -> str:
-    """The result file: logs, fit per log and axis, parameters with intervals and units."""
-    def f(v: float) -> str:
-        return repr(float(v)) if math.isfinite(v) else '"nan"'
-
-    lines = ["# quad3dof identification result (quad3dof identify)", "[fit]",
-             'method = "scipy.optimize.least_squares, trf"',
-             f"cost = {f(result.cost)}", f"nfev = {result.nfev}", f'message = "{result.message}"',
-             f"b_fixed = {f(result.b_fixed[0])}", f'b_source = "{result.b_fixed[1]}"',
-             "extras = [" + ", ".join(f'"{e}"' for e in extras) + "]",
-             "logs = [" + ", ".join(f'"{lg.source}"' for lg in logs) + "]", "", "[values]"]
-    for k, v in result.values().items():
-        lines.append(f"{k} = {f(v)}")
-    for p in result.parameters:
-        lines += ["", f"[parameters.{p.name}]", f"value = {f(p.value)}", f"ci95 = {f(p.ci95)}", f'unit = "{p.unit}"',
-                  f"at_bound = {str(p.at_bound).lower()}", f"identifiable = {str(p.identifiable).lower()}",
-                  f"initial = {f(p.initial)}"]
-    for entry in result.per_log:
-        lines += ["", "[[per_log]]", f'path = "{entry["path"]}"',
-                  f"window_s = [{f(entry['window_s'][0])}, {f(entry['window_s'][1])}]"]
-        for key in ("fit_percent", "rmse_deg", "peak_deg"):
-            lines.append(f"{key} = {{ " + ", ".join(f"{a} = {f(v)}" for a, v in entry[key].items()) + " }")
-    return "\n".join(lines) + "\n"
+def to_document(result: FitResult, logs: list[Log], extras: tuple[str, ...], skipped: list[tuple[str, str]] = ()
+                ) -> dict:
+    """The result file as a TOML document: the fit, every model value, the fitted parameters
+    with intervals, units and why any is not identifiable, the fit per log and the logs left out."""
+    return {"fit": {"method": "scipy.optimize.least_squares, trf", "cost": result.cost, "nfev": result.nfev,
+                    "message": result.message, "b_fixed": result.b_fixed[0], "b_source": result.b_fixed[1],
+                    "extras": list(extras), "logs": [lg.source for lg in logs]},
+            "values": result.values(),
+            "parameters": {p.name: {"value": p.value, "ci95": p.ci95, "unit": p.unit, "at_bound": p.at_bound,
+                                    "identifiable": p.identifiable, "reason": p.reason, "initial": p.initial}
+                           for p in result.parameters},
+            "per_log": result.per_log,
+            "skipped": [{"path": path, "reason": why} for path, why in skipped]}

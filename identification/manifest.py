@@ -71,5 +71,35 @@ def read_all(path: Path | str, kind: str | None = None, pattern: str | None = No
     entries = load(path)
     chosen = select(entries, kind, pattern)
     if not chosen:
-        raise InputError(f"{path}", f"entries matching kind={kind} pattern={pattern}", "none")
+        what = " and ".join(t for t in ((f"kind {kind}" if kind else ""), (f"a file matching {pattern!r}" if pattern
+                                                                            else "")) if t) or "any"
+        raise InputError(f"{path}", f"[[log]] entries of {what}", "none")
     return [read_entry(e, path.parent, f"{path}: {e['file']}") for e in chosen]
+
+
+def read_described(path: Path | str, files: list[Path | str]) -> list[logs.Log]:
+    """Read .mat files through their entries in a manifest (each must be described there)."""
+    path = Path(path)
+    entries = load(path)
+    by_file = {(path.parent / e["file"]).resolve(): e for e in entries}
+    out = []
+    for f in files:
+        entry = by_file.get(Path(f).resolve())
+        if entry is None:
+            raise InputError(str(f), f"a .mat log described by a [[log]] entry of {path}", "no entry names it")
+        out.append(read_entry(entry, path.parent, f"{path}: {entry['file']}"))
+    return out
+
+
+def convert_all(path: Path | str) -> tuple[list[tuple[Path, str]], list[str]]:
+    """Every described log that has rotor commands as CSV text, read (and validated) before
+    any is written: ([(relative .csv path, text)], [files skipped without rotor commands])."""
+    path = Path(path)
+    texts, skipped = [], []
+    for e in load(path):
+        log = read_entry(e, path.parent, f"{path}: {e['file']}")
+        if log.omega_rpm is None:
+            skipped.append(e["file"])
+            continue
+        texts.append((Path(e["file"]).with_suffix(".csv"), log.to_csv_text()))
+    return texts, skipped

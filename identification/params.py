@@ -10,10 +10,15 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
+from quad3dof.control.base import CHANNELS, ChannelModel
+from quad3dof.control.designs import DesignModel
 from quad3dof.identification import model as im
+from quad3dof.twin import linear, model
 from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
-from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
+from quad3dof.twin.gamma import GAMMA_NAMES, TABLE10, Gamma
 
 KNOWN = set(GAMMA_NAMES) | {n for g in im.EXTRA_GROUPS.values() for n in g} | {"b", "d", "d_cg"}
 #: values that must be > 0 (thrust and drag factors, arm length; the inverse inertias
@@ -72,8 +77,6 @@ def constants(values: dict[str, float]) -> im.Constants:
 
 def paper_set(base: dict[str, float]) -> dict[str, float]:
     """The paper's parameters: Table 10's Gamma with Table 1's b, d, d_cg; no extras."""
-    from quad3dof.twin.gamma import TABLE10
-
     out = dict(base)
     out.update(TABLE10.as_dict())
     out.update(b=3.13e-5, d=3.2e-6, d_cg=0.2)
@@ -103,3 +106,16 @@ def authors_set(base: dict[str, float]) -> dict[str, float]:
                G10=a["C1"], G5=a["A4"], G9=-a["B4"], G1=0.0, G4=0.0, G7=0.0, k_roll=a["A1"], k_pitch=a["B1"],
                f_roll=a["A5"], f_pitch=a["B5"], f_yaw=a["C3"])
     return out
+
+
+def design_model_file(path: Path | str):
+    """The design model of an identified parameter file: its Gamma, and its pendulum (k_roll,
+    k_pitch) and viscous (c_*) terms, already in the channels' acceleration units.
+
+    Raises:
+        InputError: the file is not a valid parameter file (named by file and field).
+    """
+    vals = load(path, im.default_values(linear.rig_gamma(model.build("nominal"))))
+    chans = tuple(ChannelModel(a=np.array([[-vals[f"c_{ax}"], vals.get(f"k_{ax}", 0.0)], [1.0, 0.0]]),
+                               b=np.array([[1.0], [0.0]])) for ax in CHANNELS)
+    return DesignModel(im.gamma_of(vals), chans, str(path))

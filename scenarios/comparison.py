@@ -8,14 +8,16 @@ designed for the unperturbed variant.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
 import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from quad3dof.control.registry import CONTROLLERS
+from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.scenarios import batch, loader, runner
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import MODEL_PATH, Perturbation
@@ -213,3 +215,20 @@ def markdown(comp: Comparison, tab: dict) -> str:
                          f"{v['itse_median']:.4g} | {v['game_cost_median']:.4g} | {v['passed']}/{v['runs']} |")
         lines.append("")
     return "\n".join(lines)
+
+
+CSV_COLUMNS = ("scenario", "controller", "sample", "seed", "status", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg",
+               "rmse_roll_pitch_deg", "itse", "game_cost", "saturation_time_s")
+
+
+def to_csv(rows: list[dict]) -> str:
+    """One CSV row per run (numbers with 9 significant digits, empty where an axis is locked)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in rows:
+        w.writerow([r["scenario"], r["controller"], r["sample"], r["seed"], r["status"]]
+                   + [f"{r['rmse_deg'][a]:.9g}" if a in r["rmse_deg"] else "" for a in ("roll", "pitch", "yaw")]
+                   + [f"{r['rmse_roll_pitch_deg']:.9g}", f"{r['itse']:.9g}", f"{r['game_cost']:.9g}",
+                      f"{r['saturation_time_s']:.9g}"])
+    return buf.getvalue()

@@ -135,13 +135,13 @@ def cells(controllers, kinds, severities, duration_s: float, seed: int) -> list[
 @functools.cache
 def _setup(controller: str, model_path: str):
     """The nominal rig, the base plan and the controller's design (once per process)."""
-    from quad3dof.control import registry
+    from quad3dof.control import designs
     from quad3dof.scenarios import loader
     from quad3dof.twin import model
 
     rig = model.build("nominal", path=model_path)
     sc = loader.find(BASE_SCENARIO)
-    design = registry.design(controller, rig, sc.plan.rate_hz)
+    design = designs.design(controller, rig, sc.plan.rate_hz)
     return rig, sc.plan, design
 
 
@@ -279,3 +279,10 @@ def markdown(rows: list[dict], duration_s: float, seed: int) -> str:
     lines += ["", "Severity units: " + "; ".join(f"{k}: {faultlib.KINDS[k].severity}" for k in
                                                   dict.fromkeys(r["kind"] for r in rows if r["kind"] != "none"))]
     return "\n".join(lines) + "\n"
+
+
+def settings(controllers, kinds, severities, duration_s: float, seed: int, model_path) -> dict:
+    """The matrix's settings as its JSON result records them."""
+    return {"controllers": list(controllers), "faults": list(kinds), "severities": list(severities),
+            "duration_s": duration_s, "seed": seed, "fault_start_s": FAULT_START_S, "base_scenario": BASE_SCENARIO,
+            "bounds_deg": {"held": HELD_DEG, "recovered": RECOVERED_DEG, "lost": LOST_DEG}, "model": str(model_path)}

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 
-from quad3dof.control.registry import CONTROLLERS
+from quad3dof import scenarios
+from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.twin.ahrs import RATE_KINDS, AhrsConfig
 from quad3dof.twin import faults as faultlib
 from quad3dof.twin import tomlfile
@@ -21,8 +21,8 @@ from quad3dof.twin.loop import RunPlan
 from quad3dof.twin.model import VARIANT_NAMES
 from quad3dof.twin.schedule import SETPOINT_TYPES, RotorSpeedStep, Setpoint, TorquePulse
 
-SCENARIO_DIR = Path(__file__).resolve().parent
-CONTROLLER_NAMES = tuple(CONTROLLERS)
+SCENARIO_DIR = scenarios.SCENARIO_DIR
+CONTROLLER_NAMES = CONTROLLERS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -239,16 +239,9 @@ def load(path: Path | str) -> Scenario:
     return parse(str(path), tomlfile.read(path, "scenario TOML file"))
 
 
-def _kind(path: Path) -> str:
-    try:
-        return str(tomllib.loads(path.read_text(encoding="utf-8")).get("kind", "scenario"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return "scenario"
-
-
 def names(kind: str = "scenario") -> list[str]:
     """Names of the shipped files of a kind ("scenario" or "comparison") in this folder."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml") if _kind(p) == kind)
+    return scenarios.names(kind)
 
 
 def find(name_or_path: str) -> Scenario:
@@ -258,4 +251,4 @@ def find(name_or_path: str) -> Scenario:
         return load(p)
     if name_or_path in names():
         return load(SCENARIO_DIR / f"{name_or_path}.toml")
-    raise InputError("scenario", f"a scenario file or one of {', '.join(names())}", name_or_path)
+    raise InputError("scenario", f"a scenario file or one of {', '.join(scenarios.names())}", name_or_path)

@@ -11,13 +11,14 @@ import sys
 
 import numpy as np
 
-from quad3dof.control import registry
+from quad3dof.control import designs
 from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios.loader import Scenario
 from quad3dof.twin import loop, metrics, model
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import MODEL_PATH, Rig
+from quad3dof.twin.outputs import json_ready
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,9 +39,9 @@ class RunResult:
 
 def game_weights(rig: Rig) -> metrics.GameWeights:
     """Eq. (21) weights for every controller's summary: Table 8 (3-state), R = 1, R_d = 1.2764."""
-    dm = registry.design_model(rig)
-    return metrics.GameWeights(q=tuple(registry.table8_3state(a) for a in ("roll", "pitch", "yaw")), r=1.0,
-                               r_d=registry.TABLE8_RD, input_matrix=dm.gamma.input_matrix)
+    dm = designs.design_model(rig)
+    return metrics.GameWeights(q=tuple(designs.table8_3state(a) for a in ("roll", "pitch", "yaw")), r=1.0,
+                               r_d=designs.TABLE8_RD, input_matrix=dm.gamma.input_matrix)
 
 
 def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
@@ -89,10 +90,7 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
     try:
         plan = dataclasses.replace(sc.plan, **changes)
         rig = model.build(variant, path=model_path, perturbation=perturbation)
-        loop.steps_per_tick(rig.timestep_s, plan.rate_hz)  # refuse a bad rate before designing
-        if plan.rate_hz < registry.MIN_RATE_HZ:
-            raise InputError("rate_hz", f"a controller rate >= {registry.MIN_RATE_HZ:g} Hz (the sampled designs "
-                             "overflow below)", plan.rate_hz)
+        designs.check_rate(rig, plan.rate_hz)  # refuse a bad rate before designing
         if not 1 <= plan.duration_s * plan.rate_hz <= MAX_TICKS:
             raise InputError("duration_s", f"at least one controller period (1/{plan.rate_hz:g} Hz = "
                              f"{1.0 / plan.rate_hz:g} s) and at most {MAX_TICKS:.0e} ticks "
@@ -106,7 +104,7 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         design_rig = model.build(sc.design_variant, path=model_path)
     else:
         design_rig = rig if perturbation is None else model.build(variant, path=model_path)
-    design = registry.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas, units=units,
+    design = designs.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas, units=units,
                              weights=weights)
     if not design.stable and warn is not None:
         print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
@@ -129,7 +127,7 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         if exc.where.startswith("fault "):
             raise InputError(f"{sc.source}: {exc.where}", exc.expected, exc.found) from None
         raise
-    summary["metrics"] = registry.json_ready(metrics.summary(
+    summary["metrics"] = json_ready(metrics.summary(
         traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig), disturbance_torque(rig, traj)))
     fails = sc.expect.for_controller(name).check(summary["metrics"]) if reason is None else [reason]
     status = "interrupted" if interrupted else "diverged" if reason else ("passed" if not fails else "failed")

@@ -489,7 +489,7 @@ def test_controller_weights_refused_at_the_boundary():
     """Weights reach the designs only through StateWeights (presets, tuned gains files)."""
     from quad3dof.control import game, lqr
     from quad3dof.control.base import ChannelModel
-    from quad3dof.control.registry import StateWeights
+    from quad3dof.control.designs import StateWeights
 
     with pytest.raises(InputError, match=r"weights\.roll.*semi-definite"):
         StateWeights((1.0, -200.0, 200.0), (1.0, 200.0, 200.0), (1.0, 40.0, 10.0), r_d=2.0)

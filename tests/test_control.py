@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from quad3dof.control import authors, game, lqr, registry
+from quad3dof.control import authors, designs, game, lqr, registry
 from quad3dof.control.base import ChannelModel
 from quad3dof.scenarios import loader, runner
 
@@ -24,7 +24,7 @@ REFF = 1.0 / (1.0 / R - 1.0 / RD)
 def test_game_equals_scaled_lqr_oracle(axis):
     """B_d = B: the game is an LQR with R_eff = (1/R - 1/R_d)^-1, K = R_eff / R K_lqr (conventions.md)."""
     a, b = lqr.augmented_continuous(DOUBLE_INTEGRATOR)
-    q = registry.table8_3state(axis)
+    q = designs.table8_3state(axis)
     d = game.lqir_dg(a, b, q, R, RD)
     k_lqr, _, _ = ct.lqr(a, b, np.diag(q), REFF)
     np.testing.assert_allclose(d.K, REFF / R * k_lqr, rtol=1e-7, atol=1e-10)
@@ -39,7 +39,7 @@ def test_game_gains_of_table8_match_conventions():
                 "yaw": (5.1138, 2.8315, 0.7837)}
     a, b = lqr.augmented_continuous(DOUBLE_INTEGRATOR)
     for axis, k in expected.items():
-        np.testing.assert_allclose(game.lqir_dg(a, b, registry.table8_3state(axis), R, RD).K[0], k, atol=1e-4)
+        np.testing.assert_allclose(game.lqir_dg(a, b, designs.table8_3state(axis), R, RD).K[0], k, atol=1e-4)
 
 
 def test_sampled_game_equals_scaled_dlqr():
@@ -68,12 +68,12 @@ def test_game_refusals_name_the_condition():
 
 def test_table8_as_torque_weights_is_unstable_at_50hz():
     """Read as torque weights (B = G), Table 8 puts the rate poles near -650 to -740 rad/s."""
-    d = registry.design("lqir-dg", rig("nominal"), 50.0, preset="paper", gammas="paper", units="torque")
+    d = designs.design("lqir-dg", rig("nominal"), 50.0, preset="paper", gammas="paper", units="torque")
     assert not d.stable
     fast = min(p[0] for p in d.report["roll"]["poles"])
     assert -800 < fast < -600
     # independent check: ZOH of the roll channel with its torque gain G3, scipy's expm
-    g3 = registry.TABLE10.G3
+    g3 = designs.TABLE10.G3
     k = np.array(d.report["roll"]["K"])
     a, b = lqr.augmented_continuous(ChannelModel(a=DOUBLE_INTEGRATOR.a, b=DOUBLE_INTEGRATOR.b * g3))
     big = np.zeros((4, 4))
@@ -86,7 +86,7 @@ def test_table8_as_torque_weights_is_unstable_at_50hz():
     assert rho > 1.0
     assert d.report["roll"]["spectral_radius"] == pytest.approx(rho, rel=1e-6)
     # read as acceleration weights, the same numbers give a stable sampled loop
-    assert registry.design("lqir-dg", rig("nominal"), 50.0, preset="paper", gammas="paper").stable
+    assert designs.design("lqir-dg", rig("nominal"), 50.0, preset="paper", gammas="paper").stable
 
 
 def _manifest_controllers(name):
@@ -138,7 +138,7 @@ def test_integral_controllers_settle_with_the_added_mass():
 @pytest.mark.parametrize("scenario", ["regulation", "tracking", "disturbance", "uncertainty"])
 def test_every_controller_passes_every_scenario(scenario):
     sc = loader.find(scenario)
-    for c in registry.CONTROLLERS:
+    for c in registry.NAMES:
         res = runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None)
         assert res.status == "passed", (scenario, c, res.summary["failures"])
 
@@ -161,11 +161,11 @@ def test_gains_json_and_refusals(capsys):
 def test_mimo_game_matches_per_channel_design_and_couples_roll_and_yaw():
     """With acceleration weights mapped by G, the coupled 9-state game reproduces the
     per-channel design (mapped to torques) up to the G4 pendulum coupling (Ixz = 6.87e-7)."""
-    d = registry.design("lqir-dg-mimo", rig("nominal"), 50.0)
+    d = designs.design("lqir-dg-mimo", rig("nominal"), 50.0)
     assert d.stable
     assert d.report["max_relative_difference_from_per_channel"] < 1e-3
-    a, b = registry.mimo_model(registry.design_model(rig("nominal")))
-    g = registry.design_model(rig("nominal")).gamma
+    a, b = designs.mimo_model(designs.design_model(rig("nominal")))
+    g = designs.design_model(rig("nominal")).gamma
     assert b[0, 2] == pytest.approx(g.G4) and b[6, 0] == pytest.approx(g.G4) and b[3, 0] == 0.0
 
 

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quad3dof.control import registry
+from quad3dof.control import designs
 from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios import loader
 from quad3dof.twin import faults, linear, loop
@@ -41,7 +41,7 @@ def _regulation(faults_=(), duration_s=2.0, controller="lqir", variant="nominal"
     r = rig(variant)
     plan = loop.RunPlan(duration_s=duration_s, attitude0_deg=(5.0, -4.0, 0.0), seed=2, record_poses=False,
                         faults=tuple(faults_))
-    return loop.simulate(r, plan, TorqueCommander(registry.make(controller, r, 50.0), Mixer(r.rotors)))
+    return loop.simulate(r, plan, TorqueCommander(designs.make(controller, r, 50.0), Mixer(r.rotors)))
 
 
 def test_total_loss_of_rotor1_gives_the_torque_the_mixer_predicts_and_ends_with_its_window():
@@ -408,13 +408,9 @@ def test_the_recording_shows_each_fault_window_and_its_evidence(tmp_path):
 
 
 def test_cli_defaults_follow_the_modules_the_parser_must_not_import():
-    """The parser keeps python-control out of start-up, so it spells some values itself: they
-    must stay those of faultmatrix and tune."""
+    """The parser keeps the simulation out of start-up, so it spells the matrix's run length
+    itself: it must stay faultmatrix's."""
     from quad3dof.cli import build_parser
-    from quad3dof.identification import tune
     from quad3dof.scenarios import faultmatrix
 
-    p = build_parser()
-    assert p.parse_args(["faults"]).duration == faultmatrix.DEFAULT_DURATION_S
-    tune_parser = next(a for a in p._subparsers._group_actions[0].choices["tune"]._actions if a.dest == "controller")
-    assert tuple(tune_parser.choices) == tune.TUNABLE
+    assert build_parser().parse_args(["faults"]).duration == faultmatrix.DEFAULT_DURATION_S

@@ -181,13 +181,13 @@ def test_fit_file_loads_back(tmp_path, capsys):
 
 def test_controllers_design_from_an_identified_file(tmp_path, capsys):
     """A fit's Gamma and pendulum term reach the design: the roll channel's A holds k_roll."""
-    from quad3dof.control import registry
+    from quad3dof.identification import params
 
     out = tmp_path / "fit.toml"
     assert main(["identify", str(SAMPLE / "I_roll.csv"), str(SAMPLE / "I_pitch.csv"), "--extras", "cg",
                  "--out", str(out)]) == 0
     vals = tomllib.loads(out.read_text())["values"]
-    dm = registry.design_model(rig("nominal"), str(out))
+    dm = params.design_model_file(out)
     assert dm.gamma.G3 == pytest.approx(vals["G3"]) and dm.channels[0].a[0, 1] == pytest.approx(vals["k_roll"])
     capsys.readouterr()
     assert main(["gains", "--controller", "lqir-dg", "--gammas", str(out), "--json"]) == 0

@@ -183,7 +183,7 @@ def test_recording_has_a_blueprint_and_a_fixed_id(tmp_path):
     assert _run(tmp_path, "--duration", "1.0") == 1
     reader = RrdReader(str(tmp_path / "regulation.rrd"))
     assert reader.blueprints()
-    from quad3dof.recording import recording_id
+    from quad3dof.cli.recording import recording_id
     summary = json.loads((tmp_path / "regulation.json").read_text())
     assert reader.recordings()[0].recording_id == recording_id("regulation", 1, summary["settings"])
     assert summary["recording_id"] == reader.recordings()[0].recording_id

@@ -92,7 +92,7 @@ def test_comparison_recording_is_the_same_with_any_job_count(tmp_path):
 
 
 def test_recording_ids_follow_the_settings():
-    from quad3dof.recording import recording_id
+    from quad3dof.cli.recording import recording_id
 
     base = {"controller": "lqr", "seed": 1, "duration_s": 30.0}
     assert recording_id("regulation", 1, base) == recording_id("regulation", 1, dict(base))
@@ -196,10 +196,11 @@ def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path, childr
 def test_toml_results_carry_versions_their_readers_ignore(tmp_path):
     import tomllib
 
-    from quad3dof.cli import _versions_toml
+    from quad3dof.cli.common import versions
     from quad3dof.identification import params
+    from quad3dof.twin import tomlfile
 
-    text = _versions_toml()
+    text = tomlfile.dumps({"versions": versions()})
     assert {"quad3dof", "mujoco", "numpy", "scipy", "python-control"} <= set(tomllib.loads(text)["versions"])
     fit = tmp_path / "fit.toml"
     fit.write_text("[values]\nG3 = 30.0\n" + text)
@@ -217,7 +218,7 @@ def test_tune_recording_is_reproducible_and_its_id_follows_the_task(tmp_path):
     assert (tmp_path / "a.toml").read_bytes() == (tmp_path / "b.toml").read_bytes()
     assert "[versions]" in (tmp_path / "a.toml").read_text()
     assert recording_content(tmp_path / "a.rrd") == recording_content(tmp_path / "b.rrd")
-    from quad3dof.recording import recording_id
+    from quad3dof.cli.recording import recording_id
 
     prov = [c for c in RrdReader(str(tmp_path / "a.rrd")).stream().to_chunks() if str(c.entity_path) == "/provenance"]
     settings = json.loads(prov[0].to_record_batch().column("TextDocument:text").to_pylist()[0][0])["settings"]
@@ -230,7 +231,7 @@ def test_sigint_ends_a_tune_with_the_best_point_so_far(tmp_path, children):
     the current iteration, the gains file says complete = false and loads, exit 130."""
     import tomllib
 
-    from quad3dof.identification import tune
+    from quad3dof.tuning import tune
 
     out = tmp_path / "g.toml"
     p = subprocess.Popen([sys.executable, "-m", "quad3dof", "tune", "--controller", "lqir-dg", "--iterations", "100000",

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quad3dof.identification import tcacs
-from quad3dof.identification import testfunctions as tf
+from quad3dof.tuning import tcacs
+from quad3dof.tuning import testfunctions as tf
 
 SEEDS = range(12)
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quad3dof.cli import main
-from quad3dof.identification import tune
+from quad3dof.tuning import tune
 
 
 def test_tune_same_seed_same_file_with_any_jobs_and_it_loads(tmp_path, capsys):
@@ -75,11 +75,11 @@ def test_fast_model_search_is_reproducible_and_tracks_mujoco(tmp_path):
 @pytest.mark.parametrize("controller", ["lqir-dg", "lqir", "lqr"])
 def test_compiled_design_matches_the_scipy_designs(controller):
     """fastdesign (SDA, closed-form saddle gains) against control.game / control.lqr (scipy DARE)."""
-    from quad3dof.control import game, lqr, registry
-    from quad3dof.identification import fastdesign
+    from quad3dof.control import designs, game, lqr
+    from quad3dof.tuning import fastdesign
     from quad3dof.twin import model
 
-    dm = registry.design_model(model.build("nominal"))
+    dm = designs.design_model(model.build("nominal"))
     period = 0.02
     disc = lqr.discrete if controller == "lqr" else lqr.augmented_discrete
     chans = [disc(ch, period) for ch in dm.channels]

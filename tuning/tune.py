@@ -17,52 +17,30 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
-from quad3dof.control import registry
+from quad3dof.control import designs, lqr, registry
 from quad3dof.control.adrc import AdrcGains
 from quad3dof.control.dobc import DobcGains
 from quad3dof.control.pid import PidGains
-from quad3dof.identification import tcacs
 from quad3dof.scenarios import batch, loader, runner
+from quad3dof.tuning import fastdesign, fastloop, tcacs
+from quad3dof.twin import model, tomlfile
 from quad3dof.twin.errors import InputError
+from quad3dof.twin.metrics import angle_error_rad
 
 COSTS = ("itse", "itae")
 SATURATION_PENALTY = 10.0  # cost per second of rotor saturation (depth-weighted, twin.metrics.saturation_depth_s)
 ITAE_WEIGHTS = (10.0, 2.0, 10.0, 2.0, 2.0, 1.0)  # authors' cost block: (phi, p, theta, q, psi, r)
-TUNABLE = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc")
 
 
 def space(controller: str) -> tuple[list[str], list[tuple[float, float]]]:
-    """Names and bounds of the search variables (log10 of weights, or of gains)."""
-    if controller not in TUNABLE:
-        raise InputError("--controller", f"one of {', '.join(TUNABLE)} (the others have no weights to tune)", controller)
-    names, bounds = [], []
-    if controller in ("lqir-dg", "lqir", "lqr"):
-        states = ("rate", "angle", "int") if controller != "lqr" else ("rate", "angle")
-        for axis, b in (("roll", (-4.0, 4.0)), ("pitch", (-4.0, 4.0)), ("yaw", (-6.0, 3.0))):
-            for st in states:
-                names.append(f"log10_q_{axis}_{st}")
-                bounds.append(b)
-        if controller == "lqir-dg":
-            names.append("log10_r_d")
-            bounds.append((1e-3, 3.0))  # R_d > R = 1
-    elif controller in ("pid", "dobc"):
-        for axis in ("roll", "pitch", "yaw"):
-            for g, b in (("kp", (-1.0, 2.5)), ("ki", (-2.0, 2.0)), ("kd", (-1.0, 2.0))):
-                names.append(f"log10_{g}_{axis}")
-                bounds.append(b)
-        if controller == "dobc":
-            names.append("log10_omega_q")
-            bounds.append((0.0, 2.0))
-    else:
-        for axis in ("roll", "pitch", "yaw"):
-            for g, b in (("omega_c", (-0.5, 1.5)), ("omega_o", (0.0, 2.0))):
-                names.append(f"log10_{g}_{axis}")
-                bounds.append(b)
-    return names, bounds
+    """Names and bounds of the search variables (the registry's tuning space of the controller)."""
+    entry = registry.tunable(controller)
+    return [v.name for v in entry.tuning], [(v.low, v.high) for v in entry.tuning]
 
 
 def preset_from(controller: str, x: np.ndarray):
@@ -70,7 +48,7 @@ def preset_from(controller: str, x: np.ndarray):
     v = 10.0 ** np.asarray(x, dtype=float)
     if controller in ("lqir-dg", "lqir", "lqr"):
         k = 3 if controller != "lqr" else 2
-        w = registry.StateWeights(tuple(v[0:k]), tuple(v[k:2 * k]), tuple(v[2 * k:3 * k]), r=1.0,
+        w = designs.StateWeights(tuple(v[0:k]), tuple(v[k:2 * k]), tuple(v[2 * k:3 * k]), r=1.0,
                                   r_d=float(v[3 * k]) if controller == "lqir-dg" else None)
         return w
     if controller in ("pid", "dobc"):
@@ -82,8 +60,6 @@ def preset_from(controller: str, x: np.ndarray):
 
 
 def _itae(traj) -> float:
-    from quad3dof.twin.metrics import angle_error_rad
-
     e = np.abs(angle_error_rad(traj))
     r = np.abs(traj.state[:, 3:])
     w = ITAE_WEIGHTS
@@ -92,15 +68,12 @@ def _itae(traj) -> float:
     return float(np.sum((y[1:] + y[:-1]) * np.diff(traj.t_s)) / 2.0) if len(y) > 1 else 0.0
 
 
-FAST_CONTROLLERS = ("lqir-dg", "lqir", "lqr")
-
-
 @dataclasses.dataclass(frozen=True)
 class Task:
     """Everything one candidate evaluation needs (picklable for worker processes).
 
     Attributes:
-        model: "fast" (the compiled Gamma-model loop, `identification.fastloop`; ITSE only,
+        model: "fast" (the compiled Gamma-model loop, `tuning.fastloop`; ITSE only,
             state-feedback controllers) or "twin" (a MuJoCo run per scenario).
     """
 
@@ -112,9 +85,6 @@ class Task:
     model: str = "twin"
 
 
-_PLANTS: dict = {}
-
-
 def plan_changes(task: Task) -> dict:
     """The RunPlan fields a task overrides in its scenarios."""
     changes = {"record_poses": False, "rate_hz": task.rate_hz}
@@ -123,40 +93,32 @@ def plan_changes(task: Task) -> dict:
     return changes
 
 
+@functools.cache
 def fast_plants(task: Task):
-    """Per process: the fast plants of the task's scenarios, the design model and its
-    discrete channels (which do not depend on the weights)."""
-    key = (task.controller, task.scenarios, task.rate_hz, task.duration_s)
-    if key not in _PLANTS:
-        from quad3dof.control import lqr
-        from quad3dof.identification import fastloop
-        from quad3dof.twin import model
-
-        out = []
-        for name in task.scenarios:
-            sc = loader.find(name)
-            changes = plan_changes(task)
-            rig = model.build(sc.design_variant or sc.variant if len(model.variant_spec(sc.variant).free) == 3
-                              else "nominal")
-            run_rig = model.build(sc.variant) if len(model.variant_spec(sc.variant).free) == 3 else rig
-            plant = fastloop.FastPlant.build(run_rig, dataclasses.replace(sc.plan, **changes),
-                                             free=model.variant_spec(sc.variant).free, where=f"scenario {name!r}")
-            dm = registry.design_model(rig)
-            period = 1.0 / task.rate_hz
-            disc = lqr.discrete if task.controller == "lqr" else lqr.augmented_discrete
-            out.append((plant, dm, [disc(ch, period) for ch in dm.channels]))
-        _PLANTS[key] = out
-    return _PLANTS[key]
+    """The fast plants of the task's scenarios, the design model and its discrete channels
+    (which do not depend on the weights); made once per process and task."""
+    out = []
+    for name in task.scenarios:
+        sc = loader.find(name)
+        changes = plan_changes(task)
+        rig = model.build(sc.design_variant or sc.variant if len(model.variant_spec(sc.variant).free) == 3
+                          else "nominal")
+        run_rig = model.build(sc.variant) if len(model.variant_spec(sc.variant).free) == 3 else rig
+        plant = fastloop.FastPlant.build(run_rig, dataclasses.replace(sc.plan, **changes),
+                                         free=model.variant_spec(sc.variant).free, where=f"scenario {name!r}")
+        dm = designs.design_model(rig)
+        period = 1.0 / task.rate_hz
+        disc = lqr.discrete if task.controller == "lqr" else lqr.augmented_discrete
+        out.append((plant, dm, [disc(ch, period) for ch in dm.channels]))
+    return tuple(out)
 
 
 def _fast_gains(controller: str, w, channels) -> np.ndarray | None:
     """Sampled-loop gains (3, 3) of a state-feedback design, or None when infeasible/unstable.
 
-    Compiled (`identification.fastdesign`); the same gains as `control.game.dlqir_dg` and
+    Compiled (`tuning.fastdesign`); the same gains as `control.game.dlqir_dg` and
     `control.lqr.dlqir`/`dlqr` to 1e-10 (tests/test_tune.py).
     """
-    from quad3dof.identification import fastdesign
-
     k = fastdesign.gains(channels, [w.roll, w.pitch, w.yaw], w.r, w.r_d if controller == "lqir-dg" else None)
     if k is None:
         return None
@@ -165,8 +127,6 @@ def _fast_gains(controller: str, w, channels) -> np.ndarray | None:
 
 def evaluate_fast(task: Task, x: np.ndarray) -> float:
     """Cost of one candidate on the compiled loop (ITSE + saturation penalty, summed)."""
-    from quad3dof.identification import fastloop
-
     w = preset_from(task.controller, x)
     total = 0.0
     for plant, dm, channels in fast_plants(task):
@@ -188,7 +148,7 @@ def scenario_runs(task: Task, x: np.ndarray) -> list:
         try:
             res = runner.run_scenario(sc, controller=task.controller, plan_changes=changes, warn=None,
                                       weights=weights)
-        except registry.InfeasibleWeights:  # refused candidate; any other input error is the user's
+        except designs.InfeasibleWeights:  # refused candidate; any other input error is the user's
             return []
         if not res.summary["design"].get("stable", False) or res.status == "diverged":
             return []
@@ -289,55 +249,42 @@ def twin_task(task: Task) -> Task:
     return dataclasses.replace(task, model="twin")
 
 
-def gains_toml(task: Task, result, history: list[float], settings: dict) -> str:
-    """The tuned gains file: settings, seed, cost, evaluations and the weights found."""
+def gains_document(task: Task, result, history: list[float], settings: dict) -> dict:
+    """The tuned gains file as a TOML document: settings, seed, cost, evaluations, the search
+    point with its bounds, the weights found, the MuJoCo confirmation and the cost history."""
     names, bounds = space(task.controller)
     preset = preset_from(task.controller, result.x)
-    lines = ["# quad3dof tune result: load with --gains FILE (run, gains)", "[tune]",
-             f'controller = "{task.controller}"', f'cost = "{task.cost}"',
-             "scenarios = [" + ", ".join(f'"{s}"' for s in task.scenarios) + "]", f"rate_hz = {task.rate_hz!r}",
-             f"seed = {settings['seed']}", f"ants = {settings['ants']}", f"iterations = {settings['iterations']}",
-             f"tol = {settings['tol']!r}", f'model = "{task.model}"', f"best_cost = {float(result.fun)!r}",
-             f"nfev = {int(result.nfev)}",
-             f"nit = {int(result.nit)}", f'message = "{result.message}"',
-             f"complete = {'false' if settings.get('interrupted') else 'true'}"
-             + (f'  # stopped by {settings["interrupted"]}: the best point found so far' if settings.get("interrupted")
-                else ""), "", "[search]"]
-    for n, v, b in zip(names, result.x, bounds):
-        lines.append(f"{n} = {float(v)!r}  # bounds [{b[0]}, {b[1]}]")
-    lines += ["", "[weights]"]
-    for k, v in dataclasses.asdict(preset).items():
-        if isinstance(v, dict):
-            continue
-        val = "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (list, tuple)) else repr(v)
-        lines.append(f"{k} = {val}" if v is not None else f"# {k} = none")
+    doc: dict = {"tune": {"controller": task.controller, "cost": task.cost, "scenarios": list(task.scenarios),
+                          "rate_hz": task.rate_hz, "seed": settings["seed"], "ants": settings["ants"],
+                          "iterations": settings["iterations"], "tol": settings["tol"], "model": task.model,
+                          "best_cost": float(result.fun), "nfev": int(result.nfev), "nit": int(result.nit),
+                          "message": str(result.message), "complete": not settings.get("interrupted"),
+                          "interrupted_by": settings.get("interrupted")},
+                 "search": {n: float(v) for n, v in zip(names, result.x)},
+                 "bounds": {n: [b[0], b[1]] for n, b in zip(names, bounds)},
+                 "weights": {k: v for k, v in dataclasses.asdict(preset).items() if not isinstance(v, dict)}}
     if isinstance(preset, DobcGains):
-        lines += ["", "[weights.pid]"] + [f"{k} = " + ("[" + ", ".join(repr(float(x)) for x in v) + "]"
-                                                      if isinstance(v, (list, tuple)) else repr(v))
-                                         for k, v in dataclasses.asdict(preset.pid).items() if v is not None]
+        doc["weights"]["pid"] = dataclasses.asdict(preset.pid)
     if settings.get("confirm"):
         pairs = settings["confirm"]
-        lines += ["", "[confirm]  # the fast model's cost against a MuJoCo run of the same candidate",
-                  "fast = [" + ", ".join(repr(float(a)) for a, _ in pairs) + "]",
-                  "twin = [" + ", ".join(repr(float(b)) for _, b in pairs) + "]",
-                  f"max_relative_difference = "
-                  f"{max((abs(a / b - 1) for a, b in pairs if math.isfinite(a + b) and b), default=math.inf):.6g}"]
-    lines += ["", "[history]", "best_cost = [" + ", ".join(repr(float(h)) for h in history) + "]"]
-    return "\n".join(lines) + "\n"
+        doc["confirm"] = {"note": "the fast model's cost against a MuJoCo run of the same candidate",
+                          "fast": [float(a) for a, _ in pairs], "twin": [float(b) for _, b in pairs],
+                          "max_relative_difference": max((abs(a / b - 1) for a, b in pairs
+                                                          if math.isfinite(a + b) and b), default=math.inf)}
+    doc["history"] = {"best_cost": [float(h) for h in history]}
+    return doc
 
 
 def load_gains(path) -> tuple[str, object]:
     """(controller, preset object) from a tuned gains file."""
-    from quad3dof.twin import tomlfile
-
     doc = tomlfile.read(path, "gains TOML file")
     for key in ("tune", "search"):
         if not isinstance(doc.get(key), dict):
             raise InputError(f"{path}: [{key}]", "a gains file written by quad3dof tune (a [tune] and a [search] "
                              "table)", "missing" if key not in doc else doc[key])
     controller = doc["tune"].get("controller")
-    if controller not in TUNABLE:
-        raise InputError(f"{path}: tune.controller", f"one of {', '.join(TUNABLE)}",
+    if controller not in registry.TUNABLE:
+        raise InputError(f"{path}: tune.controller", f"one of {', '.join(registry.TUNABLE)}",
                          "missing" if controller is None else controller)
     names, _ = space(controller)
     search = doc["search"]
@@ -356,3 +303,66 @@ def load_gains(path) -> tuple[str, object]:
             raise InputError(f"{path}: search.{n}", "log10 R_d > 0 (R_d > R = 1, else the game has no saddle point)", v)
         x.append(float(v))
     return controller, preset_from(controller, np.array(x))
+
+
+MAX_DURATION_S = 3600.0  # [s] the longest candidate run
+
+
+def plan_task(controller: str, scenarios: tuple[str, ...], rate_hz: float, cost: str, duration_s: float | None,
+              model_kind: str | None) -> tuple[Task, str | None]:
+    """The task of a tuning, checked before any search.
+
+    The model defaults to "fast" where it covers the controller (registry) and the cost is
+    ITSE; when the fast model lacks what a scenario needs (faults, torque pulses, delay, set
+    rotor speeds, an Euler-rate AHRS) the default falls back to the twin, with a note.  Each
+    scenario runs once on MuJoCo with the preset weights, so that a scenario error is the
+    user's (InputError) and not a refused candidate.
+
+    Returns:
+        (task, note): the note says why the model fell back to the twin (None otherwise).
+
+    Raises:
+        InputError: fields controller, cost, model, rate_hz, duration_s, or a scenario's own.
+    """
+    entry = registry.tunable(controller)
+    if cost not in COSTS:
+        raise InputError("cost", f"one of {', '.join(COSTS)}", cost)
+    registry.check_rate(model.build("nominal").timestep_s, rate_hz)
+    if duration_s is not None and not 1.0 / rate_hz <= duration_s <= MAX_DURATION_S:
+        raise InputError("duration_s", f"a duration of one controller period (1/{rate_hz:g} Hz) to "
+                         f"{MAX_DURATION_S:g} s per candidate run", duration_s)
+    for s in scenarios:
+        loader.find(s)
+    covered = entry.fast and cost == "itse"
+    kind = model_kind or ("fast" if covered else "twin")
+    if kind == "fast" and not covered:
+        raise InputError("model", f"twin for {controller} with the cost {cost} (the fast model covers "
+                         f"{', '.join(registry.FAST)} with itse)", "fast")
+    task = Task(controller, scenarios, rate_hz, cost, duration_s, kind)
+    note = None
+    if kind == "fast":  # the plants are built here, so that what the fast model lacks is refused up front
+        try:
+            fast_plants(task)
+        except InputError:
+            if model_kind == "fast":
+                raise
+            task, note = twin_task(task), (f"{', '.join(scenarios)} need the MuJoCo twin (the fast model lacks faults, "
+                                           "torque pulses, delay, set rotor speeds or Euler-rate AHRS); model twin")
+    for name in scenarios:  # one MuJoCo run with the preset weights: a scenario error is the user's, not a refusal
+        runner.run_scenario(loader.find(name), controller=controller, plan_changes=plan_changes(task), warn=None)
+    return task, note
+
+
+def finish(task: Task, outcome: TuneOutcome, confirm_n: int, interrupted: str | None, need_runs: bool
+           ) -> tuple[list, list[tuple[float, float]]]:
+    """The winner's MuJoCo runs (for the recording and the confirmation) and, on the fast
+    model, the confirmation pairs (fast cost, MuJoCo cost): the winner's, reproduced, then
+    `confirm_n` searched candidates.  Nothing is run once the search was interrupted."""
+    if interrupted is not None:
+        return [], []
+    x = outcome.result.x
+    runs = scenario_runs(twin_task(task), x) if (need_runs or task.model == "fast") else []
+    if task.model != "fast":
+        return runs, []
+    winner = (evaluate_fast(task, x), sum(run_cost(task, r) for r in runs) if runs else math.inf)
+    return runs, [winner] + confirm(task, outcome.searched_sample(confirm_n))

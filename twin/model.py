@@ -15,12 +15,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from quad3dof.twin import meshes
+from quad3dof.twin import meshes, variants
 from quad3dof.twin.errors import InputError
 
-MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "quad3dof.xml"
+MODEL_PATH = variants.MODEL_PATH
 
-AXES = ("roll", "pitch", "yaw")
+AXES = variants.AXES
 N_ROTORS = 4
 # Added mass, paper section 5.4.3: 50 g on the roll axis, 100 g on the pitch axis.  The
 # paper gives no positions; Fig. 12 shows the weights clamped on the arms.  We place them
@@ -227,16 +227,13 @@ class VariantSpec:
     free: tuple[str, ...] = AXES
 
 
-VARIANTS: tuple[VariantSpec, ...] = (
-    VariantSpec("nominal", "the real rig's best-known values (stops, CG 2 cm above the pivot, friction, motor lag)", _identity),
-    VariantSpec("ideal", "the paper's rigid body exactly: massless rings, no lag, friction or stops, CG at the pivot", _ideal),
-    VariantSpec("added-mass", "nominal plus 50 g on the roll arm and 100 g on the pitch arm (paper 5.4.3)", _added_mass),
-    VariantSpec("roll", "nominal with pitch and yaw locked (Table 9 scenario I, roll free)", _identity, ("roll",)),
-    VariantSpec("pitch", "nominal with roll and yaw locked (Table 9 scenario I, pitch free)", _identity, ("pitch",)),
-    VariantSpec("yaw", "nominal with roll and pitch locked (Table 9 scenario I, yaw free)", _identity, ("yaw",)),
-    VariantSpec("roll-pitch", "nominal with yaw locked (Table 9 scenario II)", _identity, ("roll", "pitch")),
-)
-VARIANT_NAMES = tuple(v.name for v in VARIANTS)
+_EDITS: dict[str, Callable[[mujoco.MjSpec], None]] = {
+    "nominal": _identity, "ideal": _ideal, "added-mass": _added_mass,
+    "roll": _identity, "pitch": _identity, "yaw": _identity, "roll-pitch": _identity,
+}
+VARIANTS: tuple[VariantSpec, ...] = tuple(VariantSpec(v.name, v.description, _EDITS[v.name], v.free)
+                                          for v in variants.VARIANTS)
+VARIANT_NAMES = variants.NAMES
 
 
 def variant_spec(name: str) -> VariantSpec:

@@ -1,10 +1,14 @@
-"""Reading TOML input files with one-line errors (file, what was expected)."""
+"""TOML files: reading input with one-line errors (file, what was expected), and writing
+results with a TOML library (tomli-w), so that every string is escaped."""
 
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
 
+import tomli_w
+
+from quad3dof.twin import outputs
 from quad3dof.twin.errors import InputError
 
 
@@ -29,3 +33,26 @@ def read(path: Path | str, what: str) -> dict:
                 else f"{max(1, len(text.splitlines()))} (end of file)" if "end of document" in msg else None)
         where = f"{path}: line {line}" if line else str(path)
         raise InputError(where, "valid TOML (every key once, strings quoted)", msg) from None
+
+
+def _plain(obj):
+    """TOML-ready values: numpy scalars and arrays as Python numbers and lists, tuples as lists,
+    None dropped (TOML has no null)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy arrays and scalars
+        return _plain(obj.tolist())
+    return obj
+
+
+def dumps(doc: dict, title: str | None = None) -> str:
+    """A TOML document (strings escaped by tomli-w), with an optional first comment line."""
+    text = tomli_w.dumps(_plain(doc))
+    return (f"# {title}\n" if title else "") + text
+
+
+def write(path: Path | str, doc: dict, title: str | None = None) -> None:
+    """Write a TOML document atomically (see `dumps`)."""
+    outputs.write_text(path, dumps(doc, title))

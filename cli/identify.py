@@ -1,0 +1,129 @@
+"""`quad3dof identify`, `compare` and `convert`: the twin against the rig's logs."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from quad3dof.cli import recording
+from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
+from quad3dof.identification import fit, manifest, workflow
+from quad3dof.twin import outputs, tomlfile
+from quad3dof.twin.errors import InputError
+
+#: the shared real-rig manifest beside a checkout (shared/ next to the repository)
+REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent.parent / "shared" / "rig-data" / "manifest.toml"
+
+
+def _names(text: str | None) -> tuple[str, ...] | None:
+    return None if text is None else tuple(s.strip() for s in text.split(",") if s.strip())
+
+
+def identify(args) -> int:
+    """Fit the Gamma model; print the parameters and the fit per log; write the parameter file."""
+    check_out(args.out, folder=False)
+    logs = () if args.twin else tuple(workflow.read_logs(args.logs, args.manifest, args.kind, args.match))
+    if args.twin and (args.logs or args.manifest):
+        raise InputError("--twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")
+    req = workflow.IdentifyRequest(logs=logs, extras=_names(args.extras) or (), params_file=args.params,
+                                   twin=args.twin, variant=args.variant, horizon_s=args.horizon,
+                                   fit_names=_names(args.fit), max_nfev=args.max_nfev)
+    try:
+        rep = workflow.identify(req)
+    except fit.FitError as exc:
+        sys.stderr.write(f"quad3dof: identification failed: {exc}\n")
+        return EXIT_FAILED
+    if args.out:
+        doc = rep.document()
+        doc["versions"] = versions()
+        tomlfile.write(args.out, doc, "quad3dof identification result (quad3dof identify)")
+    if args.json:
+        print(json.dumps(outputs.json_ready(rep.summary()), indent=2, sort_keys=True))
+        return EXIT_OK
+    r = rep.result
+    print(f"identified {len(r.parameters)} parameters from {len(rep.logs)} logs in {rep.elapsed_s:.2f} s "
+          f"({r.nfev} evaluations; b = {r.b_fixed[0]:.6g} held fixed, from {r.b_fixed[1]})")
+    for path, why in r.skipped:
+        print(f"  left out: {path}: {why}")
+    for p in r.parameters:
+        truth = f"  [model {rep.truth[p.name]:.6g}]" if p.name in rep.truth else ""
+        flag = "" if p.identifiable else f"  (not identifiable on its own: {p.reason})"
+        print(f"  {p.name:10s} {p.value:12.6g} +- {p.ci95:9.3g} {p.unit}{truth}{flag}")
+    for e in r.per_log:
+        fitp = ", ".join(f"{a} {v:.1f} %" for a, v in e["fit_percent"].items())
+        print(f"  {e['path']}: fit {fitp}")
+    if args.out:
+        print(f"-> {args.out}")
+    return EXIT_OK
+
+
+def compare(args) -> int:
+    """Replay logs on a parameter set and print the scores; --out writes compare.json (and .rrd)."""
+    check_out(args.out, folder=True)
+    logs = workflow.read_logs(args.logs, args.manifest, args.kind, args.match)
+    result, replayed, preds = workflow.compare(logs, args.params, args.model, args.horizon)
+    result["versions"] = versions()
+    if args.out:
+        out = Path(args.out)
+        if not args.no_record:  # the recording first: the JSON on disk means both are written
+            result["recording_id"] = recording.write_compare(
+                out / "compare.rrd", "compare", replayed, preds, args.model,
+                settings={"params": str(args.params), "model": args.model, "logs": [lg.source for lg in replayed],
+                          "horizon_s": args.horizon}, versions=result["versions"])
+        outputs.write_json(out / "compare.json", result)
+    if args.json:
+        print(json.dumps(outputs.json_ready(result), indent=2, sort_keys=True))
+        return EXIT_OK
+    for e in result.get("closed_loop", []):
+        row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
+        print(f"  closed loop on the {result['closed_loop_twin']} twin: {e['path']} ({e['status']}): {row}")
+    for e in result.get("closed_loop_skipped", []):
+        print(f"  not re-run: {e['path']}: {e['reason']}")
+    for path in result.get("skipped", []):
+        print(f"  left out: {path}: no free motion to replay between the stops")
+    if not result["logs"]:
+        return EXIT_OK
+    print(f"open-loop replay on the {args.model} model with {args.params}:")
+    for key, title in (("logs", "open loop"), ("horizon_logs", f"{args.horizon:g} s ahead" if args.horizon else None)):
+        if key not in result:
+            continue
+        print(f"  {title}:")
+        for e in result[key]:
+            row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
+            print(f"    {e['path']}: {row}")
+    return EXIT_OK
+
+
+def _default_manifest(log: str | None) -> Path:
+    """Without --describe: the nearest manifest.toml above the log, else the shared one beside
+    the checkout or the working folder (../shared/rig-data/manifest.toml)."""
+    candidates = [d / "manifest.toml" for d in Path(log).resolve().parents] if log else []
+    candidates += [REPO_SHARED_MANIFEST, Path.cwd().parent / "shared" / "rig-data" / "manifest.toml"]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise InputError("--describe", "a manifest TOML (none above the log, none at ../shared/rig-data/manifest.toml)",
+                     "missing")
+
+
+def convert(args) -> int:
+    """Write described .mat logs in the CSV rig-log schema."""
+    if not args.all and (not args.log or not args.out):
+        raise InputError("convert", "LOG.mat --describe MANIFEST.toml --out LOG.csv (or --all)", "missing arguments")
+    describe = Path(args.describe) if args.describe else _default_manifest(args.log)
+    if args.all:
+        out_dir = Path(args.out or "runs/converted")
+        check_out(out_dir, folder=True)
+        texts, skipped = manifest.convert_all(describe)
+        for rel, text in texts:
+            outputs.write_text(out_dir / rel, text)
+        print(f"converted {len(texts)} logs -> {out_dir}/; skipped {len(skipped)} without rotor commands")
+        return EXIT_OK
+    check_out(args.out, folder=False)
+    log = manifest.read_described(describe, [args.log])[0]
+    if log.omega_rpm is None:
+        raise InputError(f"{args.log}", "rotor commands (the CSV schema needs omega1..4)", "a log without them")
+    outputs.write_text(args.out, log.to_csv_text())
+    print(f"{args.log} -> {args.out} ({len(log.t_s)} rows, free {','.join(log.free)})")
+    return EXIT_OK

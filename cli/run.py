@@ -1,0 +1,152 @@
+"""`quad3dof run` (a scenario or a comparison) and `quad3dof replay`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from quad3dof.cli import plots, recording
+from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, LONG_RUN_S, check_out, versions, versions_md
+from quad3dof.cli.interrupt import StopRequest
+from quad3dof.cli.progress import Progress
+from quad3dof.identification import params
+from quad3dof.scenarios import comparison, loader, replay as replay_lib, runner
+from quad3dof.tuning import tune
+from quad3dof.twin import logio, outputs
+from quad3dof.twin.errors import InputError
+
+
+def _plan_changes(args) -> dict:
+    """--rate and --duration as RunPlan fields (their ranges were checked by the parser)."""
+    changes = {}
+    if args.rate is not None:
+        changes["rate_hz"] = args.rate
+    if args.duration is not None:
+        changes["duration_s"] = args.duration
+    return changes
+
+
+def write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, seed: int, **overlay) -> None:
+    """NAME.rrd (unless not recording), then NAME.csv, then NAME.json: a summary on disk means
+    the set is written."""
+    if record:
+        summary["recording_id"] = recording.write(out / f"{name}.rrd", rig, traj, name, seed,
+                                                  settings=summary["settings"], versions=summary["versions"],
+                                                  **overlay)
+    outputs.write_text(out / f"{name}.csv", logio.trajectory_csv(traj))
+    outputs.write_json(out / f"{name}.json", summary)
+
+
+def _comparison(comp: comparison.Comparison, args) -> int:
+    check_out(args.out, folder=True)
+    changes = _plan_changes(args)
+    total = len(comparison.members(comp, changes, args.model_path))
+    stop = StopRequest(f"{comp.name}: {total} runs in {args.jobs} process{'es' if args.jobs > 1 else ''}; SIGINT "
+                       "(Ctrl-C) or SIGTERM starts no more and writes the finished ones")
+    progress = Progress("runs")
+    with stop.installed():  # SIGINT/SIGTERM: start no more runs, finish the running ones, write those
+        rows = comparison.run(comp, jobs=args.jobs, plan_changes=changes, model_path=args.model_path,
+                              progress=progress, should_stop=stop)
+    progress.close()
+    complete = len(rows) == total
+    tab = comparison.table(rows)
+    out = Path(args.out) if args.out else Path("runs") / comp.name
+    pngs = {s: plots.box_plot_png(s, rows) for s in tab}
+    for s, png in pngs.items():
+        with outputs.atomic_path(out / f"{comp.name}_{s}.png") as tmp:
+            tmp.write_bytes(png)
+    outputs.write_text(out / f"{comp.name}.csv", comparison.to_csv(rows))
+    note = "" if complete else f"**Incomplete: stopped by {stop.name} after {len(rows)} of {total} runs.**\n\n"
+    outputs.write_text(out / f"{comp.name}.md", note + comparison.markdown(comp, tab) + "\n" + versions_md())
+    summary = {"settings": {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
+                            "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,
+                            "plan_changes": changes},
+               "versions": versions(), "table": tab, "runs": rows, "complete": complete,
+               "runs_done": len(rows), "runs_total": total}
+    if not args.no_record:
+        recording.write_comparison(out / f"{comp.name}.rrd", comp.name, comp.seed, rows, pngs,
+                                   settings=summary["settings"], versions=summary["versions"])
+    outputs.write_json(out / f"{comp.name}.json", summary)
+    print(comparison.markdown(comp, tab))
+    print(f"-> {out}/")
+    if stop():
+        sys.stderr.write(f"quad3dof: {comp.name} stopped by {stop.name} after {len(rows)} of {total} runs; "
+                         f"partial results (complete: {str(complete).lower()}) -> {out}/\n")
+        return stop.exit_code
+    return EXIT_OK
+
+
+def run(args) -> int:
+    """Run a scenario (or a comparison) and write its outputs."""
+    comp = comparison.find(args.scenario)
+    if comp is not None:
+        return _comparison(comp, args)
+    if args.jobs != 1:
+        raise InputError("--jobs", "1 for a single scenario (processes are for comparisons)", args.jobs)
+    check_out(args.out, folder=True)
+    sc = loader.find(args.scenario)
+    changes = {"record_poses": not args.no_record, **_plan_changes(args)}
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    controller, weights = args.controller, None
+    if args.gains:
+        controller, weights = tune.load_gains(args.gains)
+        if args.controller and args.controller != controller:
+            raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
+    gammas = args.gammas if args.gammas in ("model", "paper") else params.design_model_file(args.gammas)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    duration = changes.get("duration_s", sc.plan.duration_s)
+    stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "
+                       f"the run so far to {out}/" if duration >= LONG_RUN_S else None)
+    with stop.installed():  # SIGINT/SIGTERM: stop at the next tick, write the partial run, exit 128 + signal
+        res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
+                                  gammas=gammas, plan_changes=changes, model_path=args.model_path,
+                                  versions=versions(), units=args.units, weights=weights, should_stop=stop)
+        if args.gains:
+            res.summary["settings"].update(preset="tuned", gains=str(args.gains))
+        if args.gammas not in ("model", "paper"):
+            res.summary["settings"]["gammas"] = str(args.gammas)
+        st = res.summary["settings"]
+        write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
+    if res.status == "interrupted":
+        sys.stderr.write(f"quad3dof: {sc.name} stopped by {stop.name} after {len(res.trajectory.t_s)} of "
+                         f"{int(round(duration * st['rate_hz']))} ticks; partial run (complete: false) -> {out}/\n")
+        return stop.exit_code
+    m = res.summary["metrics"]
+    rmse = ", ".join(f"{a} {v:.3f}" for a, v in m["rmse_deg"].items())
+    final = ", ".join(f"{a} {v:.3f}" for a, v in m["final_error_deg"].items())
+    print(f"{sc.name}: {res.status} ({st['controller']} {st['preset']} on {st['variant']} at {st['rate_hz']:g} Hz, "
+          f"{st['duration_s']:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m['itse']:.4g}; "
+          f"saturated {m['saturation_time_s']:.2f} s -> {out}/")
+    for f in res.summary["failures"]:
+        print(f"  {f}")
+    for f in res.summary.get("faults", []):
+        print(f"  fault {f['name']} ({f['kind']}, {f['start_s']:g}-{f['end_s']:g} s): acted at {f['effect_ticks']} of "
+              f"{f['window_ticks']} ticks; {f['evidence']}")
+    if stop():  # the signal came after the last tick: the outputs are complete, the exit says it came
+        return stop.exit_code
+    return EXIT_OK if res.status == "passed" else EXIT_FAILED
+
+
+def replay(args) -> int:
+    """Replay a CSV log's rotor commands on the twin and write the overlay."""
+    check_out(args.out, folder=True)
+    name = Path(args.log).stem
+    out = Path(args.out) if args.out else Path("runs") / name
+    stop = StopRequest()
+    with stop.installed():  # SIGINT/SIGTERM: stop at the next tick, write the replay so far, exit 128 + signal
+        res = replay_lib.replay(args.log, args.variant, args.free, args.model_path, record_poses=not args.no_record,
+                                should_stop=stop)
+        n = len(res.trajectory.t_s)
+        summary = {"settings": {"log": str(args.log), "variant": args.variant, "free": list(res.rig.free),
+                                "rate_hz": res.rate_hz, "physics_timestep_s": res.rig.timestep_s, "seed": 0},
+                   "versions": versions(), "status": res.status, "complete": res.status != "interrupted",
+                   "failures": [res.reason] if res.reason else [],
+                   "metrics": {"rmse_twin_vs_log_deg": res.rmse_deg, "rows": n}}
+        write_outputs(out, name, res.rig, res.trajectory, summary, not args.no_record, 0,
+                      log_attitude_rad=res.log.attitude[:n], log_rates_rad_s=res.log.rates[:n])
+    print(f"{name}: replay {res.status} on {args.variant} (free {','.join(res.rig.free)}, {res.rate_hz:g} Hz, {n} rows); "
+          f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in res.rmse_deg.items()) + f" -> {out}/")
+    if stop():
+        return stop.exit_code
+    return EXIT_OK if res.status == "completed" else EXIT_FAILED

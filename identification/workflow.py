@@ -1,0 +1,184 @@
+"""What `quad3dof identify` and `compare` do, as library functions with typed results: read
+the logs, set the start point, fit or replay, and report."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from quad3dof.identification import compare as compare_lib
+from quad3dof.identification import fit, logs as logs_lib, manifest, params, twin_runs
+from quad3dof.identification import model as im
+from quad3dof.identification.logs import Log
+from quad3dof.twin import linear, model
+from quad3dof.twin.errors import InputError
+
+
+def read_logs(paths: list[str], manifest_path: str | None = None, kind: str | None = None,
+              pattern: str | None = None) -> list[Log]:
+    """Logs from CSV paths (all axes free), .mat paths described in the manifest, and/or a
+    manifest selection (kind, glob pattern).
+
+    Raises:
+        InputError: no log at all (field "LOG"), a .mat path without a manifest entry.
+    """
+    out: list[Log] = []
+    mats = [p for p in paths if Path(p).suffix.lower() == ".mat"]
+    if mats and not manifest_path:
+        raise InputError(mats[0], "a .mat log named with --manifest (its layout lives there)", "no manifest")
+    if manifest_path and (kind or pattern or not paths):
+        out += manifest.read_all(manifest_path, kind=kind, pattern=pattern)
+    if mats:
+        out += [lg for lg in manifest.read_described(manifest_path, mats) if lg.source not in {o.source for o in out}]
+    out += [logs_lib.read_csv(p) for p in paths if Path(p).suffix.lower() != ".mat"]
+    if not out:
+        raise InputError("LOG", "one or more logs or a --manifest", "none")
+    return out
+
+
+def base_values(variant: str = "nominal") -> dict[str, float]:
+    """Every value of the Gamma identification model at a variant: its Gamma, extras off, and
+    its rotor constants b, d, d_cg."""
+    rig = model.build(variant)
+    values = im.default_values(linear.rig_gamma(rig))
+    values.update({"b": rig.rotors.b, "d": rig.rotors.d, "d_cg": rig.rotors.d_cg})
+    return values
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentifyRequest:
+    """What to fit.
+
+    Attributes:
+        logs: the logs (empty with twin=True).
+        extras: extra term groups (identification.terms.EXTRA_GROUPS).
+        params_file: start values (a parameter file), or None.
+        twin: fit the twin's own Table 9 runs (start 30 % off the analytic G3, G8, G11).
+        variant: with twin, the variant making the runs (default ideal); else the start model.
+        horizon_s: multiple-shooting horizon [s], None for whole windows.
+        fit_names: the parameters to fit (None: every one the logs inform).
+        max_nfev: evaluation budget per fit stage.
+    """
+
+    logs: tuple[Log, ...] = ()
+    extras: tuple[str, ...] = ()
+    params_file: str | None = None
+    twin: bool = False
+    variant: str | None = None
+    horizon_s: float | None = None
+    fit_names: tuple[str, ...] | None = None
+    max_nfev: int = 200
+
+    def __post_init__(self) -> None:
+        bad = [e for e in self.extras if e not in im.EXTRA_GROUPS]
+        if bad:
+            raise InputError("extras", f"names from {', '.join(im.EXTRA_GROUPS)}", ",".join(bad))
+        if self.variant and len(model.variant_spec(self.variant).free) != 3:
+            raise InputError("variant", "a variant with all axes free (the Gamma model has all three): "
+                             + ", ".join(v.name for v in model.VARIANTS if len(v.free) == 3), self.variant)
+        if self.twin and self.logs:
+            raise InputError("twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")
+        if self.max_nfev < 1:
+            raise InputError("max_nfev", "an integer >= 1", self.max_nfev)
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentifyReport:
+    """A finished identification.
+
+    Attributes:
+        result: the fit.
+        logs: the logs fitted (and those left out, in result.skipped).
+        extras: the extra term groups.
+        elapsed_s: fitting time [s].
+        truth: with twin, the analytic G3, G8, G11 of the variant (else empty).
+    """
+
+    result: fit.FitResult
+    logs: tuple[Log, ...]
+    extras: tuple[str, ...]
+    elapsed_s: float
+    truth: dict[str, float]
+
+    def document(self) -> dict:
+        """The parameter file's TOML document."""
+        return fit.to_document(self.result, list(self.logs), self.extras, list(self.result.skipped))
+
+    def summary(self) -> dict:
+        """The JSON report."""
+        r = self.result
+        return {"logs": [lg.source for lg in self.logs], "skipped": [{"path": p, "reason": w} for p, w in r.skipped],
+                "extras": list(self.extras), "elapsed_s": self.elapsed_s, "nfev": r.nfev, "cost": r.cost,
+                "message": r.message, "b_fixed": {"value": r.b_fixed[0], "source": r.b_fixed[1]},
+                "parameters": {p.name: dataclasses.asdict(p) for p in r.parameters}, "per_log": r.per_log,
+                **({"truth": self.truth} if self.truth else {})}
+
+
+def identify(req: IdentifyRequest) -> IdentifyReport:
+    """Fit the Gamma model (and extras) as the request says.
+
+    Raises:
+        InputError: a bad --fit name (field "fit") or parameter file.
+        fit.FitError: the fit did not converge, or nothing can be fitted.
+    """
+    base_rig = model.build(req.variant or ("ideal" if req.twin else "nominal"))
+    gamma0 = linear.rig_gamma(base_rig)
+    values = im.default_values(gamma0)
+    values.update({"b": base_rig.rotors.b, "d": base_rig.rotors.d, "d_cg": base_rig.rotors.d_cg})
+    if req.params_file:
+        values = params.load(req.params_file, values)
+    if req.twin:
+        logs = twin_runs.run_table9(req.variant or "ideal")
+        # start away from the truth so that the recovery means something
+        start = {k: (v * 1.3 if k in ("G3", "G8", "G11") else v) for k, v in gamma0.as_dict().items()}
+        gamma_start = im.gamma_of({**values, **start})
+    else:
+        logs = list(req.logs)
+        gamma_start = im.gamma_of(values)
+    if req.fit_names is not None:
+        allowed = [n for n in im.UNITS if n in gamma0.as_dict() or any(n in im.EXTRA_GROUPS[g] for g in req.extras)]
+        bad = [n for n in req.fit_names if n not in allowed]
+        if bad or len(set(req.fit_names)) != len(req.fit_names):
+            raise InputError("fit", f"distinct names from {', '.join(allowed)} (extras need --extras)",
+                             ",".join(bad) or ",".join(req.fit_names))
+    t0 = time.perf_counter()
+    result = fit.identify(logs, gamma_start, extras=req.extras, constants=params.constants(values),
+                          horizon_s=req.horizon_s,
+                          initial={k: v for k, v in values.items() if k not in gamma0.as_dict()},
+                          b_source="the model file (paper Table 1)" if not req.params_file else str(req.params_file),
+                          max_nfev=req.max_nfev, names=req.fit_names)
+    elapsed = time.perf_counter() - t0
+    fitted = tuple(lg for lg in logs if lg.source not in {p for p, _ in result.skipped})
+    truth = {n: getattr(gamma0, n) for n in ("G3", "G8", "G11")} if req.twin else {}
+    return IdentifyReport(result, fitted, req.extras, elapsed, truth)
+
+
+NAMED_SETS = {"paper": params.paper_set, "authors": params.authors_set}
+
+
+def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: float | None = None
+            ) -> tuple[dict, list[Log], list]:
+    """Open-loop replays (and closed-loop re-runs through the rig chain) of logs on a
+    parameter set (a file, or "paper" / "authors").
+
+    Returns:
+        (result, replayed logs, their predictions): the result as `identification.compare`
+        gives it plus "closed_loop" scores, "closed_loop_skipped" and "params".
+    """
+    base = base_values()
+    values = NAMED_SETS[params_name](base) if params_name in NAMED_SETS else params.load(params_name, base)
+    closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
+    opened = [lg for lg in logs if lg not in closed]
+    for lg in opened:
+        if lg.omega_rpm is None:
+            raise InputError(lg.source, "rotor commands to replay", "a log without them")
+    result, replayed, preds = (compare_lib.compare(opened, values, which, horizon_s) if opened
+                               else ({"model": which, "logs": []}, [], []))
+    if closed:
+        nominal = params_name in NAMED_SETS and which == "twin"
+        result["closed_loop"], result["closed_loop_skipped"] = compare_lib.closed_loop(
+            closed, (None if nominal else values) if which == "twin" else values)
+        result["closed_loop_twin"] = "nominal" if nominal else "calibrated"
+    result["params"] = str(params_name)
+    return result, replayed, preds

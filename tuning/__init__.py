@@ -1,0 +1,1 @@
+"""Tuning: the paper's TCACS optimizer and the weights search it drives on the twin."""
