@@ -17,8 +17,8 @@ import numpy as np
 
 from quad3dof.identification import fit as fitmod
 from quad3dof.identification import model as im
-from quad3dof.identification.logs import Log, body_rates
-from quad3dof.twin import logio, loop, model
+from quad3dof.identification.logs import Log
+from quad3dof.twin import kinematics, loop, model
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import AXES
@@ -117,8 +117,8 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
             att = np.where(free, lg.attitude[a], 0.0)[None]
             rates = lg.rates[a:a + 1]
             if lg.rate_kind != "euler_rates":  # to Euler rates, so that locked axes get exactly 0
-                rates = logio.euler_rates(lg.attitude[a:a + 1], rates)
-            pqr = body_rates(att, np.where(free, rates, 0.0))[0]
+                rates = kinematics.euler_rates_rows(lg.attitude[a:a + 1], rates)
+            pqr = kinematics.body_rates_rows(att, np.where(free, rates, 0.0))[0]
             x0 = [math.degrees(v) for v in att[0]]
             w0 = [math.degrees(v) for v in pqr]
             rate = 1.0 / lg.sample_time_s
@@ -134,7 +134,7 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
             st = traj.state
             pred[:k, 3:] = st[:, 3:]
             if lg.rate_kind == "euler_rates":
-                pred[:k, 3:] = logio.euler_rates(st[:, :3], st[:, 3:])
+                pred[:k, 3:] = kinematics.euler_rates_rows(st[:, :3], st[:, 3:])
             if k < b - a:  # diverged (stop, gimbal lock): hold the last state
                 pred[k:] = pred[k - 1] if k else 0.0
             # locked axes: the model holds them at 0, the log reads a constant

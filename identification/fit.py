@@ -18,6 +18,7 @@ from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log
 from quad3dof.twin.gamma import Gamma
 from quad3dof.twin.model import AXES
+from quad3dof.twin.units import rpm_to_rad_s
 
 RATE_WEIGHT_S = 0.1  # rate residuals [rad/s] are worth 0.1 s of angle [rad]
 
@@ -54,7 +55,7 @@ def initial_input_gains(logs: list[Log], c: im.Constants) -> dict[str, float]:
             continue
         t = lg.t_s[a:a + n] - lg.t_s[a]
         acc = 2.0 * np.polyfit(t, lg.attitude[a:a + n, j], 2)[0]
-        w2 = (lg.omega_rpm[a] * np.pi / 30.0) ** 2
+        w2 = rpm_to_rad_s(lg.omega_rpm[a]) ** 2
         torque = {"roll": c.b * c.d_cg * (w2[1] - w2[3]), "pitch": c.b * c.d_cg * (w2[0] - w2[2]),
                   "yaw": c.d * (w2[0] - w2[1] + w2[2] - w2[3])}[axis]
         if abs(torque) > 0 and acc / torque > 0:

@@ -20,13 +20,15 @@ from pathlib import Path
 import numpy as np
 import scipy.io
 
-from quad3dof.twin import logio
+from quad3dof.twin import kinematics, logio
+from quad3dof.twin.logio import Log
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import AXES
+from quad3dof.twin.units import RPM_PER_RAD_S
 
 ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 RATE_UNITS = {"deg/s": math.pi / 180.0, "rad/s": 1.0}
-OMEGA_UNITS = {"rad/s": 30.0 / math.pi, "rpm": 1.0}  # -> rpm
+OMEGA_UNITS = {"rad/s": RPM_PER_RAD_S, "rpm": 1.0}  # -> rpm
 RATE_QUANTITIES = ("euler_rates", "body_rates")
 ONSET_DEG = 0.5  # motion onset: the first change of a free angle by this much [deg]
 CONTACT_DEG = 1.0  # a stop is reached within this much of the angle's extreme [deg]
@@ -36,67 +38,6 @@ MIN_MOTION_DEG = 3.0  # a window whose free angles move less than this holds no 
 LAYOUT_KEYS = {"angles": {"var", "columns", "axes", "unit", "sign"},
                "rates": {"var", "columns", "axes", "unit", "sign", "quantity", "wrap_period"},
                "omega": {"var", "columns", "unit", "role", "constant", "confidence", "notes"}}
-
-
-@dataclasses.dataclass(frozen=True)
-class Log:
-    """A rig log in SI units and physical signs.
-
-    Attributes:
-        source: the file (and the description entry it was read with).
-        t_s: times (n,) [s], strictly increasing.
-        attitude: (phi, theta, psi) (n, 3) [rad]; yaw unwrapped; locked axes as logged.
-        rates: rates (n, 3) [rad/s], gyro bias removed; see `rate_kind`.
-        rate_kind: "euler_rates" (phi_dot, theta_dot, psi_dot) or "body_rates" (p, q, r).
-        omega_rpm: rotor commands (n, 4) [rpm], or None when the log has none.
-        free: the free axes, roll-pitch-yaw order.
-        motors_on_s: when the rotor commands reach the ESCs [s] (0: from the start).
-        window: (start, stop) row range to fit: after leaving a stop, before reaching one.
-        rate_bias: the removed gyro bias per axis [rad/s].
-        ref: set-points (n, 3) [rad] or None.
-        description: the manifest entry it was read with (controller, reference, ...), or None.
-    """
-
-    source: str
-    t_s: np.ndarray
-    attitude: np.ndarray
-    rates: np.ndarray
-    rate_kind: str
-    omega_rpm: np.ndarray | None
-    free: tuple[str, ...]
-    motors_on_s: float
-    window: tuple[int, int]
-    rate_bias: np.ndarray
-    ref: np.ndarray | None = None
-    description: dict | None = None
-
-    @property
-    def sample_time_s(self) -> float:
-        """Row spacing [s]."""
-        return float(self.t_s[1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
-
-    def to_csv_text(self) -> str:
-        """The log in the rig-log CSV schema (deg, deg/s, rpm; body rates)."""
-        body = body_rates(self.attitude, self.rates) if self.rate_kind == "euler_rates" else self.rates
-        om = self.omega_rpm if self.omega_rpm is not None else np.full((len(self.t_s), 4), np.nan)
-        yaw = (np.degrees(self.attitude[:, 2]) + 180.0) % 360.0 - 180.0
-        cols = [self.t_s[:, None], np.degrees(self.attitude[:, :2]), yaw[:, None], np.degrees(body), om]
-        header = list(logio.REQUIRED)
-        if self.ref is not None:
-            cols.append(np.degrees(self.ref))
-            header += list(logio.REFERENCE)
-        table = np.hstack(cols)
-        lines = [",".join(header)]
-        lines += [",".join(f"{v:.9g}" for v in row) for row in table]
-        return "\n".join(lines) + "\n"
-
-
-def body_rates(attitude: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
-    """(p, q, r) (n, 3) from Euler angles and Euler-angle rates (inverse of eq. 9)."""
-    phi, th = attitude[:, 0], attitude[:, 1]
-    dphi, dth, dpsi = euler_dot.T
-    return np.column_stack([dphi - dpsi * np.sin(th), dth * np.cos(phi) + dpsi * np.sin(phi) * np.cos(th),
-                            -dth * np.sin(phi) + dpsi * np.cos(phi) * np.cos(th)])
 
 
 def _get(mat: dict, var: str, src: str, field: str):
@@ -328,7 +269,7 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
     still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if np.count_nonzero(static) >= 10 else np.zeros(3, bool)
     bias = np.where(still, rate[static].mean(axis=0) if np.any(static) else 0.0, 0.0)
     rate = rate - bias
-    mix = logio.unit_mismatch(t, ang, rate if quantity == "euler_rates" else logio.euler_rates(ang, rate))
+    mix = logio.unit_mismatch(t, ang, rate if quantity == "euler_rates" else kinematics.euler_rates_rows(ang, rate))
     if mix is not None:
         i, k = mix
         raise InputError(f"{src}: angles.unit / rates.unit", f"a {AXES[i]} angle derivative and rate that agree "
@@ -341,13 +282,13 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
 
 
 def read_csv(path: Path | str, free: tuple[str, ...] = AXES, window_s: tuple[float, float] | None = None) -> Log:
-    """A CSV rig log (conventions.md schema: body rates, commanded rpm); all axes free by default."""
+    """A CSV rig log (conventions.md schema: body rates, commanded rpm); all axes free by
+    default, yaw unwrapped."""
     raw = logio.read_csv(path)
     att = raw.attitude.copy()
     att[:, 2] = np.unwrap(att[:, 2])
-    window = (0, len(raw.t_s)) if window_s is None else _window_rows(raw.t_s, window_s, str(path))
-    return Log(source=str(path), t_s=raw.t_s, attitude=att, rates=raw.rates, rate_kind="body_rates",
-               omega_rpm=raw.omega_rpm, free=free, motors_on_s=0.0, window=window, rate_bias=np.zeros(3), ref=raw.ref)
+    window = raw.window if window_s is None else _window_rows(raw.t_s, window_s, str(path))
+    return dataclasses.replace(raw, attitude=att, free=free, window=window)
 
 
 def _window_rows(t_s: np.ndarray, window_s, src: str) -> tuple[int, int]:

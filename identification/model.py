@@ -27,6 +27,7 @@ from quad3dof.identification.logs import Log
 from quad3dof.identification.terms import EXTRA_GROUPS, UNITS  # noqa: F401 (re-exported)
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 from quad3dof.twin.model import AXES
+from quad3dof.twin.units import rpm_to_rad_s
 
 COULOMB_SMOOTH = 0.05  # [rad/s]
 PITCH_CLAMP = 1.45  # [rad], 83 deg
@@ -84,14 +85,11 @@ class Batch:
         for i, lg in enumerate(logs):
             a, b = lg.window
             x0[i, :3] = lg.attitude[a]
-            from quad3dof.identification.logs import body_rates
-
-            rates = lg.rates[a:a + 1]
-            x0[i, 3:] = body_rates(lg.attitude[a:a + 1], rates)[0] if lg.rate_kind == "euler_rates" else rates[0]
+            x0[i, 3:] = lg.body_rates()[a]
             for j, axis in enumerate(AXES):
                 free[i, j] = axis in lg.free
             x0[i, 3:] *= free[i]
-            seg = lg.omega_rpm[a:b] * (math.pi / 30.0)
+            seg = rpm_to_rad_s(lg.omega_rpm[a:b])
             om[i, :len(seg)] = seg
             om[i, len(seg):] = seg[-1]
         return cls(logs, n, x0, om, free, np.array([lg.sample_time_s for lg in logs]),

@@ -30,6 +30,7 @@ import numpy as np
 
 from quad3dof.identification.params import AUTHORS_CONSTANTS
 from quad3dof.twin.model import AXES
+from quad3dof.twin.units import RAD_S_PER_RPM, RPM_PER_RAD_S
 
 SUPPORTED = ("lqir-dg", "lqir", "lqr", "pid")
 STATE = ("e", "e_dot", "int_e", "int_e_dot")
@@ -96,7 +97,7 @@ class RigChain:
         self.u_max = float(c.get("u_saturation", math.inf) or math.inf)
         self.t_int = float(c.get("integrator_enable_s", 0.0) or 0.0)
         self.t_int_yaw = float(c.get("yaw_integrator_enable_s", self.t_int) or self.t_int)
-        self.hover = float(c["hover_rpm"]) * math.pi / 30.0
+        self.hover = float(c["hover_rpm"]) * RAD_S_PER_RPM
         lo = c.get("omega_saturation_rpm", [1300, 6000])
         self.om_lo, self.om_hi = float(lo[0]), float(lo[1])
         self.inputs = np.array([AUTHORS_CONSTANTS["A3"], AUTHORS_CONSTANTS["B3"], AUTHORS_CONSTANTS["C2"]])
@@ -125,7 +126,7 @@ class RigChain:
         u1, u2, u3 = u / self.inputs
         u4 = 4.0 * self.hover**2
         om2 = np.array([(u4 + u3 + 2 * u2) / 4, (u4 - u3 + 2 * u1) / 4, (u4 + u3 - 2 * u2) / 4, (u4 - u3 - 2 * u1) / 4])
-        om = np.sqrt(np.maximum(om2, 0.0)) * 30.0 / math.pi
+        om = np.sqrt(np.maximum(om2, 0.0)) * RPM_PER_RAD_S
         return np.clip(om, self.om_lo, self.om_hi), u
 
 

@@ -19,6 +19,7 @@ from quad3dof.twin.errors import InputError
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import MODEL_PATH, Rig
 from quad3dof.twin.outputs import json_ready
+from quad3dof.twin.units import rpm_to_rad_s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +53,7 @@ def disturbance_torque(rig: Rig, traj: loop.Trajectory) -> np.ndarray:
     mx = Mixer(rig.rotors)
     sent = traj.omega_cmd_rpm
     without = np.clip(sent - traj.rotor_dist_rpm, rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm)
-    om_s, om_w = sent * np.pi / 30.0, without * np.pi / 30.0
+    om_s, om_w = rpm_to_rad_s(sent), rpm_to_rad_s(without)
     return traj.torque_dist_nm + (om_s**2 - om_w**2) @ mx.torque_matrix.T
 
 
@@ -65,12 +66,13 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
                  versions: dict | None = None, warn=sys.stderr,
                  perturbation: model.Perturbation | None = None, units: str = "acceleration",
-                 weights=None, should_stop=None) -> RunResult:
+                 weights=None, should_stop=None, observer=None) -> RunResult:
     """Run a scenario with optional overrides (variant, controller, plan fields).
 
     With a perturbation, the rig that runs is perturbed and the controller is designed for
     the unperturbed variant (model error, as on a real rig).  `should_stop` is passed to
-    loop.simulate (asked every tick; True ends the run as "interrupted").
+    loop.simulate (asked every tick; True ends the run as "interrupted"), and so is `observer`
+    (called every tick with the rows so far, e.g. to stream them to a viewer).
     """
     variant = variant or sc.variant
     name = controller or sc.controller
@@ -116,7 +118,8 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
                 "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}
     summary = {"settings": settings, "versions": versions or {}, "design": design.report}
     try:
-        traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)), should_stop=should_stop)
+        traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)), should_stop=should_stop,
+                             observer=observer)
         reason, interrupted = None, False
     except loop.DivergedRun as exc:
         traj, reason, interrupted = exc.trajectory, str(exc), False

@@ -8,7 +8,7 @@ import scipy.linalg
 
 from quad3dof.control import lqr
 from quad3dof.control.base import channel_models
-from quad3dof.twin import gamma, linear
+from quad3dof.twin import gamma, kinematics, linear
 
 from support import rig
 
@@ -95,7 +95,7 @@ def test_gamma_model_ode_matches_euler_equations():
 
     def euler(t, x):
         om = x[3:]
-        return np.concatenate([gamma.euler_rates(x[0], x[1], om),
+        return np.concatenate([kinematics.euler_rates(x[0], x[1], *om),
                                np.linalg.solve(tensor, torque - np.cross(om, tensor @ om + h))])
 
     t = np.linspace(0, 1.5, 151)

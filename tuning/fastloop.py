@@ -32,6 +32,7 @@ from quad3dof.twin.metrics import SATURATION_FULL_RPM
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import rotor_disturbance_rpm
+from quad3dof.twin.units import RAD_S_PER_RPM
 
 FRICTION_SMOOTH = 1e-3  # [rad/s], below it Coulomb friction is linear in the rate
 # Reassociation and fused multiply-add, but not the no-NaN/no-Inf flags: the divergence
@@ -112,7 +113,7 @@ def _run(gamma, mgh, friction, rotor, mixer, x0, ref, noise, rotor_dist, dt, nst
     full_rpm, pitch_limit = limits
     cmd = np.empty(4)
     b, d, dcg, ir, tau, lo, hi, hover = rotor
-    to_rad = math.pi / 30.0
+    to_rad = RAD_S_PER_RPM
     phi, th, psi, p, q, r = x0
     om = np.full(4, hover * to_rad)  # spin [rad/s] (gyroscopic terms)
     w2f = np.full(4, (hover * to_rad) ** 2)  # filtered Omega^2 (thrust, drag), as MuJoCo's FILTEREXACT

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from quad3dof.twin import kinematics
+
 GAMMA_NAMES = tuple(f"G{i}" for i in range(1, 12))
 
 
@@ -114,13 +116,6 @@ def rates_dot(gamma: Gamma, pqr, torque_nm, omega_r_rad_s: float) -> np.ndarray:
     ])
 
 
-def euler_rates(phi: float, theta: float, pqr) -> np.ndarray:
-    """Euler-angle rates from body rates, eq. (9) as printed [rad/s]."""
-    p, q, r = pqr
-    sp, cp, tt, ct = math.sin(phi), math.cos(phi), math.tan(theta), math.cos(theta)
-    return np.array([p + (q * sp + r * cp) * tt, q * cp - r * sp, (q * sp + r * cp) / ct])
-
-
 def gravity_torque(mgh_nm: float, phi: float, theta: float) -> np.ndarray:
     """Torque of a CG a distance h above the pivot, m g h (sin phi cos theta, sin theta, 0) [N m]."""
     return mgh_nm * np.array([math.sin(phi) * math.cos(theta), math.sin(theta), 0.0])
@@ -143,4 +138,4 @@ class GammaModel:
         phi, theta = x[0], x[1]
         pqr = x[3:6]
         tau = np.asarray(torque_nm, dtype=float) + gravity_torque(self.mgh_nm, phi, theta)
-        return np.concatenate([euler_rates(phi, theta, pqr), rates_dot(self.gamma, pqr, tau, omega_r_rad_s)])
+        return np.concatenate([kinematics.euler_rates(phi, theta, *pqr), rates_dot(self.gamma, pqr, tau, omega_r_rad_s)])

@@ -2,9 +2,11 @@
 
 ZYX Euler angles (phi, theta, psi) [rad]; body rates (p, q, r) and Euler-angle rates
 (phi_dot, theta_dot, psi_dot) [rad/s].  Both functions take scalars or equal-shaped numpy
-arrays (numpy ufuncs only), so the per-tick loop, the log readers and the compiled
-kernels (numba compiles these same functions: `identification.fastsim`,
-`tuning.fastloop`) all use this source.
+arrays (numpy ufuncs only): the MuJoCo state mapping (`twin.state`), the loop's Euler-rate
+AHRS, the Gamma model's ODE and every log reader use them.  The two numba kernels
+(`identification.fastsim`, `tuning.fastloop`) fuse eq. (9) into their integration step to
+share sin and cos with the dynamics; their tests hold them to the numpy reference and to
+MuJoCo.
 """
 
 from __future__ import annotations

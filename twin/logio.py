@@ -17,9 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from quad3dof.twin import kinematics
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import Trajectory
 from quad3dof.twin.units import DEG_PER_RAD
+from quad3dof.twin.variants import AXES
 
 REQUIRED = ("t_s", "phi_deg", "theta_deg", "psi_deg", "p_dps", "q_dps", "r_dps",
             "omega1_rpm", "omega2_rpm", "omega3_rpm", "omega4_rpm")
@@ -45,14 +47,6 @@ UNIT_RATIO_LIMIT = 10.0
 UNIT_MIN_CORRELATION = 0.8
 
 
-def euler_rates(attitude: np.ndarray, pqr: np.ndarray) -> np.ndarray:
-    """Euler-angle rates (n, 3) from ZYX angles and body rates (eq. 9) [rad/s]."""
-    phi, th = attitude[:, 0], attitude[:, 1]
-    p, q, r = pqr.T
-    s = q * np.sin(phi) + r * np.cos(phi)
-    return np.column_stack([p + s * np.tan(th), q * np.cos(phi) - r * np.sin(phi), s / np.cos(th)])
-
-
 def unit_mismatch(t_s: np.ndarray, attitude: np.ndarray, euler_dot: np.ndarray) -> tuple[int, float] | None:
     """(axis, k) of the first axis whose angle derivative is k times its Euler rate with k
     outside [1/UNIT_RATIO_LIMIT, UNIT_RATIO_LIMIT] (a degrees/radians mix-up), else None."""
@@ -73,8 +67,30 @@ def unit_mismatch(t_s: np.ndarray, attitude: np.ndarray, euler_dot: np.ndarray) 
     return None
 
 
-def _fmt(v: float) -> str:
-    return f"{v:.9g}"
+#: rows formatted by one `%` operation: enough that the per-call cost vanishes, few enough that
+#: a chunk's Python floats stay small (4096 rows x 28 columns, about 4 MB).
+CSV_CHUNK_ROWS = 4096
+
+
+def csv_rows(table: np.ndarray) -> str:
+    """Rows of a (n, m) table as CSV lines, every value exactly as f"{v:.9g}" writes it.
+
+    `"%.9g" % v` and `format(v, ".9g")` are the same routine (CPython's PyOS_double_to_string,
+    correctly rounded, "nan", "inf", "-0", exponents as "1e-05"), so one `%` over a chunk of
+    rows gives the bytes of the per-value loop without a Python call per value.
+    """
+    table = np.asarray(table, dtype=float)
+    if table.ndim != 2:
+        raise ValueError(f"csv_rows: a (n, m) table, got shape {table.shape}")
+    n, m = table.shape
+    if m == 0:
+        return "\n" * n
+    line = ",".join(["%.9g"] * m) + "\n"
+    parts = []
+    for i in range(0, n, CSV_CHUNK_ROWS):
+        block = table[i:i + CSV_CHUNK_ROWS]
+        parts.append((line * len(block)) % tuple(block.ravel().tolist()))
+    return "".join(parts)
 
 
 def trajectory_csv(traj: Trajectory) -> str:
@@ -82,42 +98,69 @@ def trajectory_csv(traj: Trajectory) -> str:
     cols = [traj.t_s[:, None], traj.measured * DEG_PER_RAD, traj.omega_cmd_rpm, traj.ref * DEG_PER_RAD,
             traj.state * DEG_PER_RAD, traj.omega_rpm, traj.torque_cmd_nm, traj.saturated[:, None].astype(float)]
     table = np.hstack(cols)
-    out = io.StringIO()
-    out.write(",".join(REQUIRED + REFERENCE + TWIN_EXTRA) + "\n")
-    for row in table:
-        out.write(",".join(_fmt(v) for v in row) + "\n")
-    return out.getvalue()
+    return ",".join(REQUIRED + REFERENCE + TWIN_EXTRA) + "\n" + csv_rows(table)
 
 
 @dataclasses.dataclass(frozen=True)
-class RigLog:
-    """A log in SI units.
+class Log:
+    """A rig log in SI units and physical signs (the one log type: CSV logs, manifest-described
+    .mat logs and the twin's own runs all read into it).
 
     Attributes:
-        source: the file it came from.
+        source: the file (and the description entry it was read with).
         t_s: times (n,) [s], strictly increasing.
-        attitude: (phi, theta, psi) (n, 3) [rad], yaw as logged (wrapped).
-        rates: (p, q, r) (n, 3) [rad/s].
-        omega_rpm: commanded rotor speeds (n, 4) [rpm].
+        attitude: (phi, theta, psi) (n, 3) [rad]; locked axes as logged.
+        rates: rates (n, 3) [rad/s], gyro bias removed; see `rate_kind`.
+        rate_kind: "euler_rates" (phi_dot, theta_dot, psi_dot) or "body_rates" (p, q, r).
+        omega_rpm: rotor commands (n, 4) [rpm], or None when the log has none.
+        free: the free axes, roll-pitch-yaw order.
+        motors_on_s: when the rotor commands reach the ESCs [s] (0: from the start).
+        window: (start, stop) row range to fit: after leaving a stop, before reaching one.
+        rate_bias: the removed gyro bias per axis (3,) [rad/s].
         ref: set-points (n, 3) [rad] or None.
-        extra: other columns by name [file units].
+        description: the manifest entry it was read with (controller, reference, ...), or None.
+        extra: a CSV log's other columns by name [file units].
     """
 
     source: str
     t_s: np.ndarray
     attitude: np.ndarray
     rates: np.ndarray
-    omega_rpm: np.ndarray
-    ref: np.ndarray | None
-    extra: dict
+    rate_kind: str
+    omega_rpm: np.ndarray | None
+    free: tuple[str, ...]
+    motors_on_s: float
+    window: tuple[int, int]
+    rate_bias: np.ndarray
+    ref: np.ndarray | None = None
+    description: dict | None = None
+    extra: dict = dataclasses.field(default_factory=dict)
 
     @property
     def sample_time_s(self) -> float:
-        """Median row spacing [s]."""
-        return float(np.median(np.diff(self.t_s))) if len(self.t_s) > 1 else 0.0
+        """Row spacing [s]."""
+        return float(self.t_s[1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
+
+    def body_rates(self) -> np.ndarray:
+        """(p, q, r) (n, 3) [rad/s], whatever the log holds."""
+        return kinematics.body_rates_rows(self.attitude, self.rates) if self.rate_kind == "euler_rates" else self.rates
+
+    def to_csv_text(self) -> str:
+        """The log in the rig-log CSV schema (deg, deg/s, rpm; body rates; yaw wrapped)."""
+        om = self.omega_rpm if self.omega_rpm is not None else np.full((len(self.t_s), 4), np.nan)
+        yaw = (np.degrees(self.attitude[:, 2]) + 180.0) % 360.0 - 180.0
+        cols = [self.t_s[:, None], np.degrees(self.attitude[:, :2]), yaw[:, None], np.degrees(self.body_rates()), om]
+        header = list(REQUIRED)
+        if self.ref is not None:
+            cols.append(np.degrees(self.ref))
+            header += list(REFERENCE)
+        table = np.hstack(cols)
+        lines = [",".join(header)]
+        lines += [",".join(f"{v:.9g}" for v in row) for row in table]
+        return "\n".join(lines) + "\n"
 
 
-def read_csv(path: Path | str) -> RigLog:
+def read_csv(path: Path | str) -> Log:
     """Read a CSV rig log, refusing anything malformed with InputError (file, row, column)."""
     path = Path(path)
     try:
@@ -179,7 +222,7 @@ def read_csv(path: Path | str) -> RigLog:
                              f"a rotor command of 0 or {lo:g} to {hi:g} rpm", f"{v:g}{hint}")
     deg = np.column_stack([col["phi_deg"], col["theta_deg"], col["psi_deg"]])
     pqr = np.radians(np.column_stack([col["p_dps"], col["q_dps"], col["r_dps"]]))
-    mix = unit_mismatch(t, np.radians(deg), euler_rates(np.radians(deg), pqr))
+    mix = unit_mismatch(t, np.radians(deg), kinematics.euler_rates_rows(np.radians(deg), pqr))
     if mix is not None:
         i, k = mix
         ang, rate = ("phi_deg", "theta_deg", "psi_deg")[i], ("p_dps", "q_dps", "r_dps")[i]
@@ -190,8 +233,7 @@ def read_csv(path: Path | str) -> RigLog:
                             else f" ({rate} in rad/s, or t_s not in seconds?)"))
     ref = np.radians(np.column_stack([col[c] for c in REFERENCE])) if all(c in col for c in REFERENCE) else None
     known = set(REQUIRED) | (set(REFERENCE) if ref is not None else set())
-    return RigLog(
-        source=str(path), t_s=t, attitude=np.radians(deg),
-        rates=np.radians(np.column_stack([col["p_dps"], col["q_dps"], col["r_dps"]])),
-        omega_rpm=np.column_stack([col[f"omega{i}_rpm"] for i in range(1, 5)]), ref=ref,
-        extra={h: col[h] for h in header if h not in known})
+    return Log(source=str(path), t_s=t, attitude=np.radians(deg), rates=pqr, rate_kind="body_rates",
+               omega_rpm=np.column_stack([col[f"omega{i}_rpm"] for i in range(1, 5)]), free=AXES, motors_on_s=0.0,
+               window=(0, len(t)), rate_bias=np.zeros(3), ref=ref,
+               extra={h: col[h] for h in header if h not in known})

@@ -6,12 +6,10 @@ Euler-angle rates; body rates follow from the inverse of eq. (9).  Locked axes r
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 
-from quad3dof.twin.gamma import euler_rates
+from quad3dof.twin import kinematics
 from quad3dof.twin.model import AXES, Rig
 
 
@@ -25,12 +23,8 @@ def attitude(rig: Rig, data: mujoco.MjData) -> np.ndarray:
         if a >= 0:
             e[i] = qpos[a]
             de[i] = qvel[rig.dof_adr[i]]
-    phi, theta = e[0], e[1]
-    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
-    return np.array([phi, theta, e[2],
-                     de[0] - de[2] * st,
-                     de[1] * cp + de[2] * sp * ct,
-                     -de[1] * sp + de[2] * cp * ct])
+    p, q, r = kinematics.body_rates(e[0], e[1], de[0], de[1], de[2])
+    return np.array([e[0], e[1], e[2], p, q, r])
 
 
 def set_attitude(rig: Rig, data: mujoco.MjData, euler_rad, body_rates_rad_s=(0.0, 0.0, 0.0)) -> None:
@@ -40,7 +34,7 @@ def set_attitude(rig: Rig, data: mujoco.MjData, euler_rad, body_rates_rad_s=(0.0
         ValueError: a non-zero angle or rate asked of a locked axis.
     """
     phi, theta, _ = (float(v) for v in euler_rad)
-    rates = euler_rates(phi, theta, [float(v) for v in body_rates_rad_s])
+    rates = kinematics.euler_rates(phi, theta, *(float(v) for v in body_rates_rad_s))
     for i, axis in enumerate(AXES):
         a = rig.qpos_adr[i]
         if a < 0:

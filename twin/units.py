@@ -12,12 +12,13 @@ import math
 import numpy as np
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)  # [rpm / (rad/s)]
+RAD_S_PER_RPM = math.pi / 30.0  # [(rad/s) / rpm]
 DEG_PER_RAD = 180.0 / math.pi
 
 
 def rpm_to_rad_s(omega_rpm):
     """Rotor speed [rpm] -> [rad/s]."""
-    return np.asarray(omega_rpm, dtype=float) / RPM_PER_RAD_S
+    return np.asarray(omega_rpm, dtype=float) * RAD_S_PER_RPM
 
 
 def rad_s_to_rpm(omega_rad_s):
