@@ -1,5 +1,6 @@
-"""Identification of the Gamma model from twin runs and rig logs (see the identification issue).
+"""Identification: rig logs read into one log type, the Gamma model fitted to them (the
+paper's NLS-TRR, compiled), parameter files, and the twin-against-rig comparison.
 
-Readers, the trust-region-reflective fit and TCACS land here; the twin's analytic Gamma
-(the fit's known truth) is `quad3dof.twin.linear.rig_gamma`.
+The twin's analytic Gamma (the fit's known truth on its own runs) is
+`quad3dof.twin.linear.rig_gamma`.
 """

@@ -16,7 +16,7 @@
 <mujoco model="quad3dof">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
 
-  <!-- 1 ms physics (issue 2); implicitfast integrates the rotor velocity servos
+  <!-- 1 ms physics; implicitfast integrates the rotor velocity servos
        implicitly, so their stiffness does not limit the step. -->
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81">
     <flag contact="disable"/>
@@ -30,7 +30,7 @@
     <!-- rig-data/README.md: the Simulink chain saturates commands to [1300, 6000] rpm -->
     <numeric name="omega_range_rpm" data="1300 6000"/>    <!-- [rpm] -->
     <!-- first-order motor lag: an assumption (no rotor speed is measured on the rig);
-         identification (issue 4) replaces it.  Thrust actuators use it as dynprm and the
+         identification should replace it.  Thrust actuators use it as dynprm and the
          rotor spin servos use kv = I_rotor / tau. -->
     <numeric name="motor_tau_s" data="0.02"/>             <!-- [s] -->
     <!-- visual geometry only (twin/meshes.py) -->

@@ -1,4 +1,4 @@
-"""The bad-input battery (issue 6): every input surface refuses malformed input.
+"""The bad-input battery: every input surface refuses malformed input.
 
 Each case builds one malformed input in tmp_path (derived from a shipped scenario, a
 sample CSV log, a real .mat log and its manifest entry, a parameter or a gains file),
@@ -22,6 +22,9 @@ import scipy.io
 from quad3dof.cli import main
 from quad3dof.twin.errors import InputError
 from support import REPO, SHARED
+
+if not SHARED.is_dir():
+    pytest.skip(f"needs {SHARED} (rig-data, logs/sample): its cases are made from them", allow_module_level=True)
 
 SAMPLE = SHARED / "logs" / "sample"
 RIG = SHARED / "rig-data"

@@ -13,7 +13,7 @@ from quad3dof.control import authors, designs, game, lqr, registry
 from quad3dof.control.base import ChannelModel
 from quad3dof.scenarios import loader, runner
 
-from support import SHARED, rig
+from support import SHARED, needs_shared, rig
 
 DOUBLE_INTEGRATOR = ChannelModel(a=np.array([[0.0, 0.0], [1.0, 0.0]]), b=np.array([[1.0], [0.0]]))
 R, RD = 1.0, 1.2764
@@ -94,6 +94,7 @@ def _manifest_controllers(name):
     return [log["controller"] for log in doc["log"] if log.get("controller", {}).get("name") == name]
 
 
+@needs_shared
 def test_authors_design_reproduces_the_rig_files_gains():
     """The open-loop Nash RDEs with the stored weights give the gains stored in the rig's files."""
     found = 0
@@ -135,7 +136,8 @@ def test_integral_controllers_settle_with_the_added_mass():
     assert _window_error(res, 35.0, 40.0).max() > 1.0
 
 
-@pytest.mark.parametrize("scenario", ["regulation", "tracking", "disturbance", "uncertainty"])
+@pytest.mark.parametrize("scenario", ["regulation"] + [pytest.param(s, marks=pytest.mark.slow)
+                                                     for s in ("tracking", "disturbance", "uncertainty")])
 def test_every_controller_passes_every_scenario(scenario):
     sc = loader.find(scenario)
     for c in registry.NAMES:

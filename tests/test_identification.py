@@ -15,7 +15,9 @@ from quad3dof.twin import linear
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE1_INERTIA, TABLE1_ROTOR_INERTIA, Gamma
 
-from support import SHARED, rig
+from support import SHARED, needs_shared, rig
+
+pytestmark = needs_shared
 
 SAMPLE = SHARED / "logs" / "sample"
 RIG = SHARED / "rig-data"

@@ -140,7 +140,7 @@ def test_signal_leaves_a_readable_partial_run(tmp_path, children, sig, code):
     assert 0 < rows < 180000
     assert summary["metrics"]["duration_s"] == pytest.approx(rows / 50.0)
     reader = RrdReader(str(out / "regulation.rrd"))
-    n = sum(c.num_rows for c in reader.stream().to_chunks() if str(c.entity_path) == "/angles/roll")
+    n = sum(c.num_rows for c in reader.stream().to_chunks() if str(c.entity_path) == "/angles/roll_deg")
     assert n == rows  # the recording holds the run up to the interruption
     assert not list(out.glob(".*.part"))
 
@@ -178,13 +178,14 @@ def _sigterm_after_start(children, cwd, started: str, *args: str) -> str:
     return err
 
 
+@pytest.mark.slow
 def test_sigterm_stops_a_comparison_and_keeps_the_finished_runs(tmp_path, children):
     comp = tmp_path / "long.toml"
     comp.write_text('kind = "comparison"\nname = "long"\ncontrollers = ["lqr", "pid"]\n'
                     'scenarios = ["regulation"]\nsamples = 50\nseed = 0\n')
     out = tmp_path / "out"
-    err = _sigterm_after_start(children, tmp_path, "100 runs in 2 processes",
-                               "run", str(comp), "--jobs", "2", "--duration", "20", "--out", str(out))
+    _sigterm_after_start(children, tmp_path, "100 runs in 2 processes",
+                         "run", str(comp), "--jobs", "2", "--duration", "20", "--out", str(out))
     summary = json.loads((out / "long.json").read_text())
     assert summary["complete"] is False and summary["runs_total"] == 100
     assert summary["runs_done"] == len(summary["runs"]) < 100

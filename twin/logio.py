@@ -176,7 +176,8 @@ def read_csv(path: Path | str) -> Log:
         raise InputError(f"{path}: header", "unique column names", ", ".join(dupes))
     missing = [c for c in REQUIRED if c not in header]
     if missing:
-        raise InputError(f"{path}: header", f"column {missing[0]} (required: {', '.join(REQUIRED)})", "missing")
+        raise InputError(f"{path}: header", f"column {missing[0]} (required: {', '.join(REQUIRED)})",
+                         "missing (the header has: " + ", ".join(header) + ")")
     body = [r for r in rows[1:] if any(c.strip() for c in r)]
     if not body:
         raise InputError(str(path), "at least one data row", "none")
