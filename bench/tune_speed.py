@@ -64,7 +64,6 @@ def main() -> None:
     res = runner.run_scenario(sc, controller="lqir-dg", plan_changes={"duration_s": args.duration, "record_poses": False},
                               warn=None)
     t_mj = time.perf_counter() - t0
-    m = res.summary["metrics"]
     c_mj = tune.run_cost(task, res)
     steps = plan.n_ticks() * 20
     budget = 15 * 10000

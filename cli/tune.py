@@ -51,7 +51,8 @@ def tune(args) -> int:
                                  settings={"task": dataclasses.asdict(task), **settings}, versions=versions())
         tomlfile.write(out, doc, "quad3dof tune result: load with --gains FILE (run, gains)")
     print(f"tuned {args.controller} on {', '.join(scenarios)} ({args.cost}): best cost {result.fun:.6g} after "
-          f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, {args.jobs} jobs); "
+          f"{result.nfev} evaluations in {elapsed:.1f} s ({result.nfev / elapsed:.1f} evaluations/s, "
+          f"{args.jobs} jobs); "
           f"{result.message} -> {out}" + ("" if args.no_record else f" and {out.with_suffix('.rrd')}"))
     if stop.signum is not None:
         sys.stderr.write(f"quad3dof: tune interrupted by {stop.name} after {result.nit} iterations; {out} holds the "

@@ -53,7 +53,8 @@ class ChannelModel:
         object.__setattr__(self, "b", b)
 
 
-def channel_models(gamma: Gamma, mgh_nm=(0.0, 0.0), damping=(0.0, 0.0, 0.0)) -> tuple[ChannelModel, ...]:
+def channel_models(gamma: Gamma, mgh_nm=(0.0, 0.0),
+                   damping=(0.0, 0.0, 0.0)) -> tuple[ChannelModel, ChannelModel, ChannelModel]:
     """Per-channel design models (roll, pitch, yaw) with unit input gain.
 
     The pendulum and damping terms are scaled by the channel's own inverse inertia
@@ -61,8 +62,9 @@ def channel_models(gamma: Gamma, mgh_nm=(0.0, 0.0), damping=(0.0, 0.0, 0.0)) -> 
     """
     inv = (gamma.G3, gamma.G8, gamma.G11)
     grav = (mgh_nm[0], mgh_nm[1], 0.0)
-    return tuple(ChannelModel(a=np.array([[-damping[i] * inv[i], grav[i] * inv[i]], [1.0, 0.0]]),
-                              b=np.array([[1.0], [0.0]])) for i in range(3))
+    roll, pitch, yaw = (ChannelModel(a=np.array([[-damping[i] * inv[i], grav[i] * inv[i]], [1.0, 0.0]]),
+                                     b=np.array([[1.0], [0.0]])) for i in range(3))
+    return roll, pitch, yaw
 
 
 def acceleration_to_torque(gamma: Gamma) -> np.ndarray:

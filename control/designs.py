@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import control as ct  # python-control
 import numpy as np
@@ -28,7 +29,7 @@ from quad3dof.control.dobc import Dobc, DobcGains
 from quad3dof.control.feedback import MimoFeedback, StateFeedback
 from quad3dof.control import registry
 from quad3dof.control.pid import Pid, PidGains
-from quad3dof.control.registry import GAMMA_SOURCES, INPUT_UNITS, MIN_RATE_HZ, PRESETS
+from quad3dof.control.registry import GAMMA_SOURCES, INPUT_UNITS, PRESETS
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE10, Gamma
 from quad3dof.twin.linear import hover_physics, rig_gamma
@@ -93,10 +94,16 @@ TWIN = {
 }
 # Paper preset.  Yaw: the paper gives no PID yaw gains; the twin's yaw gains are used.
 # ADRC: the rig's b0 = 1, omega_c = 5, omega_o = 50 rad/s (manifest), here on radians.
+def _table8_weights(n: int, r_d: float | None = None) -> StateWeights:
+    """Table 8's weights on the first n of (rate, angle, integral), per channel."""
+    roll, pitch, yaw = (table8_3state(a)[:n] for a in CHANNELS)
+    return StateWeights(roll, pitch, yaw, r_d=r_d)
+
+
 PAPER = {
-    "lqr": StateWeights(*(table8_3state(a)[:2] for a in CHANNELS)),
-    "lqir": StateWeights(*(table8_3state(a) for a in CHANNELS)),
-    "lqir-dg": StateWeights(*(table8_3state(a) for a in CHANNELS), r_d=TABLE8_RD),
+    "lqr": _table8_weights(2),
+    "lqir": _table8_weights(3),
+    "lqir-dg": _table8_weights(3, r_d=TABLE8_RD),
     "pid": PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0), tau_d_s=0.02, u_max=12.0),
     "adrc": AdrcGains(omega_c=(5.0, 5.0, 5.0), omega_o=(50.0, 50.0, 50.0), u_max=12.0),
     "dobc": DobcGains(PidGains(kp=(18.0, 22.0, 6.0), ki=(6.0, 15.0, 1.0), kd=(9.0, 16.0, 5.0), u_max=12.0)),
@@ -135,7 +142,8 @@ def design_model(rig: Rig, gammas: str | DesignModel = "model") -> DesignModel:
         raise InputError("gammas", f"one of {', '.join(GAMMA_SOURCES)} or an identified parameter file", gammas)
     if gammas == "paper":
         return DesignModel(TABLE10, channel_models(TABLE10), "paper")
-    full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass") else "nominal")
+    full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass")
+                                                else "nominal")
     hp = hover_physics(full)
     g = rig_gamma(full)
     return DesignModel(g, channel_models(g, hp.mgh_nm, hp.damping), "model")
@@ -180,7 +188,9 @@ def _rho(ad, bd, k) -> float:
 
 def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float, sampled: bool,
                     units: str, u_max: float | None) -> Design:
-    rows, report, stable = [], {}, True
+    rows: list[np.ndarray] = []
+    report: dict[str, Any] = {}
+    stable = True
     input_gain = {"roll": dm.gamma.G3, "pitch": dm.gamma.G8, "yaw": dm.gamma.G11}
     for axis, ch in zip(CHANNELS, dm.channels):
         q = getattr(w, axis)
@@ -192,7 +202,7 @@ def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float
         else:
             a, b = ch_u.a, ch_u.b
             ad, bd = lqr.discrete(ch_u, period_s)
-        entry = {}
+        entry: dict[str, Any] = {}
         if name == "lqir-dg":
             cont = game.lqir_dg(a, b, q, w.r, w.r_d)
             k, poles = cont.K, cont.poles
@@ -230,7 +240,8 @@ def _authors(dm: DesignModel, period_s: float, u_max: float | None, pendulum: bo
     model, pendulum=True, the 15 s horizon gives gains that put the twin on its stops)."""
     lw = np.array(AUTHORS_WEIGHTS_LOG10)
     r_d = 10.0 ** lw[8]
-    rows, report = [], {}
+    rows: list[np.ndarray] = []
+    report: dict[str, Any] = {}
     qs = {"roll": 10.0 ** lw[0:4], "pitch": 10.0 ** lw[4:8], "yaw": np.array(TABLE8["yaw"][:3] + (0.976,))}
     for axis, ch in zip(CHANNELS, dm.channels):
         a, b = authors.double_integrator_4state(float(ch.a[0, 1]) if pendulum else 0.0)
@@ -282,6 +293,8 @@ def _mimo(w: StateWeights, dm: DesignModel, period_s: float, sampled: bool) -> D
     q = scipy.linalg.block_diag(*(np.diag(getattr(w, axis)) for axis in CHANNELS))
     ginv = dm.gamma.input_matrix
     r_u = ginv.T @ (w.r * np.eye(3)) @ ginv
+    if w.r_d is None:  # the per-channel game refuses it too (R_d must be positive definite)
+        raise ValueError("R_d must be positive definite, got None (the game needs a disturbance weight)")
     rd_u = ginv.T @ (w.r_d * np.eye(3)) @ ginv
     cont = game.lqir_dg(a, b, q, r_u, rd_u)
     big = np.zeros((12, 12))
@@ -299,6 +312,7 @@ def _mimo(w: StateWeights, dm: DesignModel, period_s: float, sampled: bool) -> D
     # the per-channel design of the same weights, in torques, for comparison
     per = _state_feedback("lqir-dg", w, dm, period_s, sampled, "acceleration", None)
     k_per = np.zeros((3, 9))
+    assert isinstance(per.controller, StateFeedback)  # what _state_feedback designs
     for i in range(3):
         k_per[:, 3 * i:3 * i + 3] = dm.to_torque[:, [i]] @ per.controller.gains[[i], :3]
     report = {"K": cont.K.tolist(), "K_d": cont.K_d.tolist(), "K_sampled": disc.K.tolist(),

@@ -47,7 +47,7 @@ class Dobc:
         self.period_s = positive(period_s, "period_s")
         self._alpha = self.period_s * gains.omega_q / (1.0 + self.period_s * gains.omega_q)
         self._d = np.zeros(3)
-        self._prev_rate = None
+        self._prev_rate: np.ndarray | None = None
         self._prev_a = np.zeros(3)
 
     def reset(self) -> None:

@@ -69,7 +69,11 @@ def _check(a, b, q, r, r_d, b_d):
     a = matrix(a, (n, n), "A")
     b = np.asarray(b, dtype=float).reshape(n, -1)
     b = matrix(b, (n, b.shape[1]), "B")
-    b_d = b if b_d is None else matrix(np.asarray(b_d, dtype=float).reshape(n, -1), (n, np.asarray(b_d).reshape(n, -1).shape[1]), "B_d")
+    if b_d is None:
+        b_d = b
+    else:
+        b_d = np.asarray(b_d, dtype=float).reshape(n, -1)
+        b_d = matrix(b_d, (n, b_d.shape[1]), "B_d")
     m, md = b.shape[1], b_d.shape[1]
     q = weight(q, n, "Q")
     r = weight(r, m, "R", definite=True)
@@ -116,7 +120,8 @@ def _finish(a, b, b_d, r, r_d, p, discrete: bool, same_input: bool) -> GameDesig
         worst = a - b @ k + b_d @ k_d
         if np.max(np.linalg.eigvals(worst).real) >= 0:
             raise InfeasibleGame("the loop under the worst-case disturbance is not stable: no saddle point")
-        margin = float(np.linalg.eigvalsh(r_d - r).min()) if same_input else float(-np.max(np.linalg.eigvals(worst).real))
+        margin = (float(np.linalg.eigvalsh(r_d - r).min()) if same_input
+                  else float(-np.max(np.linalg.eigvals(worst).real)))
         poles = np.linalg.eigvals(a - b @ k)
     return GameDesign(K=k, K_d=k_d, P=p, poles=poles, saddle_margin=margin, discrete=discrete)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -119,11 +120,14 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
             if lg.rate_kind != "euler_rates":  # to Euler rates, so that locked axes get exactly 0
                 rates = kinematics.euler_rates_rows(lg.attitude[a:a + 1], rates)
             pqr = kinematics.body_rates_rows(att, np.where(free, rates, 0.0))[0]
-            x0 = [math.degrees(v) for v in att[0]]
-            w0 = [math.degrees(v) for v in pqr]
+            if lg.omega_rpm is None:  # (fit.unusable_reason leaves such logs out)
+                raise ValueError(f"{lg.source}: no rotor commands to replay")
+            roll0, pitch0, yaw0 = (math.degrees(v) for v in att[0])
+            p0, q0, r0 = (math.degrees(v) for v in pqr)
             rate = 1.0 / lg.sample_time_s
-            plan = loop.RunPlan(duration_s=(b - a) / rate, rate_hz=rate, attitude0_deg=tuple(x0), rates0_dps=tuple(w0),
-                                omega0_rpm=tuple(lg.omega_rpm[a]), ahrs=AhrsConfig.noiseless(), record_poses=False)
+            plan = loop.RunPlan(duration_s=(b - a) / rate, rate_hz=rate, attitude0_deg=(roll0, pitch0, yaw0),
+                                rates0_dps=(p0, q0, r0), omega0_rpm=tuple(lg.omega_rpm[a]),
+                                ahrs=AhrsConfig.noiseless(), record_poses=False)
             try:
                 traj = loop.simulate(rig, plan, loop.Playback(lg.omega_rpm[a:b]))
             except loop.DivergedRun as exc:
@@ -181,7 +185,7 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
                          "between the stops)", "a shorter log or window")
     predict = predict_gamma if which == "gamma" else predict_twin
     preds = predict(logs, values, None)
-    result = {"model": which, "logs": score(logs, preds), "skipped": skipped}
+    result: dict[str, Any] = {"model": which, "logs": score(logs, preds), "skipped": skipped}
     if horizon_s is not None:
         result["horizon_s"] = horizon_s
         result["horizon_logs"] = score(logs, predict(logs, values, horizon_s))
@@ -199,7 +203,8 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
 
     The twin is the calibrated one (values from a fit) or `nominal` (values None); each run
     starts from the log's first row and lasts as long as the log; the AHRS streams
-    Euler-angle rates like the UM7, with the gyro bias the reader measured on the log.  Scores cover the rows after the motors start.
+    Euler-angle rates like the UM7, with the gyro bias the reader measured on the log.  Scores cover the
+    rows after the motors start.
 
     Returns:
         (scores, skipped): one score per re-run log; the logs that could not be re-run, with why.
@@ -209,9 +214,10 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
     scores, skipped = [], []
     for lg in logs:
         why = rig_chain.supported(lg.description)
-        if why is not None:
+        if why is not None or lg.description is None:  # (supported() refuses a log without a description)
             skipped.append({"path": lg.source, "reason": why})
             continue
+        desc = lg.description
         spec = model.build_spec("nominal", free=lg.free)[0] if values is None else calibrated_spec(values, lg.free)
         rate = 1.0 / lg.sample_time_s
         # a row spacing the physics step does not divide (data_film_1: 22.5 ms) gets the
@@ -223,21 +229,23 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
         except InputError as exc:
             skipped.append({"path": lg.source, "reason": f"its row spacing {lg.sample_time_s:g} s: {exc}"})
             continue
-        x0 = tuple(math.degrees(lg.attitude[0, i]) if a in lg.free else 0.0 for i, a in enumerate(AXES))
+        x0: tuple[float, float, float] = model.per_axis(
+            [math.degrees(lg.attitude[0, i]) if a in lg.free else 0.0 for i, a in enumerate(AXES)])
         for i, a in enumerate(AXES):  # the twin's stops: a log that starts beyond one starts on it
             lim = rig.limits_rad[i]
             if lim is not None and a in lg.free:
-                x0 = tuple(min(max(v, math.degrees(lim[0]) + 0.1), math.degrees(lim[1]) - 0.1) if j == i else v
-                           for j, v in enumerate(x0))
+                x0 = model.per_axis([min(max(v, math.degrees(lim[0]) + 0.1), math.degrees(lim[1]) - 0.1)
+                                     if j == i else v for j, v in enumerate(x0)])
         t_rel = lg.t_s - lg.t_s[0]
-        ref = rig_chain.reference_rad(lg.description, lg.t_s)
+        ref = rig_chain.reference_rad(desc, lg.t_s)
         from quad3dof.twin.schedule import Setpoint
 
         plan = loop.RunPlan(duration_s=len(lg.t_s) / rate, rate_hz=rate, attitude0_deg=x0,
                             ahrs=AhrsConfig(angle_noise_deg=0.0, rate_noise_dps=0.0, rates="euler",
-                                            rate_bias_dps=tuple(float(v) for v in np.degrees(lg.rate_bias))),
+                                            rate_bias_dps=model.per_axis([float(v)
+                                                                          for v in np.degrees(lg.rate_bias)])),
                             record_poses=False, setpoint=Setpoint())
-        commander = _WithReference(rig_chain.RigChain(lg.description, lg.sample_time_s, lg.motors_on_s - lg.t_s[0]), ref)
+        commander = _WithReference(rig_chain.RigChain(desc, lg.sample_time_s, lg.motors_on_s - lg.t_s[0]), ref)
         try:
             traj = loop.simulate(rig, plan, commander)
             status = "completed"

@@ -10,6 +10,7 @@ whether the logs identify it; an unconverged fit raises FitError.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -296,9 +297,10 @@ def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), const
     return identify_once(logs, gamma0, extras, constants, names, initial, b_source, max_nfev)
 
 
-def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), constants: im.Constants = im.Constants(),
-             names: tuple[str, ...] | None = None, initial: dict[str, float] | None = None,
-             b_source: str = "paper Table 1", max_nfev: int = 200) -> FitResult:
+def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (),
+                  constants: im.Constants = im.Constants(), names: tuple[str, ...] | None = None,
+                  initial: dict[str, float] | None = None, b_source: str = "paper Table 1",
+                  max_nfev: int = 200) -> FitResult:
     """Fit the Gamma model (and extras) to logs jointly with least_squares(method='trf').
 
     Args:
@@ -326,11 +328,12 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
         for n in im.EXTRA_GROUPS[g]:
             if n.startswith(("c_", "f_")):
                 values[n] = 0.1
-    values.update({k: v for k, v in (initial or {}).items() if not (k in names and k.startswith(("c_", "f_", "tau")) and v == 0)})
+    values.update({k: v for k, v in (initial or {}).items()
+                   if not (k in names and k.startswith(("c_", "f_", "tau")) and v == 0)})
     if initial is None or not any(k in initial for k in INPUT_GAIN.values()):
-        for k, v in initial_input_gains(logs, constants).items():
-            if k in names:
-                values[k] = v
+        for gain, v in initial_input_gains(logs, constants).items():
+            if gain in names:
+                values[gain] = v
     batch = im.Batch.pack(logs)
     x0 = np.array([values[n] for n in names])
     bounds = np.array([bounds_for(n, v if v != 0 else 1.0) if n in ("G3", "G8", "G11") else bounds_for(n, v)
@@ -427,8 +430,8 @@ def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), 
                      b_fixed=(constants.b, b_source))
 
 
-def to_document(result: FitResult, logs: list[Log], extras: tuple[str, ...], skipped: list[tuple[str, str]] = ()
-                ) -> dict:
+def to_document(result: FitResult, logs: list[Log], extras: tuple[str, ...],
+                skipped: Sequence[tuple[str, str]] = ()) -> dict:
     """The result file as a TOML document: the fit, every model value, the fitted parameters
     with intervals, units and why any is not identifiable, the fit per log and the logs left out."""
     return {"fit": {"method": "scipy.optimize.least_squares, trf", "cost": result.cost, "nfev": result.nfev,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
+from collections.abc import Sequence
 from pathlib import Path
 
 from quad3dof.identification import logs
@@ -77,7 +78,7 @@ def read_all(path: Path | str, kind: str | None = None, pattern: str | None = No
     return [read_entry(e, path.parent, f"{path}: {e['file']}") for e in chosen]
 
 
-def read_described(path: Path | str, files: list[Path | str]) -> list[logs.Log]:
+def read_described(path: Path | str, files: Sequence[Path | str]) -> list[logs.Log]:
     """Read .mat files through their entries in a manifest (each must be described there)."""
     path = Path(path)
     entries = load(path)

@@ -46,7 +46,8 @@ def load(path: Path | str, base: dict[str, float]) -> dict[str, float]:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise InputError(f"{path}: values.{k}", "a finite number", v)
         if not abs(v) <= MAX_MAGNITUDE:
-            raise InputError(f"{path}: values.{k}", f"a magnitude <= {MAX_MAGNITUDE:g} ({im.UNITS.get(k, 'SI units')})", v)
+            raise InputError(f"{path}: values.{k}",
+                             f"a magnitude <= {MAX_MAGNITUDE:g} ({im.UNITS.get(k, 'SI units')})", v)
         if k in POSITIVE and not v > 0:
             raise InputError(f"{path}: values.{k}", POSITIVE[k], v)
         if k in NON_NEGATIVE and not v >= 0:
@@ -116,6 +117,6 @@ def design_model_file(path: Path | str):
         InputError: the file is not a valid parameter file (named by file and field).
     """
     vals = load(path, im.default_values(linear.rig_gamma(model.build("nominal"))))
-    chans = tuple(ChannelModel(a=np.array([[-vals[f"c_{ax}"], vals.get(f"k_{ax}", 0.0)], [1.0, 0.0]]),
-                               b=np.array([[1.0], [0.0]])) for ax in CHANNELS)
-    return DesignModel(im.gamma_of(vals), chans, str(path))
+    roll, pitch, yaw = (ChannelModel(a=np.array([[-vals[f"c_{ax}"], vals.get(f"k_{ax}", 0.0)], [1.0, 0.0]]),
+                                     b=np.array([[1.0], [0.0]])) for ax in CHANNELS)
+    return DesignModel(im.gamma_of(vals), (roll, pitch, yaw), str(path))

@@ -32,8 +32,8 @@ def run_table9(variant: str = "ideal", duration_s: float = DURATION_S, rate_hz: 
     out = []
     for name, free, x0, cmd in TABLE9:
         rig = model.build(variant, free=free)
-        att0 = tuple(v if a in free else 0.0 for v, a in zip(x0, model.AXES))
-        plan = loop.RunPlan(duration_s=duration_s, rate_hz=rate_hz, attitude0_deg=att0, omega0_rpm=cmd,
+        roll0, pitch0, yaw0 = (v if a in free else 0.0 for v, a in zip(x0, model.AXES))
+        plan = loop.RunPlan(duration_s=duration_s, rate_hz=rate_hz, attitude0_deg=(roll0, pitch0, yaw0), omega0_rpm=cmd,
                             ahrs=AhrsConfig.noiseless(), record_poses=False)
         n = plan.n_ticks()
         try:

@@ -29,7 +29,7 @@ def read_logs(paths: list[str], manifest_path: str | None = None, kind: str | No
         raise InputError(mats[0], "a .mat log named with --manifest (its layout lives there)", "no manifest")
     if manifest_path and (kind or pattern or not paths):
         out += manifest.read_all(manifest_path, kind=kind, pattern=pattern)
-    if mats:
+    if mats and manifest_path:  # (mats without a manifest were refused above)
         out += [lg for lg in manifest.read_described(manifest_path, mats) if lg.source not in {o.source for o in out}]
     out += [logs_lib.read_csv(p) for p in paths if Path(p).suffix.lower() != ".mat"]
     if not out:

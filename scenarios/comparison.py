@@ -14,6 +14,7 @@ import io
 import math
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,7 +43,8 @@ class PerturbationRanges:
     def draw(self, rng: np.random.Generator) -> Perturbation:
         """One perturbation."""
         k = self.inertia_pct / 100.0
-        return Perturbation(inertia_scale=tuple(float(v) for v in rng.uniform(1 - k, 1 + k, 3)),
+        ixx, iyy, izz = (float(v) for v in rng.uniform(1 - k, 1 + k, 3))
+        return Perturbation(inertia_scale=(ixx, iyy, izz),
                             cg_height_m=float(rng.uniform(*self.cg_height_m)),
                             friction_scale=float(rng.uniform(*self.friction_scale)),
                             motor_tau_s=float(rng.uniform(*self.motor_tau_s)))
@@ -101,14 +103,20 @@ def parse(src: str, doc: dict) -> Comparison:
             raise InputError(f"{src}: perturbation", "a table", p)
         for key, v in p.items():
             if key not in fields:
-                raise InputError(f"{src}: perturbation.{key}", f"a known key ({', '.join(sorted(fields))})", "unknown key")
-            ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0) if key == "inertia_pct" \
-                else (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                                  and math.isfinite(x) and x > 0 for x in v) and v[0] <= v[1])
+                raise InputError(f"{src}: perturbation.{key}", f"a known key ({', '.join(sorted(fields))})",
+                                 "unknown key")
+            if key == "inertia_pct":
+                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+            else:
+                ok = (isinstance(v, list) and len(v) == 2
+                      and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+                              for x in v)
+                      and v[0] <= v[1])
             if not ok:
                 raise InputError(f"{src}: perturbation.{key}",
                                  "a percentage >= 0" if key == "inertia_pct" else "[low, high] with 0 < low <= high", v)
-        pert = PerturbationRanges(**{k: (tuple(v) if isinstance(v, list) else float(v)) for k, v in p.items()})
+        ranges: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else float(v)) for k, v in p.items()}
+        pert = PerturbationRanges(**ranges)
     name = doc.get("name")
     if not isinstance(name, str) or not name:
         raise InputError(f"{src}: name", "a non-empty string", name)
@@ -189,7 +197,7 @@ def table(rows: list[dict]) -> dict:
     out: dict = {}
     for r in rows:
         out.setdefault(r["scenario"], {}).setdefault(r["controller"], []).append(r)
-    result = {}
+    result: dict[str, dict[str, dict]] = {}
     for s, by_c in out.items():
         result[s] = {}
         for c, rs in by_c.items():
@@ -208,7 +216,8 @@ def markdown(comp: Comparison, tab: dict) -> str:
              f"{comp.samples} samples per cell (seeds {comp.seed}..{comp.seed + comp.samples - 1}); RMSE is the mean "
              "of roll and pitch RMSE [deg] over each run.", ""]
     for s, by_c in tab.items():
-        lines += [f"## {s}", "", "| controller | median RMSE [deg] | IQR [deg] | median ITSE | median game cost | passed |",
+        lines += [f"## {s}", "",
+                  "| controller | median RMSE [deg] | IQR [deg] | median ITSE | median game cost | passed |",
                   "|---|---|---|---|---|---|"]
         for c, v in sorted(by_c.items(), key=lambda kv: kv[1]["rmse_median_deg"]):
             lines.append(f"| {c} | {v['rmse_median_deg']:.3f} | {v['rmse_q1_deg']:.3f} - {v['rmse_q3_deg']:.3f} | "

@@ -230,7 +230,8 @@ def parse(src: str, doc: dict) -> Scenario:
                    rotor_steps=tuple(rotor_steps), torque_pulses=tuple(pulses), ahrs=ahrs, seed=top.get("seed", 0),
                    faults=faultlib.parse(src, top.get("fault", [])))
     return Scenario(name=top["name"], description=top.get("description", ""), variant=top.get("variant", "nominal"),
-                    design_variant=top.get("design_variant"), controller=top.get("controller", "lqir-dg"), plan=plan, expect=Expect(**expect), source=src)
+                    design_variant=top.get("design_variant"), controller=top.get("controller", "lqir-dg"), plan=plan,
+                    expect=Expect(**expect), source=src)
 
 
 def load(path: Path | str) -> Scenario:

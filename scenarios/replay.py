@@ -60,10 +60,12 @@ def replay(log_path: Path | str, variant: str = "nominal", free: str | None = No
     except InputError as exc:
         raise InputError(f"{log_path}: column t_s (row spacing {float(dt.mean()):.6g} s)", exc.expected,
                          exc.found) from None
+    omega_rpm = log.omega_rpm
+    assert omega_rpm is not None  # read_csv requires the omega1..4_rpm columns
     x0 = np.where([a in rig.free for a in AXES], log.attitude[0], 0.0)
     w0 = np.where([a in rig.free for a in AXES], log.rates[0], 0.0)
     plan = loop.RunPlan(duration_s=len(log.t_s) / rate, rate_hz=rate, attitude0_deg=tuple(np.degrees(x0)),
-                        rates0_dps=tuple(np.degrees(w0)), omega0_rpm=tuple(log.omega_rpm[0]),
+                        rates0_dps=tuple(np.degrees(w0)), omega0_rpm=tuple(omega_rpm[0]),
                         ahrs=AhrsConfig.noiseless(), record_poses=record_poses)
     try:  # the log's first row must be a state the twin can start from
         loop.initial_data(rig, plan, rig.rotors.omega_mean_rpm)
@@ -71,7 +73,7 @@ def replay(log_path: Path | str, variant: str = "nominal", free: str | None = No
         raise InputError(f"{log_path}: row 2 ({exc.where})", exc.expected, exc.found) from None
     status, reason = "completed", None
     try:
-        traj = loop.simulate(rig, plan, loop.Playback(log.omega_rpm), should_stop=should_stop)
+        traj = loop.simulate(rig, plan, loop.Playback(omega_rpm), should_stop=should_stop)
     except loop.DivergedRun as exc:
         traj, status, reason = exc.trajectory, "diverged", str(exc)
     except loop.InterruptedRun as exc:

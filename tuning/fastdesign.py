@@ -67,7 +67,6 @@ def channel_gain(a, b, q, r, r_d):
         r: control weight.
         r_d: disturbance weight; 0 for the plain LQR (no game).
     """
-    n = a.shape[0]
     fail = np.empty(0)
     inv_r = 1.0 / r - (1.0 / r_d if r_d > 0.0 else 0.0)
     if inv_r <= 0.0:

@@ -158,7 +158,8 @@ def minimize(fun: Callable, bounds: Sequence[tuple[float, float]], *, n_ants: in
                     x = x_best + (sigma * rng.standard_normal(n)) @ frame
                     if np.any(x < lo) or np.any(x > hi):
                         continue  # redrawn whole, never clipped
-                    if len(t_x) and rejections < MAX_TABU_REJECTIONS and np.min(np.linalg.norm(t_x - x, axis=1)) < radius:
+                    if (len(t_x) and rejections < MAX_TABU_REJECTIONS
+                            and np.min(np.linalg.norm(t_x - x, axis=1)) < radius):
                         rejections += 1
                         continue
                     rejections = 0

@@ -21,6 +21,7 @@ import functools
 import math
 
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 from quad3dof.control import designs, lqr, registry
 from quad3dof.control.adrc import AdrcGains
@@ -184,7 +185,7 @@ class TuneOutcome:
         ant_points: the search points of those batches, (ants, n_var) each.
     """
 
-    result: object
+    result: OptimizeResult
     best_cost: list[float]
     ant_costs: list[np.ndarray]
     ant_points: list[np.ndarray]
@@ -223,7 +224,7 @@ def tune(task: Task, *, ants: int = 15, iterations: int = 20, tol: float = 1e-4,
         points.append(np.array(xs, dtype=float))
         return costs
 
-    def callback(res) -> None:
+    def callback(res: OptimizeResult) -> bool:
         history.append(float(res.fun))
         if progress:
             progress(res.nit, iterations, float(res.fun))

@@ -270,9 +270,9 @@ def _added_mass_inertial(inertial, mass_kg: float, pos_m: np.ndarray):
     (body frame); `inertial` is the same tuple before."""
     m0, c0, inertia0, iquat0 = inertial
     c0 = np.asarray(c0, dtype=float)
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.asarray(iquat0, dtype=float))
-    rot = rot.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, np.asarray(iquat0, dtype=float))
+    rot = flat.reshape(3, 3)
     tensor = rot @ np.diag(inertia0) @ rot.T  # about c0, body axes
     m1 = m0 + mass_kg
     c1 = (m0 * c0 + mass_kg * pos_m) / m1
@@ -340,13 +340,13 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
                 if f.kind == "ahrs-frozen":
                     hold[idx[1:]] = True
                 elif f.kind == "ahrs-slow":
-                    hold[idx[(idx - k0) % int(s) != 0]] = True
+                    hold[idx[(idx - idx[0]) % int(s) != 0]] = True  # idx[0] is k0
                 else:
                     hold[idx[_rng(seed, i).random(idx.size) < s]] = True
             sch.hold = hold if sch.hold is None else sch.hold | hold
             info["hold"] = hold
         elif f.kind == "ahrs-nan":
-            if sch.garbage_chan is None:
+            if sch.garbage_chan is None or sch.garbage_val is None:  # (always set together)
                 sch.garbage_chan = np.full(n, -1, dtype=np.int64)
                 sch.garbage_val = np.zeros(n)
             rng = _rng(seed, i)
@@ -364,7 +364,7 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
             extra[mask] = int(s) if f.kind == "latency" else _rng(seed, i).integers(0, int(s) + 1, idx.size)
             sch.delay += extra
         elif f.kind == "rotor-saturation":
-            if sch.lo is None:
+            if sch.lo is None or sch.hi is None:  # (always set together)
                 sch.lo, sch.hi = np.full((n, 4), lo0), np.full((n, 4), hi0)
             lo_f, hi_f = max(lo0, hover_rpm - s), min(hi0, hover_rpm + s)
             for r in f.rotors():
@@ -494,6 +494,7 @@ def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req
             eff = int(np.count_nonzero(g & rejected)) if rejected is not None else 0
             ev = f"{int(g.sum())} garbage samples, {eff} rejected by the guard (the last good sample held)"
         elif f.kind in ("latency", "jitter"):
+            assert sch.delay is not None  # compile_faults set it for this fault
             j = k - sch.delay_base
             ok = j >= 0
             diff = np.abs(dly[k[ok]] - req[j[ok]]) if ok.any() else np.zeros((1, 4))
@@ -508,7 +509,7 @@ def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req
             ev = f"range [{lo_f:.0f}, {hi_f:.0f}] rpm; commands beyond it by up to {max(over.max(), 0.0):.4g} rpm"
         elif f.kind == "rotor-stuck":
             r = f.rotor - 1
-            before = dly[k, r] if sch.lo is None else np.clip(dly[k, r], sch.lo[k, r], sch.hi[k, r])
+            before = dly[k, r] if sch.lo is None or sch.hi is None else np.clip(dly[k, r], sch.lo[k, r], sch.hi[k, r])
             diff = np.abs(before - f.severity)
             eff = int(np.count_nonzero(diff > 0))
             ev = f"rotor {f.rotor} held at {f.severity:g} rpm, up to {diff.max():.4g} rpm from its command"
@@ -579,7 +580,7 @@ class AhrsFaults:
         if self._hold is not None and self._hold[k] and self._prev is not None:
             y = self._prev.copy()
         self._prev = y
-        if self._g_chan is not None and self._g_chan[k] >= 0:
+        if self._g_chan is not None and self._g_val is not None and self._g_chan[k] >= 0:
             y = y.copy()
             y[self._g_chan[k]] = self._g_val[k]
         # the sample guard: a non-finite or impossible sample never reaches the controller
@@ -632,7 +633,7 @@ class CommandFaults:
         self._dly.append(held)
         held = list(held)
         cut = None
-        if self._lo is not None:
+        if self._lo is not None and self._hi is not None:
             lo_k, hi_k = self._lo[k], self._hi[k]
             tight = [lo_k[i] if held[i] < lo_k[i] else hi_k[i] if held[i] > hi_k[i] else held[i] for i in range(4)]
             if tight != held:

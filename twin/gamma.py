@@ -138,4 +138,5 @@ class GammaModel:
         phi, theta = x[0], x[1]
         pqr = x[3:6]
         tau = np.asarray(torque_nm, dtype=float) + gravity_torque(self.mgh_nm, phi, theta)
-        return np.concatenate([kinematics.euler_rates(phi, theta, *pqr), rates_dot(self.gamma, pqr, tau, omega_r_rad_s)])
+        return np.concatenate([kinematics.euler_rates(phi, theta, *pqr),
+                               rates_dot(self.gamma, pqr, tau, omega_r_rad_s)])

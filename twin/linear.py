@@ -60,8 +60,8 @@ def hover_physics(rig: Rig) -> HoverPhysics:
     for body in ("quad", "pitch_ring"):  # what the roll and the pitch joint carry
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
         mgh.append(float(model.body_subtreemass[bid] * g * (data.subtree_com[bid][2] - pivot[2])))
-    damping = tuple(float(model.dof_damping[a]) if a >= 0 else 0.0 for a in rig.dof_adr)
-    return HoverPhysics(inertia=inertia, mgh_nm=(mgh[0], mgh[1]), damping=damping,
+    roll_d, pitch_d, yaw_d = (float(model.dof_damping[a]) if a >= 0 else 0.0 for a in rig.dof_adr)
+    return HoverPhysics(inertia=inertia, mgh_nm=(mgh[0], mgh[1]), damping=(roll_d, pitch_d, yaw_d),
                         rotor_inertia=rig.rotors.inertia)
 
 

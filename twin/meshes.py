@@ -114,7 +114,8 @@ def model_meshes(model: mujoco.MjModel) -> list[BodyMesh]:
         mujoco.mju_quat2Mat(mat, model.geom_quat[g])
         verts = verts @ mat.reshape(3, 3).T + model.geom_pos[g]
         body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g])
+        red, green, blue, alpha = (float(c) for c in model.geom_rgba[g])
         out.append(BodyMesh(body=body, name=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g),
                             vertices=verts, faces=np.array(model.mesh_face[fadr:fadr + nf], dtype=np.int32),
-                            rgba=tuple(float(c) for c in model.geom_rgba[g])))
+                            rgba=(red, green, blue, alpha)))
     return out

@@ -22,6 +22,7 @@ class Mixer:
     rotors: RotorConstants
     omega_mean_rpm: float | None = None
     _matrix: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
+    _hover2: float = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if tuple(self.rotors.spin) != (1, -1, 1, -1):

@@ -11,6 +11,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -277,7 +278,8 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path
         perturbation.apply(spec)
     free_axes = vs.free if free is None else parse_axes(free)
     if free is not None and variant not in ("nominal", "ideal", "added-mass") and set(free_axes) - set(vs.free):
-        raise InputError("free", f"a subset of the axes variant {variant!r} leaves free ({','.join(vs.free)})", ",".join(free_axes))
+        raise InputError("free", f"a subset of the axes variant {variant!r} leaves free ({','.join(vs.free)})",
+                         ",".join(free_axes))
     for axis in AXES:
         if axis not in free_axes:
             spec.delete(spec.joint(axis))  # welds the ring or body to its parent at 0
@@ -314,8 +316,25 @@ def _numeric(model: mujoco.MjModel, name: str) -> np.ndarray:
     return np.array(model.numeric_data[adr:adr + size])
 
 
+_T = TypeVar("_T")
+
+
+def per_axis(xs: Sequence[_T]) -> tuple[_T, _T, _T]:
+    """(roll, pitch, yaw) of a list built over AXES."""
+    roll, pitch, yaw = xs
+    return roll, pitch, yaw
+
+
+def per_rotor(xs: Sequence[_T]) -> tuple[_T, _T, _T, _T]:
+    """Rotors 1-4 of a list built over range(N_ROTORS)."""
+    r1, r2, r3, r4 = xs
+    return r1, r2, r3, r4
+
+
 def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -> Rig:
-    qpos_adr, dof_adr, limits = [], [], []
+    qpos_adr: list[int] = []
+    dof_adr: list[int] = []
+    limits: list[tuple[float, float] | None] = []
     for axis in AXES:
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, axis)
         if jid < 0:
@@ -325,7 +344,8 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
             continue
         qpos_adr.append(int(model.jnt_qposadr[jid]))
         dof_adr.append(int(model.jnt_dofadr[jid]))
-        limits.append(tuple(float(x) for x in model.jnt_range[jid]) if model.jnt_limited[jid] else None)
+        low, high = (float(x) for x in model.jnt_range[jid])
+        limits.append((low, high) if model.jnt_limited[jid] else None)
 
     b = float(_numeric(model, "thrust_factor_b")[0])
     d = float(_numeric(model, "drag_factor_d")[0])
@@ -351,7 +371,8 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
         gear = model.actuator_gear[ta]
         # the drag torque must follow the spin: CCW (spin up) -> reaction about +z_B
         if not np.allclose(gear[:3], [0, 0, -1]) or not math.isclose(gear[5], spins[-1] * d / b, rel_tol=1e-6):
-            raise InputError(f"model actuator thrust{i} gear", f"0 0 -1 0 0 {spins[-1] * d / b:.8g} (spin {spins[-1]:+d}, d/b)",
+            raise InputError(f"model actuator thrust{i} gear",
+                             f"0 0 -1 0 0 {spins[-1] * d / b:.8g} (spin {spins[-1]:+d}, d/b)",
                              " ".join(f"{g:.8g}" for g in gear))
     if max(arms) - min(arms) > 1e-9:
         raise InputError("model rotor bodies", "all four rotors at the same arm length", arms)
@@ -359,12 +380,14 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
         lagged = model.actuator_dyntype[ta] == mujoco.mjtDyn.mjDYN_FILTEREXACT
         if (tau_s > 0) != lagged or (lagged and not math.isclose(model.actuator_dynprm[ta, 0], tau_s, rel_tol=1e-9)):
             raise InputError(f"model actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ta)} dynprm",
-                             f"a filterexact lag equal to numeric motor_tau_s = {tau_s} s", float(model.actuator_dynprm[ta, 0]))
-    inertia = float(model.body_inertia[model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "rotor1")]][2])
+                             f"a filterexact lag equal to numeric motor_tau_s = {tau_s} s",
+                             float(model.actuator_dynprm[ta, 0]))
+    rotor1 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "rotor1")
+    inertia = float(model.body_inertia[model.jnt_bodyid[rotor1]][2])
     rotors = RotorConstants(
-        b=b, d=d, d_cg=arms[0], inertia=inertia, spin=tuple(spins),
+        b=b, d=d, d_cg=arms[0], inertia=inertia, spin=per_rotor(spins),
         omega_mean_rpm=float(_numeric(model, "omega_mean_rpm")[0]),
         omega_min_rpm=float(omega_range[0]), omega_max_rpm=float(omega_range[1]), tau_s=tau_s)
-    return Rig(model=model, variant=variant, free=free, qpos_adr=tuple(qpos_adr), dof_adr=tuple(dof_adr),
-               rotor_dof_adr=tuple(rotor_dof), thrust_act=tuple(thrust_act), spin_act=tuple(spin_act),
+    return Rig(model=model, variant=variant, free=free, qpos_adr=per_axis(qpos_adr), dof_adr=per_axis(dof_adr),
+               rotor_dof_adr=per_rotor(rotor_dof), thrust_act=per_rotor(thrust_act), spin_act=per_rotor(spin_act),
                quad_body=quad, rotors=rotors, limits_rad=tuple(limits))

@@ -49,8 +49,10 @@ def timestep_s(path: Path | str = MODEL_PATH) -> float:
         raise InputError(str(path), "a readable MJCF model", str(exc).splitlines()[0] if str(exc) else "unreadable") \
             from None
     option = root.find("option")
+    if option is None:
+        return 0.002
     try:
-        return float(option.get("timestep", "0.002")) if option is not None else 0.002
+        return float(option.get("timestep", "0.002"))
     except ValueError:
         raise InputError(f"{path}: option timestep", "a number [s]", option.get("timestep")) from None
 

@@ -1,0 +1,33 @@
+"""Lint and type check: `ruff check .` and `mypy` from the repository root, as the pre-commit
+hooks run them (configuration in pyproject.toml).  The tools come with the `dev` extra
+(pip install -e '.[test,dev]'); without them the tests skip."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def _tool(name: str) -> str:
+    exe = BIN / name  # the environment's own tool, not whatever else is on PATH
+    if not exe.exists():
+        pytest.skip(f"{name} is not installed next to {sys.executable} (pip install '.[dev]')")
+    return str(exe)
+
+
+def _run(cmd: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
+
+
+def test_ruff_check_passes():
+    res = _run([_tool("ruff"), "check", "."])
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_mypy_passes():
+    res = _run([_tool("mypy")])
+    assert res.returncode == 0, res.stdout + res.stderr
