@@ -286,6 +286,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     xpos, xquat = rec.xpos_view, rec.xquat_view  # views when the bodies are contiguous, else None
     lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
     rotor_dof, quad, pitch_limit = np.asarray(rig.rotor_dof_adr), rig.quad_body, math.radians(PITCH_LIMIT_DEG)
+    rotor_qvel = _contiguous_view(data.qvel, rig.rotor_dof_adr)  # rotor speeds [rad/s], or None
     ctrl, b, thrust_act, spin_act = data.ctrl, rig.rotors.b, rig.thrust_act, rig.spin_act
     warn_count = data.warning.number  # a view: every mjtWarning, not only BADQACC
     pending = list(held)
@@ -300,7 +301,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         if model_hook is not None:  # fault stage 1: model edits at window edges
             model_hook(k, model)
         x = attitude(rig, data)
-        if not math.isfinite(x.sum()):
+        if not math.isfinite(sum(x.tolist())):  # Python floats: cheaper than a numpy reduction
             bad = ("phi", "theta", "psi", "p", "q", "r")[int(np.argmin(np.isfinite(x)))]
             raise fail(k, f"state {bad} is not finite", quantity=f"state {bad}")
         if abs(x[1]) > pitch_limit:
@@ -317,7 +318,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             except faultlib.NoGoodSample as exc:
                 raise fail(k, str(exc), quantity="AHRS sample") from None
         measured[k] = y
-        omega_act[k] = data.qvel[rotor_dof]
+        omega_act[k] = rotor_qvel if rotor_qvel is not None else data.qvel[rotor_dof]
         if pose_pos is not None:
             pose_pos[k], pose_quat[k] = (xpos, xquat) if xpos is not None else rec.poses_now()
 
@@ -349,7 +350,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         if has_torque_dist:
             data.xfrc_applied[quad, 3:] = data.xmat[quad].reshape(3, 3) @ torque_dist[k]
         mujoco.mj_step(model, data, nstep)
-        if warn_count.any():
+        if np.count_nonzero(warn_count):  # cheaper than warn_count.any()
             reason, quantity = _warning(model, data.warning)
             raise fail(k + 1, reason, quantity=quantity)
     traj = rec.trajectory(n, hooks)
@@ -357,6 +358,14 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         if not e.took_effect:
             raise faultlib.IneffectiveFault(e, traj)
     return traj
+
+
+def _contiguous_view(array: np.ndarray, rows) -> np.ndarray | None:
+    """array[rows] as a view (cheaper per tick than fancy indexing) when the rows are consecutive, else None."""
+    rows = [int(i) for i in rows]
+    if rows and rows == list(range(rows[0], rows[0] + len(rows))):
+        return array[rows[0]:rows[0] + len(rows)]
+    return None
 
 
 class _Records:
@@ -380,12 +389,9 @@ class _Records:
         self.state, self.measured = np.empty((n, 6)), np.empty((n, 6))
         self.omega_cmd, self.omega_act, self.torque_cmd = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 3))
         self.saturated, self.clip_rpm = np.zeros(n, dtype=bool), np.zeros(n)
-        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in RECORDED_BODIES]
-        self.body_ids = ids
-        self.xpos_view = self.xquat_view = None
-        if ids == list(range(ids[0], ids[0] + len(ids))):  # a view, cheaper than fancy indexing
-            sl = slice(ids[0], ids[0] + len(ids))
-            self.xpos_view, self.xquat_view = data.xpos[sl], data.xquat[sl]
+        self.body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in RECORDED_BODIES]
+        self.xpos_view = _contiguous_view(data.xpos, self.body_ids)
+        self.xquat_view = _contiguous_view(data.xquat, self.body_ids)
         nb = len(RECORDED_BODIES)
         self.pose_pos, self.pose_quat = (np.empty((n, nb, 3)), np.empty((n, nb, 4))) if plan.record_poses else (
             None, None)
