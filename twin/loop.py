@@ -31,11 +31,12 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Protocol
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin import faults as faultlib
@@ -281,7 +282,8 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         torque_dist = rec.torque_dist = torque_dist + hooks.torque_add
         has_torque_dist = True
     euler_output, delayed = plan.ahrs.rates == "euler", bool(plan.delay_ticks)
-    state, measured, omega_cmd, omega_act, torque_cmd = rec.state, rec.measured, rec.omega_cmd, rec.omega_act, rec.torque_cmd
+    state, measured, omega_cmd = rec.state, rec.measured, rec.omega_cmd
+    omega_act, torque_cmd = rec.omega_act, rec.torque_cmd
     saturated, clip_rpm, pose_pos, pose_quat = rec.saturated, rec.clip_rpm, rec.pose_pos, rec.pose_quat
     xpos, xquat = rec.xpos_view, rec.xquat_view  # views when the bodies are contiguous, else None
     lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
@@ -319,7 +321,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
                 raise fail(k, str(exc), quantity="AHRS sample") from None
         measured[k] = y
         omega_act[k] = rotor_qvel if rotor_qvel is not None else data.qvel[rotor_dof]
-        if pose_pos is not None:
+        if pose_pos is not None and pose_quat is not None:  # (both or neither)
             pose_pos[k], pose_quat[k] = (xpos, xquat) if xpos is not None else rec.poses_now()
 
         cmd, u = commander.command(k, y, ref[k])
@@ -393,8 +395,8 @@ class _Records:
         self.xpos_view = _contiguous_view(data.xpos, self.body_ids)
         self.xquat_view = _contiguous_view(data.xquat, self.body_ids)
         nb = len(RECORDED_BODIES)
-        self.pose_pos, self.pose_quat = (np.empty((n, nb, 3)), np.empty((n, nb, 4))) if plan.record_poses else (
-            None, None)
+        self.pose_pos: np.ndarray | None = np.empty((n, nb, 3)) if plan.record_poses else None
+        self.pose_quat: np.ndarray | None = np.empty((n, nb, 4)) if plan.record_poses else None
 
     def poses_now(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (7, 3) [m] and quaternions (7, 4) of RECORDED_BODIES now (bodies not contiguous)."""
@@ -407,7 +409,8 @@ class _Records:
         command = None if hooks is None else hooks.command
         effects = () if hooks is None else hooks.effects(self.t_s, self.state[:k], self.measured, self.omega_cmd, k,
                                                          self.rig.rotors.b)
-        poses = None if self.pose_pos is None else np.concatenate([self.pose_pos[:k], self.pose_quat[:k]], axis=2)
+        poses = (None if self.pose_pos is None or self.pose_quat is None  # (both or neither)
+                 else np.concatenate([self.pose_pos[:k], self.pose_quat[:k]], axis=2))
         return Trajectory(self.t_s[:k], self.state[:k], self.measured[:k], self.ref[:k], self.omega_cmd[:k],
                           self.omega_act[:k], self.torque_cmd[:k], self.torque_dist[:k], self.rotor_dist[:k],
                           self.saturated[:k], poses, self.plan.rate_hz,
@@ -463,7 +466,7 @@ class Playback:
         omega_rpm: (n, 4) rotor speed commands [rpm]; the last row is held past its end.
     """
 
-    def __init__(self, omega_rpm: Sequence[Sequence[float]]) -> None:
+    def __init__(self, omega_rpm: ArrayLike) -> None:
         table = np.asarray(omega_rpm, dtype=float)
         if table.ndim != 2 or table.shape[1] != 4 or len(table) == 0 or not np.all(np.isfinite(table)):
             raise InputError("omega_rpm", "a non-empty (n, 4) table of finite rotor speeds [rpm]", table.shape)
