@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
@@ -122,8 +123,8 @@ def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.
     e = np.degrees(angle_error_rad(traj))
     dt = 1.0 / traj.rate_hz
     n_last = max(1, min(len(e), int(round(settle_window_s / dt))))
-    out = {"rmse_deg": {}, "peak_error_deg": {}, "final_error_deg": {}, "settling_time_s": {},
-           "control_effort_n2m2s": {}}
+    out: dict[str, Any] = {"rmse_deg": {}, "peak_error_deg": {}, "final_error_deg": {}, "settling_time_s": {},
+                           "control_effort_n2m2s": {}}
     ref_deg = np.degrees(traj.ref)
     for i, axis in enumerate(AXES):
         if axis not in free or len(e) == 0:
