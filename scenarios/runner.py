@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -111,12 +112,12 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
     if not design.stable and warn is not None:
         print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
               "design model; running it anyway", file=warn)
-    settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant, "design_variant": design_rig.variant,
-                "controller": name, "preset": preset, "gammas": gammas, "units": units, "rate_hz": plan.rate_hz,
+    settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant,
+                "design_variant": design_rig.variant, "controller": name, "preset": preset, "gammas": gammas, "units": units, "rate_hz": plan.rate_hz,
                 "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks, "seed": plan.seed,
                 "physics_timestep_s": rig.timestep_s, "free": list(rig.free),
                 "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}
-    summary = {"settings": settings, "versions": versions or {}, "design": design.report}
+    summary: dict[str, Any] = {"settings": settings, "versions": versions or {}, "design": design.report}
     try:
         traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)), should_stop=should_stop,
                              observer=observer)
