@@ -113,7 +113,8 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
         print(f"warning: {name} ({preset} preset) gives an unstable sampled loop at {plan.rate_hz:g} Hz on its "
               "design model; running it anyway", file=warn)
     settings = {"scenario": sc.name, "scenario_file": sc.source, "variant": variant,
-                "design_variant": design_rig.variant, "controller": name, "preset": preset, "gammas": gammas, "units": units, "rate_hz": plan.rate_hz,
+                "design_variant": design_rig.variant, "controller": name, "preset": preset, "gammas": gammas,
+                "units": units, "rate_hz": plan.rate_hz,
                 "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks, "seed": plan.seed,
                 "physics_timestep_s": rig.timestep_s, "free": list(rig.free),
                 "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}
