@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
 #: parameter columns of the packed (B, NPARAM) array
 PARAM_NAMES = tuple(f"G{i}" for i in range(1, 12)) + (

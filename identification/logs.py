@@ -179,7 +179,8 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         raise InputError(f"{src}: file", "an existing .mat file", str(path)) from None
     except Exception as exc:  # noqa: BLE001 - a damaged file raises anything (IndexError, MatReadError, ...)
         raise InputError(str(path), "a readable MATLAB .mat file (v5/v7)",
-                         f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'truncated or damaged'}") from None
+                         f"{type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else 'truncated or damaged'}") from None
     free = entry.get("free")
     if not isinstance(free, list) or not free or any(a not in AXES for a in free):
         raise InputError(f"{src}: free", "a list of axes from roll, pitch, yaw", free)
@@ -237,7 +238,8 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         peak = float(np.abs(np.degrees(ang[:, i])).max())
         if peak > limit:
             raise InputError(f"{src}: angles.unit", f"{axis} angles within +-{limit:g} deg",
-                             f"{peak / math.degrees(ANGLE_UNITS[ang_unit]):.4g} {ang_unit} (is unit = {ang_unit!r} right?)")
+                             f"{peak / math.degrees(ANGLE_UNITS[ang_unit]):.4g} {ang_unit} "
+                             f"(is unit = {ang_unit!r} right?)")
     nominal = entry.get("sample_time_s", 0.02)
     if isinstance(nominal, bool) or not isinstance(nominal, (int, float)) or not nominal > 0:
         raise InputError(f"{src}: sample_time_s", "a row spacing > 0 [s]", nominal)
@@ -266,7 +268,8 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
     motors_on_t = float(motors_on) / float(nominal) * float(dt)  # model-clock events happen at a row
     static = (t >= motors_on_t - 1.0) & (t < motors_on_t)
     # the bias is the mean rate over that second, where the angle did not move (resting)
-    still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if np.count_nonzero(static) >= 10 else np.zeros(3, bool)
+    resting = np.count_nonzero(static) >= 10
+    still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if resting else np.zeros(3, bool)
     bias = np.where(still, rate[static].mean(axis=0) if np.any(static) else 0.0, 0.0)
     rate = rate - bias
     mix = logio.unit_mismatch(t, ang, rate if quantity == "euler_rates" else kinematics.euler_rates_rows(ang, rate))

@@ -18,7 +18,6 @@ Locked axes have zero acceleration.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -89,6 +88,8 @@ class Batch:
             for j, axis in enumerate(AXES):
                 free[i, j] = axis in lg.free
             x0[i, 3:] *= free[i]
+            if lg.omega_rpm is None:
+                raise ValueError(f"{lg.source}: a log without rotor commands cannot be simulated")
             seg = rpm_to_rad_s(lg.omega_rpm[a:b])
             om[i, :len(seg)] = seg
             om[i, len(seg):] = seg[-1]
@@ -141,7 +142,8 @@ def simulate_reference(batch: Batch, params: dict[str, np.ndarray], c: Constants
         for _ in range(SUBSTEPS):
             if lag:
                 if alpha is None:
-                    alpha = np.where(tau > 0, 1.0 - np.exp(-(batch.dt[None, :] / SUBSTEPS) / np.maximum(tau, 1e-9)), 1.0)
+                    step = batch.dt[None, :] / SUBSTEPS
+                    alpha = np.where(tau > 0, 1.0 - np.exp(-step / np.maximum(tau, 1e-9)), 1.0)
                 w = w + alpha[..., None] * (cmd - w)
             else:
                 w = np.broadcast_to(cmd, w.shape)

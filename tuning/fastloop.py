@@ -6,7 +6,8 @@ its pendulum moments, its Coulomb joint friction (saturated linear near zero rat
 lag (on Omega^2 for thrust and drag, as MuJoCo's filtered thrust actuators, and on Omega for
 the spin), the rotors' gyroscopic terms and the reaction torque of their spin-up,
 I_r dOmega_r/dt about z_B (MuJoCo's spin servos push back on the body; the paper's model
-lacks it, and at the first tick of a regulation it is as large as the drag torques), the mixer of eq. (5-8) with the ESC clip, the
+lacks it, and at the first tick of a regulation it is as large as the drag torques), the
+mixer of eq. (5-8) with the ESC clip, the
 zero-order hold at the controller rate, the same AHRS noise (same seed) and the same
 rotor-speed disturbances, locked axes held at their angle (their body rate held at zero, an
 approximation: a locked yaw's body rate is -q tan(phi)); semi-implicit Euler at the physics step, like MuJoCo's.  It has

@@ -225,12 +225,12 @@ def read_csv(path: Path | str) -> Log:
     pqr = np.radians(np.column_stack([col["p_dps"], col["q_dps"], col["r_dps"]]))
     mix = unit_mismatch(t, np.radians(deg), kinematics.euler_rates_rows(np.radians(deg), pqr))
     if mix is not None:
-        i, k = mix
-        ang, rate = ("phi_deg", "theta_deg", "psi_deg")[i], ("p_dps", "q_dps", "r_dps")[i]
-        raise InputError(f"{path}: column {ang if k < 1 else rate}",
+        axis, factor = mix
+        ang, rate = ("phi_deg", "theta_deg", "psi_deg")[axis], ("p_dps", "q_dps", "r_dps")[axis]
+        raise InputError(f"{path}: column {ang if factor < 1 else rate}",
                          f"degrees and deg/s (the derivative of {ang} matching {rate} within a factor of "
-                         f"{UNIT_RATIO_LIMIT:g})", f"a derivative {k:.3g} times the rate"
-                         + (f" ({ang} in radians, or t_s not in seconds?)" if k < 1
+                         f"{UNIT_RATIO_LIMIT:g})", f"a derivative {factor:.3g} times the rate"
+                         + (f" ({ang} in radians, or t_s not in seconds?)" if factor < 1
                             else f" ({rate} in rad/s, or t_s not in seconds?)"))
     ref = np.radians(np.column_stack([col[c] for c in REFERENCE])) if all(c in col for c in REFERENCE) else None
     known = set(REQUIRED) | (set(REFERENCE) if ref is not None else set())
