@@ -75,6 +75,9 @@ def _add_run(sub) -> None:
     r.add_argument("--seed", type=seed, help="seed of the AHRS noise (default: the scenario's)")
     r.add_argument("--out", help="output folder (default: runs/NAME/)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
+    r.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, metavar="URL",
+                   help="also stream the run to a running Rerun viewer while it goes (default URL: "
+                        f"{DEFAULT_CONNECT_URL}); exit 2 before simulating if none answers there")
     r.add_argument("--jobs", type=integer("--jobs", 1), default=1, help="processes for a comparison")
     r.add_argument("--gains", type=existing_file("--gains", "a gains file from quad3dof tune"),
                    help="a gains file from quad3dof tune (sets the controller)")

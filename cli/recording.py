@@ -1,15 +1,20 @@
 """Rerun recordings of runs (an entry-point module: only the CLI imports it).
 
 Rerun is a sink: the run is simulated first, then whole series are sent with
-`send_columns` on a sim-time timeline ("sim_time").  Layout:
+`send_columns` on a sim-time timeline ("sim_time").  Series names carry their unit, as the
+CSV columns do, so that the plot legends show it.  Layout:
 
     rig/<body>            world pose per tick (Transform3D), meshes static below it
     log_rig/quad          (replays) the logged attitude as a ghost of the body
-    angles/<axis>[ _ref | _measured | _log ]   [deg]
-    rates/<p|q|r>[ _measured | _log ]          [deg/s]
-    rotors/omega<i>_cmd, rotors/omega<i>_actual [rpm]
-    torques/u_<axis> [N m], disturbance/... [N m, rpm]
+    angles/<axis>[_ref | _measured | _log]_deg
+    rates/<p|q|r>[_measured | _log]_dps
+    rotors/omega<i>_cmd_rpm, rotors/omega<i>_actual_rpm
+    torques/u_<axis>_nm, disturbance/torque_<axis>_nm, disturbance/rotor<i>_rpm
     faults/<name> (1 inside the fault's window), fault_evidence/<name> (text)
+
+`LiveStream` sends the same entities to a running viewer while the run goes (`quad3dof run
+--connect`): the loop's observer hands it the rows, and it sends the new ones in one batch
+per entity every `LIVE_BATCH_S` of wall time; the .rrd is written at the end as without it.
 
 Reproducible content: the recording id is derived from the run's name, seed and settings
 (equal runs, equal ids; runs that differ in anything, e.g. two cells of a comparison run
@@ -22,24 +27,34 @@ What still differs between two equal runs is Rerun's own bookkeeping: chunk and 
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import socket
+import time
+import urllib.parse
 import uuid
 from pathlib import Path
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
 from quad3dof.twin import meshes
-from quad3dof.twin.loop import RECORDED_BODIES, Trajectory
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.loop import RECORDED_BODIES, LiveRows, Trajectory
 from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.outputs import atomic_path
 from quad3dof.twin.units import DEG_PER_RAD, wxyz_to_xyzw
 
 TIMELINE = "sim_time"
 _RATES = ("p", "q", "r")
+#: wall time between two live batches [s]
+LIVE_BATCH_S = 0.25
+#: how long connecting to a viewer, and flushing to it at the end, may take [s]
+LIVE_TIMEOUT_S = 5.0
 
 
 def _blueprint(replay: bool, faults: bool = False) -> rrb.Blueprint:
@@ -48,7 +63,7 @@ def _blueprint(replay: bool, faults: bool = False) -> rrb.Blueprint:
               rrb.TimeSeriesView(origin="rotors", name="rotor speeds [rpm]")]
     if not replay:
         series.append(rrb.TimeSeriesView(origin="torques", name="control torques [N m]"))
-        series.append(rrb.TimeSeriesView(origin="disturbance", name="disturbances"))
+        series.append(rrb.TimeSeriesView(origin="disturbance", name="disturbances [N m, rpm]"))
     if faults:
         series.append(rrb.TimeSeriesView(origin="faults", name="faults (1 = window open)"))
     return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/", contents=["rig/**", "log_rig/**"], name="rig"),
@@ -56,7 +71,7 @@ def _blueprint(replay: bool, faults: bool = False) -> rrb.Blueprint:
                          collapse_panels=True)
 
 
-def _scalars(rec: rr.RecordingStream, path: str, times: rr.TimeColumn, values: np.ndarray) -> None:
+def _scalars(rec: rr.RecordingStream, path: str, times: rr.TimeColumn, values: npt.ArrayLike) -> None:
     rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
 
 
@@ -111,6 +126,51 @@ def _send_blueprint(rec: rr.RecordingStream, rid: str, bp: rrb.Blueprint) -> Non
     rec.send_blueprint(bp)
 
 
+def _series(rec: rr.RecordingStream, rig: Rig, traj: Trajectory, log_attitude_rad: np.ndarray | None = None,
+            log_rates_rad_s: np.ndarray | None = None) -> None:
+    """The per-tick entities of a run (or of some of its rows): body poses, angles, rates,
+    rotor speeds, torques and disturbances, one `send_columns` each."""
+    times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
+    if traj.poses is not None:
+        for j, body in enumerate(RECORDED_BODIES):
+            rec.send_columns(f"rig/{body}", indexes=[times], columns=rr.Transform3D.columns(
+                translation=traj.poses[:, j, :3], quaternion=wxyz_to_xyzw(traj.poses[:, j, 3:])))
+    deg = traj.state * DEG_PER_RAD
+    meas = traj.measured * DEG_PER_RAD
+    for i, axis in enumerate(AXES):
+        if axis not in rig.free:
+            continue
+        _scalars(rec, f"angles/{axis}_deg", times, deg[:, i])
+        _scalars(rec, f"angles/{axis}_measured_deg", times, meas[:, i])
+        if log_attitude_rad is None:
+            _scalars(rec, f"angles/{axis}_ref_deg", times, traj.ref[:, i] * DEG_PER_RAD)
+            _scalars(rec, f"torques/u_{axis}_nm", times, traj.torque_cmd_nm[:, i])
+            _scalars(rec, f"disturbance/torque_{axis}_nm", times, traj.torque_dist_nm[:, i])
+        else:
+            _scalars(rec, f"angles/{axis}_log_deg", times, log_attitude_rad[:, i] * DEG_PER_RAD)
+    for i, name_r in enumerate(_RATES):
+        _scalars(rec, f"rates/{name_r}_dps", times, deg[:, 3 + i])
+        _scalars(rec, f"rates/{name_r}_measured_dps", times, meas[:, 3 + i])
+        if log_rates_rad_s is not None:
+            _scalars(rec, f"rates/{name_r}_log_dps", times, log_rates_rad_s[:, i] * DEG_PER_RAD)
+    for i in range(4):
+        _scalars(rec, f"rotors/omega{i + 1}_cmd_rpm", times, traj.omega_cmd_rpm[:, i])
+        _scalars(rec, f"rotors/omega{i + 1}_actual_rpm", times, traj.omega_rpm[:, i])
+        if log_attitude_rad is None:
+            _scalars(rec, f"disturbance/rotor{i + 1}_rpm", times, traj.rotor_dist_rpm[:, i])
+
+
+def _faults(rec: rr.RecordingStream, traj: Trajectory) -> None:
+    """Each fault's window (1 inside it) and, as a text, what it changed."""
+    times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
+    for f in traj.faults:
+        active = ((traj.t_s >= f.start_s) & (traj.t_s < f.end_s)).astype(float)
+        _scalars(rec, f"faults/{f.name}", times, active)
+        rec.log(f"fault_evidence/{f.name}", rr.TextDocument(
+            f"{f.kind} [{f.start_s:g}, {f.end_s:g}) s: acted on {f.effect_ticks} of {f.window_ticks} ticks; "
+            f"{f.evidence}"), static=True)
+
+
 def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
           log_attitude_rad: np.ndarray | None = None, log_rates_rad_s: np.ndarray | None = None,
           settings: dict | None = None, versions: dict | None = None) -> str:
@@ -139,39 +199,8 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
         _log_meshes(rec, rig, "rig", RECORDED_BODIES)
-        if traj.poses is not None:
-            for j, body in enumerate(RECORDED_BODIES):
-                rec.send_columns(f"rig/{body}", indexes=[times], columns=rr.Transform3D.columns(
-                    translation=traj.poses[:, j, :3], quaternion=wxyz_to_xyzw(traj.poses[:, j, 3:])))
-        deg = traj.state * DEG_PER_RAD
-        meas = traj.measured * DEG_PER_RAD
-        for i, axis in enumerate(AXES):
-            if axis not in rig.free:
-                continue
-            _scalars(rec, f"angles/{axis}", times, deg[:, i])
-            _scalars(rec, f"angles/{axis}_measured", times, meas[:, i])
-            if log_attitude_rad is None:
-                _scalars(rec, f"angles/{axis}_ref", times, traj.ref[:, i] * DEG_PER_RAD)
-                _scalars(rec, f"torques/u_{axis}", times, traj.torque_cmd_nm[:, i])
-                _scalars(rec, f"disturbance/torque_{axis}_nm", times, traj.torque_dist_nm[:, i])
-            else:
-                _scalars(rec, f"angles/{axis}_log", times, log_attitude_rad[:, i] * DEG_PER_RAD)
-        for i, name_r in enumerate(_RATES):
-            _scalars(rec, f"rates/{name_r}", times, deg[:, 3 + i])
-            _scalars(rec, f"rates/{name_r}_measured", times, meas[:, 3 + i])
-            if log_rates_rad_s is not None:
-                _scalars(rec, f"rates/{name_r}_log", times, log_rates_rad_s[:, i] * DEG_PER_RAD)
-        for i in range(4):
-            _scalars(rec, f"rotors/omega{i + 1}_cmd", times, traj.omega_cmd_rpm[:, i])
-            _scalars(rec, f"rotors/omega{i + 1}_actual", times, traj.omega_rpm[:, i])
-            if log_attitude_rad is None:
-                _scalars(rec, f"disturbance/rotor{i + 1}_rpm", times, traj.rotor_dist_rpm[:, i])
-        for f in traj.faults:  # each fault's window, and what it changed
-            active = ((traj.t_s >= f.start_s) & (traj.t_s < f.end_s)).astype(float)
-            _scalars(rec, f"faults/{f.name}", times, active)
-            rec.log(f"fault_evidence/{f.name}", rr.TextDocument(
-                f"{f.kind} [{f.start_s:g}, {f.end_s:g}) s: acted on {f.effect_ticks} of {f.window_ticks} ticks; "
-                f"{f.evidence}"), static=True)
+        _series(rec, rig, traj, log_attitude_rad, log_rates_rad_s)
+        _faults(rec, traj)
         if log_attitude_rad is not None and traj.poses is not None:
             _log_meshes(rec, rig, "log_rig", ("quad",), alpha=0.35)
             # ghost of the logged attitude: the rig's base frame times ZYX Euler angles
@@ -206,7 +235,7 @@ def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], p
             groups.setdefault((r["scenario"], r["controller"]), []).append(r)
         for (s, c), rs in groups.items():
             times = rr.TimeColumn("sample", sequence=[r["sample"] for r in rs])
-            _scalars(rec, f"rmse/{s}/{c}", times, [r["rmse_roll_pitch_deg"] for r in rs])
+            _scalars(rec, f"rmse/{s}/{c}_deg", times, [r["rmse_roll_pitch_deg"] for r in rs])
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
     return rid
@@ -227,10 +256,10 @@ def write_compare(path: Path | str, name: str, logs, preds, which: str, settings
             times = rr.TimeColumn("rig_log_time", duration=lg.t_s[a:b])
             for j, axis in enumerate(AXES):
                 if axis in lg.free:
-                    _scalars(rec, f"compare/{stem}/{axis}_log", times, lg.attitude[a:b, j] * DEG_PER_RAD)
-                    _scalars(rec, f"compare/{stem}/{axis}_{which}", times, pr[:, j] * DEG_PER_RAD)
+                    _scalars(rec, f"compare/{stem}/{axis}_log_deg", times, lg.attitude[a:b, j] * DEG_PER_RAD)
+                    _scalars(rec, f"compare/{stem}/{axis}_{which}_deg", times, pr[:, j] * DEG_PER_RAD)
             rec.log(f"compare/{stem}", rr.TextDocument(lg.source), static=True)
-            views.append(rrb.TimeSeriesView(origin=f"compare/{stem}", name=lg.source.split("/")[-1]))
+            views.append(rrb.TimeSeriesView(origin=f"compare/{stem}", name=f"{lg.source.split('/')[-1]} [deg]"))
         _send_blueprint(rec, rid, rrb.Blueprint(rrb.Grid(*views)))
         _provenance(rec, settings, versions)
         rec.flush(timeout_sec=60.0)
@@ -244,13 +273,13 @@ def _run_series(rec: rr.RecordingStream, root: str, rig: Rig, traj: Trajectory, 
     for i, axis in enumerate(AXES):
         if axis not in rig.free:
             continue
-        _scalars(rec, f"{root}/angles/{axis}", times, deg[:, i])
-        _scalars(rec, f"{root}/angles/{axis}_ref", times, traj.ref[:, i] * DEG_PER_RAD)
-        _scalars(rec, f"{root}/torques/u_{axis}", times, traj.torque_cmd_nm[:, i])
+        _scalars(rec, f"{root}/angles/{axis}_deg", times, deg[:, i])
+        _scalars(rec, f"{root}/angles/{axis}_ref_deg", times, traj.ref[:, i] * DEG_PER_RAD)
+        _scalars(rec, f"{root}/torques/u_{axis}_nm", times, traj.torque_cmd_nm[:, i])
     for i, name_r in enumerate(_RATES):
-        _scalars(rec, f"{root}/rates/{name_r}", times, deg[:, 3 + i])
+        _scalars(rec, f"{root}/rates/{name_r}_dps", times, deg[:, 3 + i])
     for i in range(4):
-        _scalars(rec, f"{root}/rotors/omega{i + 1}_cmd", times, traj.omega_cmd_rpm[:, i])
+        _scalars(rec, f"{root}/rotors/omega{i + 1}_cmd_rpm", times, traj.omega_cmd_rpm[:, i])
 
 
 def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs, settings: dict | None = None,
@@ -278,7 +307,8 @@ def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs, setti
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
         runs = [rrb.TimeSeriesView(origin=f"best/{r.summary['settings']['scenario']}/angles",
-                                   name=f"winner on {r.summary['settings']['scenario']}: angles [deg]") for r in best_runs]
+                                   name=f"winner on {r.summary['settings']['scenario']}: angles [deg]")
+                for r in best_runs]
         _send_blueprint(rec, rid, rrb.Blueprint(rrb.Horizontal(
             rrb.Vertical(rrb.TimeSeriesView(origin="cost/evaluations", name="log10 cost per evaluation"),
                          rrb.TimeSeriesView(origin="cost/iterations", name="best cost per iteration")),
@@ -306,3 +336,117 @@ def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs, setti
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
     return rid
+
+
+#: the default port of each viewer URL scheme Rerun accepts
+_SCHEME_PORTS = {"rerun": 443, "rerun+http": 80, "rerun+https": 443}
+
+
+def viewer_address(url: str) -> tuple[str, int]:
+    """The host and port of a Rerun viewer URL (rerun://, rerun+http:// or rerun+https://,
+    path /proxy, as `RecordingStream.connect_grpc` takes); InputError for any other text."""
+    expected = "a Rerun viewer URL like rerun+http://127.0.0.1:9876/proxy"
+    parts = urllib.parse.urlsplit(url)
+    try:
+        port = parts.port
+    except ValueError:
+        raise InputError("--connect", expected, url) from None
+    if parts.scheme not in _SCHEME_PORTS or not parts.hostname or parts.path != "/proxy":
+        raise InputError("--connect", expected, url)
+    return parts.hostname, port or _SCHEME_PORTS[parts.scheme]
+
+
+def _rows_from(traj: Trajectory, start: int) -> Trajectory:
+    """The trajectory's rows from `start` on (the per-tick arrays sliced; faults kept)."""
+    return dataclasses.replace(traj, **{f.name: getattr(traj, f.name)[start:] for f in dataclasses.fields(traj)
+                                        if isinstance(getattr(traj, f.name), np.ndarray)})
+
+
+class LiveStream:
+    """A run streamed to a running Rerun viewer while it goes: the entities, paths and
+    blueprint of `write`, sent in batches (one `send_columns` per entity every
+    LIVE_BATCH_S of wall time, from the loop's observer), the rest at `finish`.
+
+    The stream has a recording id of its own (a fresh one per run), so that the .rrd written
+    at the end does not merge into it when opened in the same viewer.  A stream that fails
+    after connecting never stops the run: `finish` says what went wrong.
+
+    Use as a context manager (the stream is disconnected on leaving it, whatever happened):
+
+        with LiveStream(url) as live:
+            traj = simulate(..., observer=live.observe)
+            problem = live.finish(rig, traj, settings, versions)
+
+    Args:
+        url: the viewer's gRPC URL (e.g. rerun+http://127.0.0.1:9876/proxy).
+
+    Raises:
+        InputError: the URL is not a viewer URL, or nothing listens there (one line, exit 2).
+    """
+
+    def __init__(self, url: str) -> None:
+        host, port = viewer_address(url)
+        try:
+            socket.create_connection((host, port), timeout=LIVE_TIMEOUT_S).close()
+        except OSError as exc:
+            raise InputError("--connect", f"a running Rerun viewer at {url} (start one with `rerun`)",
+                             f"none ({exc.strerror or exc})") from None
+        self.url = url
+        self._rid = str(uuid.uuid4())
+        self._rec = _stream(self._rid)
+        self._rec.connect_grpc(url)
+        self._started = False
+        self._sent = 0
+        self._last_s = time.monotonic()
+        self._error: str | None = None
+
+    def __enter__(self) -> LiveStream:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _start(self, rig: Rig, faults: bool) -> None:
+        """Blueprint, coordinates and meshes, once, before the first rows."""
+        self._started = True
+        _send_blueprint(self._rec, self._rid, _blueprint(False, faults))
+        self._rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        _log_meshes(self._rec, rig, "rig", RECORDED_BODIES)
+
+    def observe(self, rows: int, live: LiveRows) -> None:
+        """The loop's observer: every LIVE_BATCH_S of wall time, send the rows not sent yet."""
+        if self._error is not None or (self._started and time.monotonic() - self._last_s < LIVE_BATCH_S):
+            return
+        try:
+            if not self._started:
+                self._start(live.rig, bool(live.plan.faults))
+            _series(self._rec, live.rig, live.trajectory(self._sent, rows))
+        except Exception as exc:  # noqa: BLE001 - a failing live view must not stop the run
+            self._error = f"{type(exc).__name__}: {exc}"
+            return
+        self._sent, self._last_s = rows, time.monotonic()
+
+    def finish(self, rig: Rig, traj: Trajectory, settings: dict | None = None,
+               versions: dict | None = None) -> str | None:
+        """Send the rows not sent yet, the fault windows and the provenance, and wait (at most
+        LIVE_TIMEOUT_S) until the viewer has them.  Returns None, or what went wrong."""
+        if self._error is None:
+            try:
+                if not self._started:
+                    self._start(rig, bool(traj.faults))
+                if self._sent < len(traj.t_s):
+                    _series(self._rec, rig, _rows_from(traj, self._sent))
+                    self._sent = len(traj.t_s)
+                _faults(self._rec, traj)
+                _provenance(self._rec, settings, versions)
+                self._rec.flush(timeout_sec=LIVE_TIMEOUT_S)
+            except Exception as exc:  # noqa: BLE001 - the run's outputs are written regardless
+                self._error = f"{type(exc).__name__}: {exc}"
+        return self._error
+
+    def close(self) -> None:
+        """Disconnect (pending data is dropped after Rerun's own shutdown timeout)."""
+        try:
+            self._rec.disconnect()
+        except Exception:  # noqa: BLE001 - nothing more to do for a stream that is gone
+            pass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
@@ -79,13 +80,15 @@ def _comparison(comp: comparison.Comparison, args) -> int:
 def run(args) -> int:
     """Run a scenario (or a comparison) and write its outputs."""
     comp = comparison.find(args.scenario)
+    if comp is not None and args.connect is not None:
+        raise InputError("--connect", "a single scenario (a comparison's runs are not streamed)", args.scenario)
     if comp is not None:
         return _comparison(comp, args)
     if args.jobs != 1:
         raise InputError("--jobs", "1 for a single scenario (processes are for comparisons)", args.jobs)
     check_out(args.out, folder=True)
     sc = loader.find(args.scenario)
-    changes = {"record_poses": not args.no_record, **_plan_changes(args)}
+    changes = {"record_poses": not args.no_record or args.connect is not None, **_plan_changes(args)}
     if args.seed is not None:
         changes["seed"] = args.seed
     controller, weights = args.controller, None
@@ -98,16 +101,23 @@ def run(args) -> int:
     duration = changes.get("duration_s", sc.plan.duration_s)
     stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "
                        f"the run so far to {out}/" if duration >= LONG_RUN_S else None)
-    with stop.installed():  # SIGINT/SIGTERM: stop at the next tick, write the partial run, exit 128 + signal
+    # --connect: refused before simulating when no viewer answers; disconnected on the way out
+    with stop.installed(), (recording.LiveStream(args.connect) if args.connect else contextlib.nullcontext()) as live:
+        # SIGINT/SIGTERM: stop at the next tick, write the partial run, exit 128 + signal
         res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
                                   gammas=gammas, plan_changes=changes, model_path=args.model_path,
-                                  versions=versions(), units=args.units, weights=weights, should_stop=stop)
+                                  versions=versions(), units=args.units, weights=weights, should_stop=stop,
+                                  observer=None if live is None else live.observe)
         if args.gains:
             res.summary["settings"].update(preset="tuned", gains=str(args.gains))
         if args.gammas not in ("model", "paper"):
             res.summary["settings"]["gammas"] = str(args.gammas)
         st = res.summary["settings"]
         write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
+        problem = None if live is None else live.finish(res.rig, res.trajectory, st, res.summary["versions"])
+    if problem is not None:
+        sys.stderr.write(f"quad3dof: the live stream to {args.connect} failed ({problem}); the run's outputs are "
+                         f"written -> {out}/\n")
     if res.status == "interrupted":
         sys.stderr.write(f"quad3dof: {sc.name} stopped by {stop.name} after {len(res.trajectory.t_s)} of "
                          f"{int(round(duration * st['rate_hz']))} ticks; partial run (complete: false) -> {out}/\n")

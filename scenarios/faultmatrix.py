@@ -238,14 +238,17 @@ def to_csv(rows: list[dict]) -> str:
 
 
 def _cell_text(r: dict) -> str:
+    """A matrix cell as the legend (and docs/faults.md) reads it: "H 1.3 / 2.6" (held, peak
+    error [deg] / recovery time [s], "-" when not back), "D ..." (degraded, same), "**L** +0.4"
+    (lost, seconds after the fault start) or "NO EFFECT"."""
     v = r["verdict"]
     if v == "no-effect":
         return "NO EFFECT"
     if v == "lost":
-        why = f" ({r['diverged']['quantity']})" if r.get("diverged") else ""
-        return f"**lost** +{r['lost_after_s']:.2f} s{why}"
-    rec = "never" if r["recovery_s"] is None else f"{r['recovery_s']:.1f} s"
-    return f"{v} {r['peak_deg']:.2f} / {r['rms_deg']:.2f} deg, rec {rec}"
+        return f"**L** +{r['lost_after_s']:.1f}"
+    peak = "-" if r["peak_deg"] is None else f"{r['peak_deg']:.1f}"
+    rec = "-" if r["recovery_s"] is None else f"{r['recovery_s']:.1f}"
+    return f"{'H' if v == 'held' else 'D'} {peak} / {rec}"
 
 
 def markdown(rows: list[dict], duration_s: float, seed: int) -> str:
@@ -255,11 +258,14 @@ def markdown(rows: list[dict], duration_s: float, seed: int) -> str:
     lines = [f"Base: the `{BASE_SCENARIO}` scenario on the nominal twin (hold zero from 10, -8, 20 deg; AHRS noise "
              f"0.05 deg, 0.3 deg/s; seed {seed}), {duration_s:g} s at 50 Hz; each fault starts at "
              f"{FAULT_START_S:g} s. Error = largest |attitude error| over roll, pitch, yaw. From the fault start on: "
-             f"**held** = error < {HELD_DEG:g} deg and back below {RECOVERED_DEG:g} deg by the end; **lost** = "
-             f"error > {LOST_DEG:g} deg or a diverged run (declared at the first such tick, given as seconds after "
-             f"the fault start); **degraded** = otherwise. Cells: verdict, peak / RMS error, recovery time after "
-             f"the fault end (to < {RECOVERED_DEG:g} deg for good).", "",
-             "| fault | severity | " + " | ".join(ctl) + " |", "|---|---|" + "---|" * len(ctl)]
+             f"**H** (held) = the error stays within {HELD_DEG:g} deg and is back within {RECOVERED_DEG:g} deg by "
+             f"the end; **L** (lost) = the error exceeds {LOST_DEG:g} deg or the run diverges, declared at the "
+             f"first such tick, shown as seconds after the fault start (**L** +0.4); **D** (degraded) = anything "
+             f"else; NO EFFECT = the fault changed nothing in its window (an error). Cells H and D: peak error "
+             f"[deg] / recovery time [s] after the fault end, until the error stays within {RECOVERED_DEG:g} deg "
+             f"(`-`: not back by the end of the run). The CSV and JSON also have the RMS error and, for diverged "
+             f"runs, the quantity.", "",
+             "| fault | severity, duration | " + " | ".join(ctl) + " |", "|---|---|" + "---|" * len(ctl)]
     keys = list(dict.fromkeys((r["kind"], r["level"]) for r in rows))
     for kind, level in keys:
         r0 = by[(ctl[0], kind, level)]

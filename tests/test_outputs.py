@@ -54,8 +54,9 @@ def test_recording_holds_the_series(tmp_path):
     assert _run(tmp_path, "--duration", "2.0") == 1
     rows = _entity_rows(tmp_path / "regulation.rrd")
     n = 100  # 2 s at 50 Hz
-    for path in ("/angles/roll", "/angles/pitch_ref", "/angles/yaw_measured", "/rates/q", "/rotors/omega1_cmd",
-                 "/rotors/omega4_actual", "/torques/u_yaw", "/rig/quad", "/rig/rotor3", "/rig/yaw_ring"):
+    for path in ("/angles/roll_deg", "/angles/pitch_ref_deg", "/angles/yaw_measured_deg", "/rates/q_dps",
+                 "/rotors/omega1_cmd_rpm",
+                 "/rotors/omega4_actual_rpm", "/torques/u_yaw_nm", "/rig/quad", "/rig/rotor3", "/rig/yaw_ring"):
         assert rows[path] == n, (path, rows[path])
     static = {str(c.entity_path) for c in RrdReader(str(tmp_path / "regulation.rrd")).store().stream().to_chunks()
               if c.is_static}

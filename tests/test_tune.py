@@ -68,7 +68,7 @@ def test_fast_model_search_is_reproducible_and_tracks_mujoco(tmp_path):
             rows[str(chunk.entity_path)] = rows.get(str(chunk.entity_path), 0) + chunk.num_rows
     assert rows["/cost/iterations/best"] == doc["tune"]["nit"] == 6
     assert 0 < rows["/cost/evaluations/candidate"] <= doc["tune"]["nfev"]
-    assert rows["/best/regulation/angles/roll"] == 500  # 10 s at 50 Hz
+    assert rows["/best/regulation/angles/roll_deg"] == 500  # 10 s at 50 Hz
     assert main(["tune", "--controller", "pid", "--model", "fast"]) == 2  # the fast model is state feedback only
 
 

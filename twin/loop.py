@@ -209,6 +209,50 @@ class InterruptedRun(Exception):
         self.trajectory = trajectory
 
 
+@dataclasses.dataclass(frozen=True)
+class LiveRows:
+    """The rows of a run while `simulate` writes them, for its observer (row k is written at
+    tick k; an observer told ``rows`` may read rows below it).  The arrays are the loop's own:
+    read them, never write them.  `trajectory` copies a range out in the Trajectory's units.
+
+    Attributes:
+        rig: the variant that runs.
+        plan: the run's plan.
+        t_s, state, measured, ref, omega_cmd_rpm, torque_cmd_nm, torque_dist_nm,
+        rotor_dist_rpm, saturated, clip_rpm: as the Trajectory's fields, all n rows.
+        omega_rad_s: actual rotor speeds (n, 4) [rad/s] (the Trajectory's are in rpm).
+        pose_pos, pose_quat: RECORDED_BODIES' world positions (n, 7, 3) [m] and quaternions
+            wxyz (n, 7, 4); None without plan.record_poses.
+    """
+
+    rig: Rig
+    plan: RunPlan
+    t_s: np.ndarray
+    state: np.ndarray
+    measured: np.ndarray
+    ref: np.ndarray
+    omega_cmd_rpm: np.ndarray
+    omega_rad_s: np.ndarray
+    torque_cmd_nm: np.ndarray
+    torque_dist_nm: np.ndarray
+    rotor_dist_rpm: np.ndarray
+    saturated: np.ndarray
+    clip_rpm: np.ndarray
+    pose_pos: np.ndarray | None
+    pose_quat: np.ndarray | None
+
+    def trajectory(self, start: int, stop: int) -> Trajectory:
+        """Rows start..stop-1 as a Trajectory of copies (no fault effects: those come after the run)."""
+        sl = slice(start, stop)
+        poses = (None if self.pose_pos is None or self.pose_quat is None  # (both or neither)
+                 else np.concatenate([self.pose_pos[sl], self.pose_quat[sl]], axis=2))
+        return Trajectory(self.t_s[sl].copy(), self.state[sl].copy(), self.measured[sl].copy(), self.ref[sl].copy(),
+                          self.omega_cmd_rpm[sl].copy(), self.omega_rad_s[sl] * RPM_PER_RAD_S,
+                          self.torque_cmd_nm[sl].copy(), self.torque_dist_nm[sl].copy(),
+                          self.rotor_dist_rpm[sl].copy(), self.saturated[sl].copy(), poses, self.plan.rate_hz,
+                          clip_rpm=self.clip_rpm[sl].copy())
+
+
 def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
     """MjData at the plan's initial attitude, rotors spinning at omega0 (no spin-up transient)."""
     data = mujoco.MjData(rig.model)
@@ -243,7 +287,8 @@ def _apply_rotors(rig: Rig, data: mujoco.MjData, omega_rad_s: np.ndarray) -> Non
 
 
 def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | None = None,
-             should_stop: Callable[[], bool] | None = None) -> Trajectory:
+             should_stop: Callable[[], bool] | None = None,
+             observer: Callable[[int, LiveRows], None] | None = None) -> Trajectory:
     """Run the fixed-rate loop.
 
     Args:
@@ -252,6 +297,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         commander: the controller (or playback) closing the loop.
         hover_rpm: initial rotor speed when plan.omega0_rpm is None [rpm].
         should_stop: asked at the top of every tick; True stops the run with InterruptedRun.
+        observer: called at the end of every tick, once its row is written, with the rows
+            written so far (k + 1) and the LiveRows; it should return fast (e.g. hand rows
+            on every ~0.25 s of wall time); None (the default) costs one test per tick.
 
     Returns:
         The trajectory, one row per tick.
@@ -291,6 +339,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     rotor_qvel = _contiguous_view(data.qvel, rig.rotor_dof_adr)  # rotor speeds [rad/s], or None
     ctrl, b, thrust_act, spin_act = data.ctrl, rig.rotors.b, rig.thrust_act, rig.spin_act
     warn_count = data.warning.number  # a view: every mjtWarning, not only BADQACC
+    live = None if observer is None else LiveRows(
+        rig, plan, t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist, saturated,
+        clip_rpm, pose_pos, pose_quat)
     pending = list(held)
 
     def fail(k: int, reason: str, kind: type = DivergedRun, quantity: str = "") -> DivergedRun | InterruptedRun:
@@ -355,6 +406,8 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         if np.count_nonzero(warn_count):  # cheaper than warn_count.any()
             reason, quantity = _warning(model, data.warning)
             raise fail(k + 1, reason, quantity=quantity)
+        if observer is not None and live is not None:  # (live exists when observer does)
+            observer(k + 1, live)
     traj = rec.trajectory(n, hooks)
     for e in traj.faults:
         if not e.took_effect:
