@@ -123,7 +123,8 @@ def _log_selection(p: argparse.ArgumentParser) -> None:
                    help="CSV rig logs (all axes free), or .mat files described in --manifest")
     p.add_argument("--manifest", type=existing_file("--manifest", "a manifest TOML"),
                    help="a manifest of [[log]] descriptions (e.g. ../shared/rig-data/manifest.toml)")
-    p.add_argument("--kind", choices=("open-loop", "closed-loop"), help="select manifest entries by kind (default: all)")
+    p.add_argument("--kind", choices=("open-loop", "closed-loop"),
+                   help="select manifest entries by kind (default: all)")
     p.add_argument("--match", help="select manifest entries whose file matches this glob (default: all)")
 
 

@@ -51,19 +51,23 @@ def identify(args) -> int:
         flag = "" if p.identifiable else f"  (not identifiable on its own: {p.reason})"
         print(f"  {p.name:10s} {p.value:12.6g} +- {p.ci95:9.3g} {p.unit}{truth}{flag}")
     for e in r.per_log:
-        fitp = ", ".join(f"{a} {v:.1f} %" for a, v in e["fit_percent"].items())
-        print(f"  {e['path']}: fit {fitp}")
+        fitp = ", ".join(f"{a} {v:.1f} %" for a, v in e.fit_percent.items())
+        print(f"  {e.path}: fit {fitp}")
     if args.out:
         print(f"-> {args.out}")
     return EXIT_OK
+
+
+def _row(e) -> str:
+    return ", ".join(f"{a} {e.fit_percent[a]:.1f} % / {e.rmse_deg[a]:.2f} deg" for a in e.fit_percent)
 
 
 def compare(args) -> int:
     """Replay logs on a parameter set and print the scores; --out writes compare.json (and .rrd)."""
     check_out(args.out, folder=True)
     logs = workflow.read_logs(args.logs, args.manifest, args.kind, args.match)
-    result, replayed, preds = workflow.compare(logs, args.params, args.model, args.horizon)
-    result["versions"] = versions()
+    report, replayed, preds = workflow.compare(logs, args.params, args.model, args.horizon)
+    result = {**outputs.json_ready(report), "versions": versions()}
     if args.out:
         out = Path(args.out)
         if not args.no_record:  # the recording first: the JSON on disk means both are written
@@ -73,25 +77,25 @@ def compare(args) -> int:
                           "horizon_s": args.horizon}, versions=result["versions"])
         outputs.write_json(out / "compare.json", result)
     if args.json:
-        print(json.dumps(outputs.json_ready(result), indent=2, sort_keys=True))
+        print(json.dumps(result, indent=2, sort_keys=True))
         return EXIT_OK
-    for e in result.get("closed_loop", []):
-        row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
-        print(f"  closed loop on the {result['closed_loop_twin']} twin: {e['path']} ({e['status']}): {row}")
-    for e in result.get("closed_loop_skipped", []):
-        print(f"  not re-run: {e['path']}: {e['reason']}")
-    for path in result.get("skipped", []):
+    for c in report.closed_loop:
+        print(f"  closed loop on the {report.closed_loop_twin} twin: {c.score.path} ({c.status}): {_row(c.score)}")
+    for sk in report.closed_loop_skipped:
+        print(f"  not re-run: {sk.path}: {sk.reason}")
+    ol = report.open_loop
+    if ol is None:
+        return EXIT_OK
+    for path in ol.skipped:
         print(f"  left out: {path}: no free motion to replay between the stops")
-    if not result["logs"]:
-        return EXIT_OK
     print(f"open-loop replay on the {args.model} model with {args.params}:")
-    for key, title in (("logs", "open loop"), ("horizon_logs", f"{args.horizon:g} s ahead" if args.horizon else None)):
-        if key not in result:
+    ahead = f"{ol.horizon_s:g} s ahead" if ol.horizon_s else ""
+    for scores, title in ((ol.logs, "open loop"), (ol.horizon_logs, ahead)):
+        if not title:
             continue
         print(f"  {title}:")
-        for e in result[key]:
-            row = ", ".join(f"{a} {e['fit_percent'][a]:.1f} % / {e['rmse_deg'][a]:.2f} deg" for a in e["fit_percent"])
-            print(f"    {e['path']}: {row}")
+        for e in scores:
+            print(f"    {e.path}: {_row(e)}")
     return EXIT_OK
 
 

@@ -59,14 +59,10 @@ def _comparison(comp: comparison.Comparison, args) -> int:
     outputs.write_text(out / f"{comp.name}.csv", comparison.to_csv(rows))
     note = "" if complete else f"**Incomplete: stopped by {stop.name} after {len(rows)} of {total} runs.**\n\n"
     outputs.write_text(out / f"{comp.name}.md", note + comparison.markdown(comp, tab) + "\n" + versions_md())
-    summary = {"settings": {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
-                            "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,
-                            "plan_changes": changes},
-               "versions": versions(), "table": tab, "runs": rows, "complete": complete,
-               "runs_done": len(rows), "runs_total": total}
+    summary = comparison.summarize(comp, rows, total, changes, versions())
     if not args.no_record:
         recording.write_comparison(out / f"{comp.name}.rrd", comp.name, comp.seed, rows, pngs,
-                                   settings=summary["settings"], versions=summary["versions"])
+                                   settings=summary.settings, versions=summary.versions)
     outputs.write_json(out / f"{comp.name}.json", summary)
     print(comparison.markdown(comp, tab))
     print(f"-> {out}/")
@@ -155,7 +151,8 @@ def replay(args) -> int:
                    "metrics": {"rmse_twin_vs_log_deg": res.rmse_deg, "rows": n}}
         write_outputs(out, name, res.rig, res.trajectory, summary, not args.no_record, 0,
                       log_attitude_rad=res.log.attitude[:n], log_rates_rad_s=res.log.rates[:n])
-    print(f"{name}: replay {res.status} on {args.variant} (free {','.join(res.rig.free)}, {res.rate_hz:g} Hz, {n} rows); "
+    print(f"{name}: replay {res.status} on {args.variant} (free {','.join(res.rig.free)}, {res.rate_hz:g} Hz, "
+          f"{n} rows); "
           f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in res.rmse_deg.items()) + f" -> {out}/")
     if stop():
         return stop.exit_code

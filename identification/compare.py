@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -150,29 +149,60 @@ def predict_twin(logs: list[Log], values: dict[str, float], horizon_s: float | N
     return out
 
 
-def score(logs: list[Log], preds: list[np.ndarray]) -> list[dict]:
-    """Per log and free axis: NRMSE fit [%], RMSE and peak error [deg] of the angle."""
-    out = []
-    for lg, pr in zip(logs, preds):
-        a, b = lg.window
-        fit, rmse, peak = {}, {}, {}
-        for j, axis in enumerate(AXES):
-            if axis in lg.free:
-                y = lg.attitude[a:b, j]
-                e = y - pr[:, j]
-                fit[axis] = fitmod.nrmse_fit(y, pr[:, j])
-                rmse[axis] = float(np.degrees(np.sqrt(np.mean(e**2))))
-                peak[axis] = float(np.degrees(np.max(np.abs(e))))
-        out.append({"path": lg.source, "window_s": [float(lg.t_s[a]), float(lg.t_s[b - 1])],
-                    "fit_percent": fit, "rmse_deg": rmse, "peak_deg": peak})
-    return out
+def score(logs: list[Log], preds: list[np.ndarray]) -> list[fitmod.LogScore]:
+    """Per log and free axis: NRMSE fit [%], RMSE and peak error [deg] of the angle over its window."""
+    return [fitmod.LogScore.of(lg, slice(*lg.window), pr) for lg, pr in zip(logs, preds)]
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosedLoopScore:
+    """A closed-loop log re-run on the twin through the rig's chain, scored after motors-on.
+
+    Attributes:
+        score: fit, RMSE and peak error of the twin's angles against the log's.
+        status: "completed" or "diverged: ..." (the run's end).
+        rms_log_deg: RMS of the logged angle per free axis [deg].
+        rms_twin_deg: RMS of the twin's angle per free axis [deg].
+    """
+
+    score: fitmod.LogScore
+    status: str
+    rms_log_deg: dict[str, float]
+    rms_twin_deg: dict[str, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class Skipped:
+    """A log left out, and why."""
+
+    path: str
+    reason: str
+
+
+@dataclasses.dataclass(frozen=True)
+class OpenLoopComparison:
+    """Open-loop replays of logs on a model.
+
+    Attributes:
+        model: "gamma" or "twin".
+        logs: the whole-window replay's score per log.
+        skipped: the logs without free motion to replay.
+        horizon_s: the restart horizon of `horizon_logs` [s] (None: not scored).
+        horizon_logs: the score of the prediction restarted from the log every horizon_s.
+    """
+
+    model: str
+    logs: tuple[fitmod.LogScore, ...]
+    skipped: tuple[str, ...] = ()
+    horizon_s: float | None = None
+    horizon_logs: tuple[fitmod.LogScore, ...] = ()
 
 
 def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", horizon_s: float | None = None
-            ) -> tuple[dict, list[Log], list[np.ndarray]]:
+            ) -> tuple[OpenLoopComparison, list[Log], list[np.ndarray]]:
     """Open-loop replay scores, and with a horizon the S-ahead prediction scores too.
 
-    Logs without free motion between the stops are left out and listed under "skipped".
+    Logs without free motion between the stops are left out and listed in `skipped`.
 
     Returns:
         (result, replayed logs, their open-loop predictions): the last two for a recording,
@@ -185,11 +215,8 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
                          "between the stops)", "a shorter log or window")
     predict = predict_gamma if which == "gamma" else predict_twin
     preds = predict(logs, values, None)
-    result: dict[str, Any] = {"model": which, "logs": score(logs, preds), "skipped": skipped}
-    if horizon_s is not None:
-        result["horizon_s"] = horizon_s
-        result["horizon_logs"] = score(logs, predict(logs, values, horizon_s))
-    return result, logs, preds
+    ahead = tuple(score(logs, predict(logs, values, horizon_s))) if horizon_s is not None else ()
+    return OpenLoopComparison(which, tuple(score(logs, preds)), tuple(skipped), horizon_s, ahead), logs, preds
 
 
 def physics_step_for(period_s: float, timestep_s: float) -> float:
@@ -198,7 +225,7 @@ def physics_step_for(period_s: float, timestep_s: float) -> float:
     return period_s / n
 
 
-def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[dict], list[dict]]:
+def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[ClosedLoopScore], list[Skipped]]:
     """Re-run closed-loop rig logs on the twin with the rig's own controller chain.
 
     The twin is the calibrated one (values from a fit) or `nominal` (values None); each run
@@ -211,11 +238,12 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
     """
     from quad3dof.identification import rig_chain
 
-    scores, skipped = [], []
+    scores: list[ClosedLoopScore] = []
+    skipped: list[Skipped] = []
     for lg in logs:
         why = rig_chain.supported(lg.description)
         if why is not None or lg.description is None:  # (supported() refuses a log without a description)
-            skipped.append({"path": lg.source, "reason": why})
+            skipped.append(Skipped(lg.source, why or "no [log.controller] description"))
             continue
         desc = lg.description
         spec = model.build_spec("nominal", free=lg.free)[0] if values is None else calibrated_spec(values, lg.free)
@@ -227,7 +255,7 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
         try:
             loop.steps_per_tick(rig.timestep_s, rate)
         except InputError as exc:
-            skipped.append({"path": lg.source, "reason": f"its row spacing {lg.sample_time_s:g} s: {exc}"})
+            skipped.append(Skipped(lg.source, f"its row spacing {lg.sample_time_s:g} s: {exc}"))
             continue
         x0: tuple[float, float, float] = model.per_axis(
             [math.degrees(lg.attitude[0, i]) if a in lg.free else 0.0 for i, a in enumerate(AXES)])
@@ -252,19 +280,14 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
         except loop.DivergedRun as exc:
             traj, status = exc.trajectory, f"diverged: {exc.reason}"
         n = len(traj.t_s)
-        sel = t_rel[:n] >= lg.motors_on_s - lg.t_s[0]
-        fit, rmse, peak = {}, {}, {}
-        for j, axis in enumerate(AXES):
-            if axis in lg.free and np.any(sel):
-                y, yh = lg.attitude[:n][sel, j], traj.state[sel, j]
-                fit[axis] = fitmod.nrmse_fit(y, yh)
-                rmse[axis] = float(np.degrees(np.sqrt(np.mean((y - yh) ** 2))))
-                peak[axis] = float(np.degrees(np.max(np.abs(y - yh))))
-        scores.append({"path": lg.source, "status": status, "fit_percent": fit, "rmse_deg": rmse, "peak_deg": peak,
-                       "rms_log_deg": {a: float(np.degrees(np.sqrt(np.mean(lg.attitude[:n][sel, j] ** 2))))
-                                       for j, a in enumerate(AXES) if a in lg.free and np.any(sel)},
-                       "rms_twin_deg": {a: float(np.degrees(np.sqrt(np.mean(traj.state[sel, j] ** 2))))
-                                        for j, a in enumerate(AXES) if a in lg.free and np.any(sel)}})
+        sel = np.zeros(len(lg.t_s), dtype=bool)
+        sel[:n] = t_rel[:n] >= lg.motors_on_s - lg.t_s[0]
+        free = [j for j, a in enumerate(AXES) if a in lg.free]
+        twin = traj.state[sel[:n]]
+        scores.append(ClosedLoopScore(
+            fitmod.LogScore.of(lg, sel, twin), status,
+            {AXES[j]: float(np.degrees(np.sqrt(np.mean(lg.attitude[sel, j] ** 2)))) for j in free if np.any(sel)},
+            {AXES[j]: float(np.degrees(np.sqrt(np.mean(twin[:, j] ** 2)))) for j in free if np.any(sel)}))
     return scores, skipped
 
 

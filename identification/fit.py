@@ -10,6 +10,7 @@ whether the logs identify it; an unconverged fit raises FitError.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -160,7 +161,7 @@ class FitResult:
     parameters: tuple[Parameter, ...]
     fixed: dict
     correlation: np.ndarray
-    per_log: list[dict]
+    per_log: list[LogScore]
     cost: float
     nfev: int
     njev: int
@@ -230,22 +231,44 @@ def nrmse_fit(measured: np.ndarray, model: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(measured - model) / den)) if den > 0 else float("nan")
 
 
-def per_log_fit(batch: im.Batch, traj: np.ndarray) -> list[dict]:
-    """NRMSE fit [%] and RMSE and peak error [deg] per log and free axis, for one trajectory (L, N, 6)."""
-    out = []
-    for i, lg in enumerate(batch.logs):
-        a, b = lg.window
-        n = b - a
+@dataclasses.dataclass(frozen=True)
+class LogScore:
+    """How a model's angles match a log over a row range, per free axis.
+
+    Attributes:
+        path: the log.
+        window_s: first and last time of the range [s].
+        fit_percent: NRMSE fit, 100 (1 - |y - y_hat| / |y - mean(y)|) [%].
+        rmse_deg: RMSE of the angle [deg].
+        peak_deg: largest |error| of the angle [deg].
+    """
+
+    path: str
+    window_s: tuple[float, float]
+    fit_percent: dict[str, float]
+    rmse_deg: dict[str, float]
+    peak_deg: dict[str, float]
+
+    @classmethod
+    def of(cls, log: Log, rows: slice | np.ndarray, predicted: np.ndarray) -> LogScore:
+        """The score of predicted angles (n, >= 3) [rad] against the log's rows (a slice or mask)."""
+        y_all = log.attitude[rows]
+        t = log.t_s[rows]
         fit, rmse, peak = {}, {}, {}
         for j, axis in enumerate(AXES):
-            if axis in lg.free:
-                y, yh = lg.attitude[a:b, j], traj[i, :n, j]
-                fit[axis] = nrmse_fit(y, yh)
-                rmse[axis] = float(np.degrees(np.sqrt(np.mean((y - yh) ** 2))))
-                peak[axis] = float(np.degrees(np.max(np.abs(y - yh))))
-        out.append({"path": lg.source, "window_s": [float(lg.t_s[a]), float(lg.t_s[b - 1])],
-                    "fit_percent": fit, "rmse_deg": rmse, "peak_deg": peak})
-    return out
+            if axis in log.free and len(y_all):
+                y, e = y_all[:, j], y_all[:, j] - predicted[:, j]
+                fit[axis] = nrmse_fit(y, predicted[:, j])
+                rmse[axis] = float(np.degrees(np.sqrt(np.mean(e**2))))
+                peak[axis] = float(np.degrees(np.max(np.abs(e))))
+        window = (float(t[0]), float(t[-1])) if len(t) else (math.nan, math.nan)
+        return cls(log.source, window, fit, rmse, peak)
+
+
+def per_log_fit(batch: im.Batch, traj: np.ndarray) -> list[LogScore]:
+    """The score of one trajectory (L, N, 6) over each log's window."""
+    return [LogScore.of(lg, slice(*lg.window), traj[i, :lg.window[1] - lg.window[0]])
+            for i, lg in enumerate(batch.logs)]
 
 
 def split(logs: list[Log], horizon_s: float | None) -> list[Log]:
@@ -441,5 +464,5 @@ def to_document(result: FitResult, logs: list[Log], extras: tuple[str, ...],
             "parameters": {p.name: {"value": p.value, "ci95": p.ci95, "unit": p.unit, "at_bound": p.at_bound,
                                     "identifiable": p.identifiable, "reason": p.reason, "initial": p.initial}
                            for p in result.parameters},
-            "per_log": result.per_log,
+            "per_log": [dataclasses.asdict(e) for e in result.per_log],
             "skipped": [{"path": path, "reason": why} for path, why in skipped]}

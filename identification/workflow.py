@@ -111,7 +111,8 @@ class IdentifyReport:
         return {"logs": [lg.source for lg in self.logs], "skipped": [{"path": p, "reason": w} for p, w in r.skipped],
                 "extras": list(self.extras), "elapsed_s": self.elapsed_s, "nfev": r.nfev, "cost": r.cost,
                 "message": r.message, "b_fixed": {"value": r.b_fixed[0], "source": r.b_fixed[1]},
-                "parameters": {p.name: dataclasses.asdict(p) for p in r.parameters}, "per_log": r.per_log,
+                "parameters": {p.name: dataclasses.asdict(p) for p in r.parameters},
+                "per_log": [dataclasses.asdict(e) for e in r.per_log],
                 **({"truth": self.truth} if self.truth else {})}
 
 
@@ -157,14 +158,32 @@ def identify(req: IdentifyRequest) -> IdentifyReport:
 NAMED_SETS = {"paper": params.paper_set, "authors": params.authors_set}
 
 
+@dataclasses.dataclass(frozen=True)
+class CompareReport:
+    """The twin (or the Gamma model) against logs.
+
+    Attributes:
+        params: the parameter set ("paper", "authors" or a file).
+        open_loop: the open-loop replays (None: no open-loop log).
+        closed_loop: the closed-loop re-runs through the rig's chain.
+        closed_loop_skipped: the closed-loop logs not re-run, and why.
+        closed_loop_twin: "nominal" or "calibrated" (the twin the re-runs ran on).
+    """
+
+    params: str
+    open_loop: compare_lib.OpenLoopComparison | None
+    closed_loop: tuple[compare_lib.ClosedLoopScore, ...] = ()
+    closed_loop_skipped: tuple[compare_lib.Skipped, ...] = ()
+    closed_loop_twin: str = "calibrated"
+
+
 def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: float | None = None
-            ) -> tuple[dict, list[Log], list]:
+            ) -> tuple[CompareReport, list[Log], list]:
     """Open-loop replays (and closed-loop re-runs through the rig chain) of logs on a
     parameter set (a file, or "paper" / "authors").
 
     Returns:
-        (result, replayed logs, their predictions): the result as `identification.compare`
-        gives it plus "closed_loop" scores, "closed_loop_skipped" and "params".
+        (report, replayed logs, their predictions): the last two for a recording.
     """
     base = base_values()
     values = NAMED_SETS[params_name](base) if params_name in NAMED_SETS else params.load(params_name, base)
@@ -173,12 +192,12 @@ def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: 
     for lg in opened:
         if lg.omega_rpm is None:
             raise InputError(lg.source, "rotor commands to replay", "a log without them")
-    result, replayed, preds = (compare_lib.compare(opened, values, which, horizon_s) if opened
-                               else ({"model": which, "logs": []}, [], []))
+    open_loop, replayed, preds = compare_lib.compare(opened, values, which, horizon_s) if opened else (None, [], [])
+    scores: list[compare_lib.ClosedLoopScore] = []
+    skipped: list[compare_lib.Skipped] = []
+    nominal = params_name in NAMED_SETS and which == "twin"
     if closed:
-        nominal = params_name in NAMED_SETS and which == "twin"
-        result["closed_loop"], result["closed_loop_skipped"] = compare_lib.closed_loop(
-            closed, (None if nominal else values) if which == "twin" else values)
-        result["closed_loop_twin"] = "nominal" if nominal else "calibrated"
-    result["params"] = str(params_name)
-    return result, replayed, preds
+        scores, skipped = compare_lib.closed_loop(closed, (None if nominal else values) if which == "twin" else values)
+    report = CompareReport(str(params_name), open_loop, tuple(scores), tuple(skipped),
+                           "nominal" if nominal else "calibrated")
+    return report, replayed, preds

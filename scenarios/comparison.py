@@ -241,3 +241,34 @@ def to_csv(rows: list[dict]) -> str:
                    + [f"{r['rmse_roll_pitch_deg']:.9g}", f"{r['itse']:.9g}", f"{r['game_cost']:.9g}",
                       f"{r['saturation_time_s']:.9g}"])
     return buf.getvalue()
+
+
+@dataclasses.dataclass(frozen=True)
+class ComparisonSummary:
+    """A comparison's JSON result.
+
+    Attributes:
+        settings: what ran (comparison, file, controllers, scenarios, samples, seed, plan changes).
+        versions: the software that made it.
+        table: `table(runs)`.
+        runs: one row per finished run (`run_member`).
+        complete: every member ran (False after a stop request).
+        runs_done: members that ran.
+        runs_total: members of the comparison.
+    """
+
+    settings: dict
+    versions: dict
+    table: dict
+    runs: list[dict]
+    complete: bool
+    runs_done: int
+    runs_total: int
+
+
+def summarize(comp: Comparison, rows: list[dict], total: int, plan_changes: dict, versions: dict) -> ComparisonSummary:
+    """The comparison's result from its finished rows."""
+    settings = {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
+                "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,
+                "plan_changes": plan_changes}
+    return ComparisonSummary(settings, versions, table(rows), rows, len(rows) == total, len(rows), total)

@@ -39,7 +39,7 @@ def test_recovers_the_synthetic_truth():
     for name, tol in (("G3", 0.01), ("G11", 0.01), ("G8", 0.02)):
         assert got[name] == pytest.approx(truth["gammas"][name], rel=tol), name
     assert got["tau_motor"] == pytest.approx(truth["rig"]["tau_motor"], rel=0.25)
-    assert all(min(e["fit_percent"].values()) > 95 for e in res.per_log)
+    assert all(min(e.fit_percent.values()) > 95 for e in res.per_log)
 
 
 def test_twin_ideal_recovers_its_analytic_gamma():
@@ -177,8 +177,8 @@ def test_fit_file_loads_back(tmp_path, capsys):
     assert {"G3", "G8", "G11"} <= set(doc["parameters"]) and doc["fit"]["b_fixed"] == pytest.approx(3.13e-5)
     assert main(["compare", str(SAMPLE / "VAL_all.csv"), "--params", str(out), "--horizon", "0.5", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    assert set(rep["logs"][0]["fit_percent"]) == {"roll", "pitch", "yaw"}
-    assert rep["horizon_logs"][0]["fit_percent"]["roll"] > rep["logs"][0]["fit_percent"]["roll"] - 1e-9
+    assert set(rep["open_loop"]["logs"][0]["fit_percent"]) == {"roll", "pitch", "yaw"}
+    assert rep["open_loop"]["horizon_logs"][0]["fit_percent"]["roll"] > rep["open_loop"]["logs"][0]["fit_percent"]["roll"] - 1e-9
 
 
 def test_controllers_design_from_an_identified_file(tmp_path, capsys):
@@ -230,10 +230,10 @@ def test_closed_loop_rerun_tracks_the_logged_square_wave():
 
     lg = manifest.read_all(RIG / "manifest.toml", pattern="*Roll_Pitch/test4.mat")[0]
     scores, skipped = compare.closed_loop([lg], None)
-    assert not skipped and scores[0]["status"] == "completed"
+    assert not skipped and scores[0].status == "completed"
     for axis in ("roll", "pitch"):
-        assert scores[0]["rms_twin_deg"][axis] == pytest.approx(scores[0]["rms_log_deg"][axis], rel=0.4)
-        assert scores[0]["rms_log_deg"][axis] > 10.0
+        assert scores[0].rms_twin_deg[axis] == pytest.approx(scores[0].rms_log_deg[axis], rel=0.4)
+        assert scores[0].rms_log_deg[axis] > 10.0
 
 
 def test_game_disturbance_run_replays_the_disturbance_player():
