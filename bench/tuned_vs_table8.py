@@ -19,11 +19,11 @@ from quad3dof.scenarios import loader, runner
 
 
 def _row(res) -> str:
-    m = res.summary["metrics"]
-    cost = m["itse"] + tune.SATURATION_PENALTY * m["saturation_depth_s"]
+    m = res.summary.metrics
+    cost = m.itse + tune.SATURATION_PENALTY * m.saturation_depth_s
     radius = max(d.get("spectral_radius_running", d.get("spectral_radius", float("nan")))
-                 for d in res.summary["design"].values() if isinstance(d, dict))
-    r = m["rmse_deg"]
+                 for d in res.summary.design.values() if isinstance(d, dict))
+    r = m.rmse_deg
     return f"{cost:.4g} / {r['roll']:.2f}, {r['pitch']:.2f} deg / {radius:.6f} ({res.status})"
 
 
@@ -44,8 +44,8 @@ def main() -> None:
         for s in scenarios:
             res = runner.run_scenario(loader.find(s), controller=controller, plan_changes={"rate_hz": args.rate,
                                       "record_poses": False}, warn=None, **kw)
-            m = res.summary["metrics"]
-            total += m["itse"] + tune.SATURATION_PENALTY * m["saturation_depth_s"]
+            m = res.summary.metrics
+            total += m.itse + tune.SATURATION_PENALTY * m.saturation_depth_s
             cells.append(_row(res))
         print(f"| {label} | " + " | ".join(cells) + f" | {total:.4g} |")
 

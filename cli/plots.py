@@ -10,12 +10,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-def box_plot_png(scenario: str, rows: list[dict]) -> bytes:
+def box_plot_png(scenario: str, rows: list) -> bytes:
     """PNG bytes of the roll/pitch RMSE per controller in one scenario (paper Fig. 15 style)."""
     by_c: dict[str, list[float]] = {}
     for r in rows:
-        if r["scenario"] == scenario:
-            by_c.setdefault(r["controller"], []).append(r["rmse_roll_pitch_deg"])
+        if r.scenario == scenario:
+            by_c.setdefault(r.controller, []).append(r.rmse_roll_pitch_deg)
     order = sorted(by_c, key=lambda c: sorted(by_c[c])[len(by_c[c]) // 2])
     fig, ax = plt.subplots(figsize=(8, 4), dpi=100)
     ax.boxplot([by_c[c] for c in order], tick_labels=order, showmeans=True)

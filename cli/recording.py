@@ -216,7 +216,7 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
     return rid
 
 
-def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], pngs: dict[str, bytes],
+def write_comparison(path: Path | str, name: str, seed: int, rows: list, pngs: dict[str, bytes],
                      settings: dict | None = None, versions: dict | None = None) -> str:
     """A comparison's recording: the box plots as images and every run's RMSE on a
     "sample" sequence timeline, per scenario and controller.  Returns the recording id."""
@@ -230,12 +230,12 @@ def write_comparison(path: Path | str, name: str, seed: int, rows: list[dict], p
         _provenance(rec, settings, versions)
         for s, png in pngs.items():
             rec.log(f"plots/{s}", rr.EncodedImage(contents=png, media_type="image/png"), static=True)
-        groups: dict[tuple[str, str], list[dict]] = {}
+        groups: dict[tuple[str, str], list] = {}
         for r in rows:
-            groups.setdefault((r["scenario"], r["controller"]), []).append(r)
+            groups.setdefault((r.scenario, r.controller), []).append(r)
         for (s, c), rs in groups.items():
-            times = rr.TimeColumn("sample", sequence=[r["sample"] for r in rs])
-            _scalars(rec, f"rmse/{s}/{c}_deg", times, [r["rmse_roll_pitch_deg"] for r in rs])
+            times = rr.TimeColumn("sample", sequence=[r.sample for r in rs])
+            _scalars(rec, f"rmse/{s}/{c}_deg", times, [r.rmse_roll_pitch_deg for r in rs])
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
     return rid
@@ -306,8 +306,8 @@ def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs, setti
     best_so_far = np.minimum.accumulate(np.where(finite, costs, np.inf)) if len(costs) else costs
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
-        runs = [rrb.TimeSeriesView(origin=f"best/{r.summary['settings']['scenario']}/angles",
-                                   name=f"winner on {r.summary['settings']['scenario']}: angles [deg]")
+        runs = [rrb.TimeSeriesView(origin=f"best/{r.summary.settings['scenario']}/angles",
+                                   name=f"winner on {r.summary.settings['scenario']}: angles [deg]")
                 for r in best_runs]
         _send_blueprint(rec, rid, rrb.Blueprint(rrb.Horizontal(
             rrb.Vertical(rrb.TimeSeriesView(origin="cost/evaluations", name="log10 cost per evaluation"),
@@ -331,7 +331,7 @@ def write_tune(path: Path | str, name: str, seed: int, outcome, best_runs, setti
                                         f"evaluations ({refused} refused: unstable or infeasible); "
                                         f"{outcome.result.message}"), static=True)
         for r in best_runs:
-            s = r.summary["settings"]["scenario"]
+            s = r.summary.settings["scenario"]
             _run_series(rec, f"best/{s}", r.rig, r.trajectory, rr.TimeColumn(TIMELINE, duration=r.trajectory.t_s))
         rec.flush(timeout_sec=60.0)
         rec.disconnect()

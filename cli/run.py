@@ -104,13 +104,14 @@ def run(args) -> int:
                                   gammas=gammas, plan_changes=changes, model_path=args.model_path,
                                   versions=versions(), units=args.units, weights=weights, should_stop=stop,
                                   observer=None if live is None else live.observe)
+        summary = outputs.json_ready(res.summary)  # the JSON result: settings say what was loaded by name
         if args.gains:
-            res.summary["settings"].update(preset="tuned", gains=str(args.gains))
+            summary["settings"].update(preset="tuned", gains=str(args.gains))
         if args.gammas not in ("model", "paper"):
-            res.summary["settings"]["gammas"] = str(args.gammas)
-        st = res.summary["settings"]
-        write_outputs(out, sc.name, res.rig, res.trajectory, res.summary, not args.no_record, st["seed"])
-        problem = None if live is None else live.finish(res.rig, res.trajectory, st, res.summary["versions"])
+            summary["settings"]["gammas"] = str(args.gammas)
+        st = summary["settings"]
+        write_outputs(out, sc.name, res.rig, res.trajectory, summary, not args.no_record, st["seed"])
+        problem = None if live is None else live.finish(res.rig, res.trajectory, st, summary["versions"])
     if problem is not None:
         sys.stderr.write(f"quad3dof: the live stream to {args.connect} failed ({problem}); the run's outputs are "
                          f"written -> {out}/\n")
@@ -118,17 +119,17 @@ def run(args) -> int:
         sys.stderr.write(f"quad3dof: {sc.name} stopped by {stop.name} after {len(res.trajectory.t_s)} of "
                          f"{int(round(duration * st['rate_hz']))} ticks; partial run (complete: false) -> {out}/\n")
         return stop.exit_code
-    m = res.summary["metrics"]
-    rmse = ", ".join(f"{a} {v:.3f}" for a, v in m["rmse_deg"].items())
-    final = ", ".join(f"{a} {v:.3f}" for a, v in m["final_error_deg"].items())
+    m = res.summary.metrics
+    rmse = ", ".join(f"{a} {v:.3f}" for a, v in m.rmse_deg.items())
+    final = ", ".join(f"{a} {v:.3f}" for a, v in m.final_error_deg.items())
     print(f"{sc.name}: {res.status} ({st['controller']} {st['preset']} on {st['variant']} at {st['rate_hz']:g} Hz, "
-          f"{st['duration_s']:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m['itse']:.4g}; "
-          f"saturated {m['saturation_time_s']:.2f} s -> {out}/")
-    for f in res.summary["failures"]:
+          f"{st['duration_s']:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m.itse:.4g}; "
+          f"saturated {m.saturation_time_s:.2f} s -> {out}/")
+    for f in res.summary.failures:
         print(f"  {f}")
-    for f in res.summary.get("faults", []):
-        print(f"  fault {f['name']} ({f['kind']}, {f['start_s']:g}-{f['end_s']:g} s): acted at {f['effect_ticks']} of "
-              f"{f['window_ticks']} ticks; {f['evidence']}")
+    for fe in res.summary.faults:
+        print(f"  fault {fe['name']} ({fe['kind']}, {fe['start_s']:g}-{fe['end_s']:g} s): acted at "
+              f"{fe['effect_ticks']} of {fe['window_ticks']} ticks; {fe['evidence']}")
     if stop():  # the signal came after the last tick: the outputs are complete, the exit says it came
         return stop.exit_code
     return EXIT_OK if res.status == "passed" else EXIT_FAILED

@@ -166,23 +166,47 @@ def members(comp: Comparison, plan_changes: dict | None = None, model_path=MODEL
     return out
 
 
-def run_member(m: Member) -> dict:
-    """Run one member; a JSON-ready row."""
+@dataclasses.dataclass(frozen=True)
+class ComparisonRow:
+    """One run of a comparison.
+
+    Attributes:
+        scenario, controller, sample, seed: which run.
+        status: the run's status; failures: its failed criteria.
+        rmse_deg: RMSE per free axis [deg]; rmse_roll_pitch_deg: the mean of roll and pitch [deg].
+        itse: eq. (28); game_cost: eq. (21) (None: not computed); saturation_time_s [s].
+        perturbation: the parameter perturbation drawn for the sample (None: noise only).
+    """
+
+    scenario: str
+    controller: str
+    sample: int
+    seed: int
+    status: str
+    failures: list[str]
+    rmse_deg: dict[str, float]
+    rmse_roll_pitch_deg: float
+    itse: float
+    game_cost: float | None
+    saturation_time_s: float
+    perturbation: dict | None
+
+
+def run_member(m: Member) -> ComparisonRow:
+    """Run one member."""
     sc = loader.find(m.scenario)
     changes = {"seed": m.seed, "record_poses": False, **dict(m.plan_changes)}
     res = runner.run_scenario(sc, controller=m.controller, plan_changes=changes, model_path=m.model_path,
                               perturbation=m.perturbation, warn=None)
-    met = res.summary["metrics"]
-    rmse = met["rmse_deg"]
-    return {"scenario": sc.name, "controller": m.controller, "sample": m.sample, "seed": m.seed,
-            "status": res.status, "failures": res.summary["failures"], "rmse_deg": rmse,
-            "rmse_roll_pitch_deg": float(np.mean([rmse[a] for a in ("roll", "pitch") if a in rmse])),
-            "itse": met["itse"], "game_cost": met.get("game_cost"), "saturation_time_s": met["saturation_time_s"],
-            "perturbation": None if m.perturbation is None else dataclasses.asdict(m.perturbation)}
+    met = res.summary.metrics
+    rmse = met.rmse_deg
+    return ComparisonRow(sc.name, m.controller, m.sample, m.seed, res.status, res.summary.failures, rmse,
+                         float(np.mean([rmse[a] for a in ("roll", "pitch") if a in rmse])), met.itse, met.game_cost,
+                         met.saturation_time_s, None if m.perturbation is None else dataclasses.asdict(m.perturbation))
 
 
 def run(comp: Comparison, jobs: int = 1, plan_changes: dict | None = None, model_path=MODEL_PATH,
-        progress=None, should_stop=None) -> list[dict]:
+        progress=None, should_stop=None) -> list[ComparisonRow]:
     """Run every member, in `jobs` processes; rows in member order whatever the job count.
 
     `should_stop` is asked between members: once it answers True no member starts, the
@@ -191,22 +215,23 @@ def run(comp: Comparison, jobs: int = 1, plan_changes: dict | None = None, model
     return batch.run_all(run_member, members(comp, plan_changes, model_path), jobs, progress, should_stop)
 
 
-def table(rows: list[dict]) -> dict:
+def table(rows: list[ComparisonRow]) -> dict:
     """Per scenario and controller: median, quartiles and mean of the roll/pitch RMSE, median
     ITSE and game cost, and how many runs passed."""
     out: dict = {}
     for r in rows:
-        out.setdefault(r["scenario"], {}).setdefault(r["controller"], []).append(r)
+        out.setdefault(r.scenario, {}).setdefault(r.controller, []).append(r)
     result: dict[str, dict[str, dict]] = {}
     for s, by_c in out.items():
         result[s] = {}
         for c, rs in by_c.items():
-            v = np.array([r["rmse_roll_pitch_deg"] for r in rs])
+            v = np.array([r.rmse_roll_pitch_deg for r in rs])
             result[s][c] = {"rmse_median_deg": float(np.median(v)), "rmse_q1_deg": float(np.percentile(v, 25)),
                             "rmse_q3_deg": float(np.percentile(v, 75)), "rmse_mean_deg": float(v.mean()),
-                            "itse_median": float(np.median([r["itse"] for r in rs])),
-                            "game_cost_median": float(np.median([r["game_cost"] for r in rs])),
-                            "passed": sum(r["status"] == "passed" for r in rs), "runs": len(rs)}
+                            "itse_median": float(np.median([r.itse for r in rs])),
+                            "game_cost_median": float(np.median([r.game_cost for r in rs if r.game_cost is not None]
+                                                                 or [np.nan])),
+                            "passed": sum(r.status == "passed" for r in rs), "runs": len(rs)}
     return result
 
 
@@ -230,16 +255,17 @@ CSV_COLUMNS = ("scenario", "controller", "sample", "seed", "status", "rmse_roll_
                "rmse_roll_pitch_deg", "itse", "game_cost", "saturation_time_s")
 
 
-def to_csv(rows: list[dict]) -> str:
+def to_csv(rows: list[ComparisonRow]) -> str:
     """One CSV row per run (numbers with 9 significant digits, empty where an axis is locked)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
     for r in rows:
-        w.writerow([r["scenario"], r["controller"], r["sample"], r["seed"], r["status"]]
-                   + [f"{r['rmse_deg'][a]:.9g}" if a in r["rmse_deg"] else "" for a in ("roll", "pitch", "yaw")]
-                   + [f"{r['rmse_roll_pitch_deg']:.9g}", f"{r['itse']:.9g}", f"{r['game_cost']:.9g}",
-                      f"{r['saturation_time_s']:.9g}"])
+        w.writerow([r.scenario, r.controller, r.sample, r.seed, r.status]
+                   + [f"{r.rmse_deg[a]:.9g}" if a in r.rmse_deg else "" for a in ("roll", "pitch", "yaw")]
+                   + [f"{r.rmse_roll_pitch_deg:.9g}", f"{r.itse:.9g}",
+                      "" if r.game_cost is None else f"{r.game_cost:.9g}",
+                      f"{r.saturation_time_s:.9g}"])
     return buf.getvalue()
 
 
@@ -260,13 +286,14 @@ class ComparisonSummary:
     settings: dict
     versions: dict
     table: dict
-    runs: list[dict]
+    runs: list[ComparisonRow]
     complete: bool
     runs_done: int
     runs_total: int
 
 
-def summarize(comp: Comparison, rows: list[dict], total: int, plan_changes: dict, versions: dict) -> ComparisonSummary:
+def summarize(comp: Comparison, rows: list[ComparisonRow], total: int, plan_changes: dict,
+              versions: dict) -> ComparisonSummary:
     """The comparison's result from its finished rows."""
     settings = {"comparison": comp.name, "file": comp.source, "controllers": list(comp.controllers),
                 "scenarios": list(comp.scenarios), "samples": comp.samples, "seed": comp.seed,

@@ -18,6 +18,7 @@ from quad3dof.twin import faults as faultlib
 from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import RunPlan
+from quad3dof.twin.metrics import Metrics
 from quad3dof.twin.model import VARIANT_NAMES
 from quad3dof.twin.schedule import SETPOINT_TYPES, RotorSpeedStep, Setpoint, TorquePulse
 
@@ -51,19 +52,18 @@ class Expect:
                 return sub
         return self
 
-    def check(self, metrics: dict) -> list[str]:
+    def check(self, metrics: Metrics) -> list[str]:
         """Failed criteria as readable lines (empty: pass)."""
         fails = []
-        for key, field in (("final_error_deg", "final_error_deg"), ("rmse_deg", "rmse_deg"),
-                           ("peak_error_deg", "peak_error_deg")):
-            limit = getattr(self, field)
+        for key in ("final_error_deg", "rmse_deg", "peak_error_deg"):
+            limit = getattr(self, key)
             if limit is None:
                 continue
-            for axis, v in metrics[key].items():
+            for axis, v in getattr(metrics, key).items():
                 if not v <= limit:
                     fails.append(f"{key}[{axis}] = {v:.3f} > {limit}")
-        if self.saturation_time_s is not None and not metrics["saturation_time_s"] <= self.saturation_time_s:
-            fails.append(f"saturation_time_s = {metrics['saturation_time_s']:.3f} > {self.saturation_time_s}")
+        if self.saturation_time_s is not None and not metrics.saturation_time_s <= self.saturation_time_s:
+            fails.append(f"saturation_time_s = {metrics.saturation_time_s:.3f} > {self.saturation_time_s}")
         return fails
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from typing import Any
 
 import numpy as np
 
@@ -19,8 +18,36 @@ from quad3dof.twin import loop, metrics, model
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import MODEL_PATH, Rig
-from quad3dof.twin.outputs import json_ready
 from quad3dof.twin.units import rpm_to_rad_s
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSummary:
+    """A run's JSON result.
+
+    Attributes:
+        settings: what ran (scenario, variant, controller, preset, rate, duration, seed, ...).
+        versions: the software that made it.
+        design: the controller design's report (gains, poles, spectral radius, margins).
+        metrics: the run's metrics.
+        status: "passed", "failed", "diverged" or "interrupted".
+        complete: the run reached its end (False after a stop request).
+        failures: the criteria that failed, or the divergence.
+        faults: each fault's window and the evidence that it took effect.
+        diverged: where and why it diverged (None: it did not).
+        recording_id: the .rrd's recording id (None: not recorded).
+    """
+
+    settings: dict
+    versions: dict
+    design: dict
+    metrics: metrics.Metrics
+    status: str
+    complete: bool
+    failures: list[str]
+    faults: list[dict] = dataclasses.field(default_factory=list)
+    diverged: dict | None = None
+    recording_id: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,12 +57,12 @@ class RunResult:
         trajectory: the run (up to the failure when it diverged).
         summary: settings, design, metrics, status, failures (JSON-ready).
         status: "passed", "failed", "diverged" or "interrupted" (should_stop said so; the
-            trajectory and metrics cover the run up to there, summary["complete"] is False).
+            trajectory and metrics cover the run up to there, summary.complete is False).
     """
 
     rig: Rig
     trajectory: loop.Trajectory
-    summary: dict
+    summary: RunSummary
     status: str
 
 
@@ -118,27 +145,25 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
                 "duration_s": plan.duration_s, "delay_ticks": plan.delay_ticks, "seed": plan.seed,
                 "physics_timestep_s": rig.timestep_s, "free": list(rig.free),
                 "perturbation": None if perturbation is None else dataclasses.asdict(perturbation)}
-    summary: dict[str, Any] = {"settings": settings, "versions": versions or {}, "design": design.report}
+    diverged = None
     try:
         traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)), should_stop=should_stop,
                              observer=observer)
         reason, interrupted = None, False
     except loop.DivergedRun as exc:
         traj, reason, interrupted = exc.trajectory, str(exc), False
-        summary["diverged"] = {"t_s": exc.t_s, "quantity": exc.quantity, "reason": exc.reason}
+        diverged = {"t_s": exc.t_s, "quantity": exc.quantity, "reason": exc.reason}
     except loop.InterruptedRun as exc:
         traj, reason, interrupted = exc.trajectory, str(exc), True
     except InputError as exc:  # a fault that does not fit the rig or changed nothing: name the file
         if exc.where.startswith("fault "):
             raise InputError(f"{sc.source}: {exc.where}", exc.expected, exc.found) from None
         raise
-    summary["metrics"] = json_ready(metrics.summary(
-        traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig), disturbance_torque(rig, traj)))
-    fails = sc.expect.for_controller(name).check(summary["metrics"]) if reason is None else [reason]
+    met = metrics.summary(traj, rig.free, sc.expect.settle_window_s, game_weights(design_rig),
+                          disturbance_torque(rig, traj))
+    fails = sc.expect.for_controller(name).check(met) if reason is None else [reason]
     status = "interrupted" if interrupted else "diverged" if reason else ("passed" if not fails else "failed")
-    summary["status"] = status
-    summary["complete"] = not interrupted
-    summary["failures"] = fails
-    if plan.faults:  # each fault's window and the evidence that it took effect
-        summary["faults"] = [e.as_dict() for e in traj.faults]
+    summary = RunSummary(settings=settings, versions=versions or {}, design=design.report, metrics=met, status=status,
+                         complete=not interrupted, failures=fails, faults=[e.as_dict() for e in traj.faults],
+                         diverged=diverged)
     return RunResult(rig, traj, summary, status)

@@ -142,7 +142,7 @@ def test_every_controller_passes_every_scenario(scenario):
     sc = loader.find(scenario)
     for c in registry.NAMES:
         res = runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None)
-        assert res.status == "passed", (scenario, c, res.summary["failures"])
+        assert res.status == "passed", (scenario, c, res.summary.failures)
 
 
 def test_gains_json_and_refusals(capsys):

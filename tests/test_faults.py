@@ -209,7 +209,7 @@ def test_fault_validation_names_the_field_and_scenarios_parse_fault_tables():
     from quad3dof.scenarios import runner
 
     res = runner.run_scenario(sc, controller="lqir", plan_changes={"record_poses": False}, warn=None)
-    assert [f["took_effect"] for f in res.summary["faults"]] == [True, True]
+    assert [f["took_effect"] for f in res.summary.faults] == [True, True]
 
 
 def test_non_finite_torque_is_named_before_it_reaches_the_model():

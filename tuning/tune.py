@@ -151,7 +151,7 @@ def scenario_runs(task: Task, x: np.ndarray) -> list:
                                       weights=weights)
         except designs.InfeasibleWeights:  # refused candidate; any other input error is the user's
             return []
-        if not res.summary["design"].get("stable", False) or res.status == "diverged":
+        if not res.summary.design.get("stable", False) or res.status == "diverged":
             return []
         runs.append(res)
     return runs
@@ -159,8 +159,8 @@ def scenario_runs(task: Task, x: np.ndarray) -> list:
 
 def run_cost(task: Task, res) -> float:
     """One scenario's share of the cost: ITSE (or ITAE) + saturation penalty."""
-    m = res.summary["metrics"]
-    return (m["itse"] if task.cost == "itse" else _itae(res.trajectory)) + SATURATION_PENALTY * m["saturation_depth_s"]
+    m = res.summary.metrics
+    return (m.itse if task.cost == "itse" else _itae(res.trajectory)) + SATURATION_PENALTY * m.saturation_depth_s
 
 
 def evaluate(task: Task, x: np.ndarray) -> float:

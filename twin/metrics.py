@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import numpy as np
 
@@ -110,35 +109,56 @@ def saturation_depth_s(traj) -> float:
     return float(np.sum(np.minimum(traj.clip_rpm / SATURATION_FULL_RPM, 1.0)) / traj.rate_hz)
 
 
-def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.0,
-            game: GameWeights | None = None, disturbance_torque_nm: np.ndarray | None = None) -> dict:
-    """Metrics of a run, free axes only, in interface units (deg, s).
+@dataclasses.dataclass(frozen=True)
+class Metrics:
+    """Metrics of a run, free axes only, in interface units.
 
-    Returns:
-        {"rmse_deg", "peak_error_deg", "final_error_deg", "settling_time_s",
-         "control_effort_n2m2s": per axis; "itse", "game_cost", "saturation_time_s",
-         "duration_s"}; final error is the mean |error| over the last settle_window_s
-        seconds; control effort is the integral of the squared torque command.
+    Attributes:
+        rmse_deg: RMS of the attitude error per axis [deg].
+        peak_error_deg: largest |error| per axis [deg].
+        final_error_deg: mean |error| over the last settle window per axis [deg].
+        settling_time_s: time from the last set-point change until the error stays in its band,
+            per axis [s] (None: it never settles).
+        control_effort_n2m2s: integral of the squared torque command per axis [N^2 m^2 s].
+        itse: eq. (28) [SI].
+        game_cost: eq. (21) along the run (None: not computed).
+        saturation_time_s: time with a rotor command clipped [s].
+        saturation_depth_s: the same weighted by clip depth [s] (`saturation_depth_s`).
+        duration_s: the run's length [s].
     """
+
+    rmse_deg: dict[str, float]
+    peak_error_deg: dict[str, float]
+    final_error_deg: dict[str, float]
+    settling_time_s: dict[str, float | None]
+    control_effort_n2m2s: dict[str, float]
+    itse: float
+    game_cost: float | None
+    saturation_time_s: float
+    saturation_depth_s: float
+    duration_s: float
+
+
+def summary(traj: Trajectory, free: tuple[str, ...], settle_window_s: float = 5.0,
+            game: GameWeights | None = None, disturbance_torque_nm: np.ndarray | None = None) -> Metrics:
+    """Metrics of a run, free axes only, in interface units (deg, s): the final error is the
+    mean |error| over the last settle_window_s seconds, the control effort the integral of the
+    squared torque command."""
     e = np.degrees(angle_error_rad(traj))
     dt = 1.0 / traj.rate_hz
     n_last = max(1, min(len(e), int(round(settle_window_s / dt))))
-    out: dict[str, Any] = {"rmse_deg": {}, "peak_error_deg": {}, "final_error_deg": {}, "settling_time_s": {},
-                           "control_effort_n2m2s": {}}
+    rmse, peak, final, settle, effort = {}, {}, {}, {}, {}
     ref_deg = np.degrees(traj.ref)
     for i, axis in enumerate(AXES):
         if axis not in free or len(e) == 0:
             continue
-        out["rmse_deg"][axis] = float(np.sqrt(np.mean(e[:, i] ** 2)))
-        out["peak_error_deg"][axis] = float(np.max(np.abs(e[:, i])))
-        out["final_error_deg"][axis] = float(np.mean(np.abs(e[-n_last:, i])))
-        out["settling_time_s"][axis] = settling_time_s(traj.t_s, ref_deg[:, i], e[:, i])
-        out["control_effort_n2m2s"][axis] = _trapz(traj.torque_cmd_nm[:, i] ** 2, dt)
-    out["itse"] = itse(traj)
+        rmse[axis] = float(np.sqrt(np.mean(e[:, i] ** 2)))
+        peak[axis] = float(np.max(np.abs(e[:, i])))
+        final[axis] = float(np.mean(np.abs(e[-n_last:, i])))
+        settle[axis] = settling_time_s(traj.t_s, ref_deg[:, i], e[:, i])
+        effort[axis] = _trapz(traj.torque_cmd_nm[:, i] ** 2, dt)
+    cost = None
     if game is not None and len(e):
-        dist = traj.torque_dist_nm if disturbance_torque_nm is None else disturbance_torque_nm
-        out["game_cost"] = game_cost(traj, game, dist)
-    out["saturation_time_s"] = float(np.count_nonzero(traj.saturated) * dt)
-    out["saturation_depth_s"] = saturation_depth_s(traj)
-    out["duration_s"] = float(len(e) * dt)
-    return out
+        cost = game_cost(traj, game, traj.torque_dist_nm if disturbance_torque_nm is None else disturbance_torque_nm)
+    return Metrics(rmse, peak, final, settle, effort, itse(traj), cost, float(np.count_nonzero(traj.saturated) * dt),
+                   saturation_depth_s(traj), float(len(e) * dt))
