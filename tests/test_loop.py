@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from quad3dof.control import registry
+from quad3dof.control import designs
 from quad3dof.control.base import TorqueCommander
 from quad3dof.twin import logio, loop
 from quad3dof.twin.ahrs import AhrsConfig
@@ -98,7 +98,7 @@ def test_gimbal_lock_is_divergence():
 def _regulation(seed: int):
     r = rig("nominal")
     plan = loop.RunPlan(duration_s=3.0, attitude0_deg=(10.0, -8.0, 20.0), seed=seed, record_poses=False)
-    ctl = registry.make("lqir", r, plan.rate_hz)
+    ctl = designs.make("lqir", r, plan.rate_hz)
     return loop.simulate(r, plan, TorqueCommander(ctl, Mixer(r.rotors)))
 
 

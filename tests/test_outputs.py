@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from quad3dof.cli import main
 from quad3dof.twin import logio
 
-from support import SHARED
+from support import SHARED, needs_shared
 
 
 def _run(tmp_path, *args):
@@ -163,6 +163,7 @@ def test_replay_on_ideal_reproduces_a_rigid_body(tmp_path):
     assert (tmp_path / "out" / "rigid.rrd").exists()
 
 
+@needs_shared
 def test_replay_of_sample_log_runs(tmp_path):
     src = SHARED / "logs" / "sample" / "I_roll.csv"
     assert main(["replay", str(src), "--variant", "roll", "--out", str(tmp_path), "--no-record"]) == 0
