@@ -212,7 +212,7 @@ def _add_faults(sub) -> None:
     fa.add_argument("--jobs", type=integer("--jobs", 1), default=1, help="processes")
     fa.add_argument("--out", help="output folder (default: runs/fault-matrix/)")
     _model_option(fa)
-    fa.set_defaults(command_module="faults", command="faults", fields={})
+    fa.set_defaults(command_module="faults", command="faults", fields={"fault": "--fault", "severity": "--severity"})
 
 
 def build_parser() -> argparse.ArgumentParser:

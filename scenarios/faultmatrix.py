@@ -26,9 +26,13 @@ import math
 
 import numpy as np
 
-from quad3dof.scenarios import batch
+from quad3dof.control import designs
+from quad3dof.control.base import TorqueCommander
+from quad3dof.scenarios import batch, loader
 from quad3dof.twin import faults as faultlib
+from quad3dof.twin import loop, metrics, model
 from quad3dof.twin.errors import InputError
+from quad3dof.twin.mixer import Mixer
 
 FAULT_START_S = 10.0
 DEFAULT_DURATION_S = 25.0
@@ -58,7 +62,6 @@ MATRIX: dict[str, tuple[dict, tuple[tuple[float, float], ...]]] = {
     "friction-change": ({}, ((3.0, 5.0), (10.0, 5.0), (30.0, 5.0))),
     "added-mass": ({"rotor": 1}, ((0.05, 5.0), (0.1, 5.0), (0.2, 5.0))),
 }
-assert set(MATRIX) == set(faultlib.KIND_NAMES)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,10 +97,10 @@ def cells(controllers, kinds, severities, duration_s: float, seed: int) -> list[
             not end before the run does.
     """
     if not 0 < duration_s <= MAX_DURATION_S:
-        raise InputError("--duration", f"a run length in (0, {MAX_DURATION_S:g}] s", duration_s)
+        raise InputError("duration_s", f"a run length in (0, {MAX_DURATION_S:g}] s", duration_s)
     for k in kinds:
         if k not in MATRIX:
-            raise InputError("--fault", f"one of {', '.join(MATRIX)}", k)
+            raise InputError("fault", f"one of {', '.join(MATRIX)}", k)
     picked = []
     for s in severities:
         if s in LEVELS:
@@ -106,9 +109,9 @@ def cells(controllers, kinds, severities, duration_s: float, seed: int) -> list[
         try:
             v = float(s)
         except ValueError:
-            raise InputError("--severity", f"a level ({', '.join(LEVELS)}) or a number", s) from None
+            raise InputError("severity", f"a level ({', '.join(LEVELS)}) or a number", s) from None
         if len(kinds) != 1 or not math.isfinite(v):
-            raise InputError("--severity", "numbers only with exactly one --fault (they are in that kind's unit)",
+            raise InputError("severity", "numbers only with exactly one fault kind (they are in that kind's unit)",
                              s)
         picked.append(v)
     out = []
@@ -124,7 +127,7 @@ def cells(controllers, kinds, severities, duration_s: float, seed: int) -> list[
                     sev, dur = s, levels[1][1]
                     level = f"{s:g}"
                 if FAULT_START_S + dur >= duration_s:
-                    raise InputError("--duration", f"a run longer than the fault ({FAULT_START_S:g} s + {dur:g} s)",
+                    raise InputError("duration_s", f"a run longer than the fault ({FAULT_START_S:g} s + {dur:g} s)",
                                      duration_s)
                 cell = Cell(c, k, level, float(sev), dur, duration_s, seed, target.get("rotor"), target.get("axis"))
                 cell.fault()  # validates the severity (InputError naming it)
@@ -135,17 +138,32 @@ def cells(controllers, kinds, severities, duration_s: float, seed: int) -> list[
 @functools.cache
 def _setup(controller: str, model_path: str):
     """The nominal rig, the base plan and the controller's design (once per process)."""
-    from quad3dof.control import designs
-    from quad3dof.scenarios import loader
-    from quad3dof.twin import model
-
     rig = model.build("nominal", path=model_path)
     sc = loader.find(BASE_SCENARIO)
     design = designs.design(controller, rig, sc.plan.rate_hz)
     return rig, sc.plan, design
 
 
-def verdict(t_s: np.ndarray, err_deg: np.ndarray, fault_end_s: float, diverged_at_s: float | None) -> dict:
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """What a fault did to a cell's run, from the fault start on.
+
+    Attributes:
+        verdict: "held", "degraded", "lost" or "no-effect".
+        peak_deg: largest error [deg] (None: no tick after the fault start).
+        rms_deg: RMS error [deg] (None: likewise).
+        recovery_s: from the fault end until the error stays within RECOVERED_DEG [s] (None: not back).
+        lost_after_s: when the error first exceeded LOST_DEG or the run diverged, after the fault start [s].
+    """
+
+    verdict: str
+    peak_deg: float | None = None
+    rms_deg: float | None = None
+    recovery_s: float | None = None
+    lost_after_s: float | None = None
+
+
+def verdict(t_s: np.ndarray, err_deg: np.ndarray, fault_end_s: float, diverged_at_s: float | None) -> Verdict:
     """Verdict, peak, RMS and recovery time from the error after the fault start.
 
     Args:
@@ -154,7 +172,7 @@ def verdict(t_s: np.ndarray, err_deg: np.ndarray, fault_end_s: float, diverged_a
         fault_end_s: fault end [s].
         diverged_at_s: when the run diverged, or None.
     """
-    peak = float(err_deg.max()) if err_deg.size else None  # None: no tick after the fault start (JSON-safe)
+    peak = float(err_deg.max()) if err_deg.size else None
     rms = float(np.sqrt(np.mean(err_deg ** 2))) if err_deg.size else None
     over = np.flatnonzero(err_deg > LOST_DEG)
     lost_at = float(t_s[over[0]]) if over.size else diverged_at_s
@@ -169,45 +187,65 @@ def verdict(t_s: np.ndarray, err_deg: np.ndarray, fault_end_s: float, diverged_a
         v = "held"
     else:
         v = "degraded"
-    return {"verdict": v, "peak_deg": peak, "rms_deg": rms, "recovery_s": recovery,
-            "lost_after_s": None if lost_at is None else lost_at - FAULT_START_S}
+    return Verdict(v, peak, rms, recovery, None if lost_at is None else lost_at - FAULT_START_S)
 
 
-def run_cell(cell: Cell, model_path: str) -> dict:
-    """One cell; a JSON-ready row."""
-    from quad3dof.control.base import TorqueCommander
-    from quad3dof.twin import loop, metrics
-    from quad3dof.twin.mixer import Mixer
+@dataclasses.dataclass(frozen=True)
+class CellResult:
+    """One cell of the matrix: the cell, its verdict, and what the fault did.
 
+    Attributes:
+        cell: the controller, fault kind, level, severity and durations.
+        outcome: the verdict with its peak, RMS, recovery and loss times.
+        error_at_fault_start_deg: the error at the fault start [deg] (None: no such tick).
+        effect: the fault's window, ticks it acted at and evidence (None: the baseline).
+        diverged: where and why the run diverged (None: it did not).
+        error: why a fault had no effect (the IneffectiveFault's text), else "".
+    """
+
+    cell: Cell
+    outcome: Verdict
+    error_at_fault_start_deg: float | None = None
+    effect: dict | None = None
+    diverged: dict | None = None
+    error: str = ""
+
+    def row(self) -> dict:
+        """The flat JSON row (the cell's fields, then the verdict's and the rest)."""
+        out = {**dataclasses.asdict(self.cell), **dataclasses.asdict(self.outcome)}
+        out.update(error_at_fault_start_deg=self.error_at_fault_start_deg, effect=self.effect, diverged=self.diverged)
+        if self.error:
+            out["error"] = self.error
+        return out
+
+
+def run_cell(cell: Cell, model_path: str) -> CellResult:
+    """One cell."""
     rig, base, design = _setup(cell.controller, model_path)
     fault = cell.fault()
     plan = dataclasses.replace(base, duration_s=cell.duration_s, seed=cell.seed, record_poses=False,
                                faults=() if fault is None else (fault,))
-    row = dataclasses.asdict(cell)
     diverged = None
     try:
         traj = loop.simulate(rig, plan, TorqueCommander(design.controller, Mixer(rig.rotors)))
     except loop.DivergedRun as exc:
         traj, diverged = exc.trajectory, exc
     except faultlib.IneffectiveFault as exc:
-        row.update(verdict="no-effect", error=str(exc), peak_deg=None, rms_deg=None, recovery_s=None,
-                   lost_after_s=None, effect=exc.effect.as_dict(), diverged=None)
-        return row
+        return CellResult(cell, Verdict("no-effect"), effect=exc.effect.as_dict(), error=str(exc))
     e = np.degrees(np.abs(metrics.angle_error_rad(traj))).max(axis=1)
     span = traj.t_s >= FAULT_START_S - 1e-9
     end = FAULT_START_S + cell.fault_duration_s
-    row.update(verdict(traj.t_s[span], e[span], end, None if diverged is None else diverged.t_s))
-    row["error_at_fault_start_deg"] = float(e[span][0]) if span.any() else None
-    row["diverged"] = None if diverged is None else {"t_s": diverged.t_s, "quantity": diverged.quantity,
-                                                     "reason": diverged.reason}
-    row["effect"] = traj.faults[0].as_dict() if traj.faults else None
-    if diverged is not None and traj.faults and not traj.faults[0].took_effect:
-        row["effect"]["evidence"] += " (the run diverged first)"
-    return row
+    effect = traj.faults[0].as_dict() if traj.faults else None
+    if effect is not None and diverged is not None and not traj.faults[0].took_effect:
+        effect["evidence"] += " (the run diverged first)"
+    return CellResult(cell, verdict(traj.t_s[span], e[span], end, None if diverged is None else diverged.t_s),
+                      float(e[span][0]) if span.any() else None, effect,
+                      None if diverged is None else {"t_s": diverged.t_s, "quantity": diverged.quantity,
+                                                     "reason": diverged.reason})
 
 
 def _run_star(args) -> dict:
-    return run_cell(*args)
+    return run_cell(*args).row()
 
 
 def run(cell_list: list[Cell], model_path: str, jobs: int = 1, progress=None, should_stop=None) -> list[dict]:

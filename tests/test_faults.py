@@ -279,24 +279,24 @@ def test_matrix_verdicts_follow_the_stated_bounds():
     end = fm.FAULT_START_S + 2.0
     quiet = np.full(t.size, 0.5)
     v = fm.verdict(t, quiet, end, None)
-    assert v["verdict"] == "held" and v["recovery_s"] == 0.0 and v["peak_deg"] == 0.5
+    assert v.verdict == "held" and v.recovery_s == 0.0 and v.peak_deg == 0.5
     bump = quiet.copy()
     bump[(t > 11.0) & (t < 13.5)] = 4.0  # back below 1 deg at 13.5 s: 1.5 s after the fault end
     v = fm.verdict(t, bump, end, None)
-    assert v["verdict"] == "held" and v["recovery_s"] == pytest.approx(1.5)
-    assert v["rms_deg"] == pytest.approx(math.sqrt(np.mean(bump**2)))
+    assert v.verdict == "held" and v.recovery_s == pytest.approx(1.5)
+    assert v.rms_deg == pytest.approx(math.sqrt(np.mean(bump**2)))
     bump[(t > 11.0) & (t < 13.5)] = 6.0
-    assert fm.verdict(t, bump, end, None)["verdict"] == "degraded"
+    assert fm.verdict(t, bump, end, None).verdict == "degraded"
     stays = quiet.copy()
     stays[t > 11.0] = 2.0  # never back below 1 deg
-    assert fm.verdict(t, stays, end, None)["recovery_s"] is None
-    assert fm.verdict(t, stays, end, None)["verdict"] == "degraded"
+    assert fm.verdict(t, stays, end, None).recovery_s is None
+    assert fm.verdict(t, stays, end, None).verdict == "degraded"
     lost = quiet.copy()
     lost[t >= 11.3] = 31.0
     v = fm.verdict(t, lost, end, None)
-    assert v["verdict"] == "lost" and v["lost_after_s"] == pytest.approx(1.3)
+    assert v.verdict == "lost" and v.lost_after_s == pytest.approx(1.3)
     v = fm.verdict(t[:100], quiet[:100], end, fm.FAULT_START_S + 1.98)
-    assert v["verdict"] == "lost" and v["lost_after_s"] == pytest.approx(1.98)
+    assert v.verdict == "lost" and v.lost_after_s == pytest.approx(1.98)
 
 
 def test_faults_command_same_bytes_for_any_jobs_and_bad_options_exit_2(tmp_path, capsys):
@@ -414,3 +414,9 @@ def test_cli_defaults_follow_the_modules_the_parser_must_not_import():
     from quad3dof.scenarios import faultmatrix
 
     assert build_parser().parse_args(["faults"]).duration == faultmatrix.DEFAULT_DURATION_S
+
+
+def test_the_matrix_covers_every_fault_kind():
+    from quad3dof.scenarios import faultmatrix
+
+    assert set(faultmatrix.MATRIX) == set(faults.KIND_NAMES)
