@@ -80,7 +80,7 @@ def _replay_setup(rig, scenario: str, sim_s: float):
     res = runner.run_scenario(sc, plan_changes={"duration_s": sim_s, "record_poses": False}, warn=None)
     w = res.trajectory.omega_cmd_rpm / RPM_PER_RAD_S
     ctrl = np.zeros((len(w), rig.model.nu))
-    ctrl[:, list(rig.thrust_act)] = rig.rotors.b * w * w
+    ctrl[:, list(rig.thrust_act)] = rig.rotors.ctrl(w)
     ctrl[:, list(rig.spin_act)] = w
     return res.rig, dataclasses.replace(sc.plan, duration_s=sim_s, record_poses=False), ctrl
 

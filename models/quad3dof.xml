@@ -24,9 +24,16 @@
 
   <custom>
     <!-- Table 1 of the paper -->
+    <!-- b and d are the controllers' model of the rotors (the mixer of eq. 5-8); the
+         physics is the thrust curve of the actuators below -->
     <numeric name="thrust_factor_b" data="3.13e-5"/>      <!-- [N s^2/rad^2] -->
     <numeric name="drag_factor_d" data="3.2e-6"/>         <!-- [N m s^2/rad^2] -->
     <numeric name="omega_mean_rpm" data="2000"/>          <!-- [rpm] -->
+    <!-- thrust curve on the commanded speed W: thrust_i = gainprm_i (W / W0)^n, the loop
+         sends ctrl = (W / W0)^n.  Table 1's b Omega^2: n = 2, gainprm = b W0^2 = 2.817 N.
+         W0 = 300 rad/s is the reference speed of the rig's identification -->
+    <numeric name="thrust_exponent" data="2"/>             <!-- n [-] -->
+    <numeric name="thrust_ref_speed_rad_s" data="300"/>    <!-- W0 [rad/s] -->
     <!-- rig-data/README.md: the Simulink chain saturates commands to [1300, 6000] rpm -->
     <numeric name="omega_range_rpm" data="1300 6000"/>    <!-- [rpm] -->
     <!-- first-order motor lag: an assumption (no rotor speed is measured on the rig);
@@ -52,10 +59,11 @@
       <joint type="hinge" axis="0 0 1" damping="0" armature="0" limited="false"/>
     </default>
     <default class="thrust">
-      <!-- ctrl = b * Omega_cmd^2 [N]; act = the lagged thrust [N].  The gear carries the
-           thrust along -z_B and the drag reaction torque d/b * T about z_B; the sign of
+      <!-- ctrl = (Omega_cmd / W0)^n [-]; act = its first-order lag; thrust = gainprm act [N]
+           (gainprm: the thrust at W0).  The gear carries the thrust along -z_B and the drag
+           reaction torque (arm [m] per N of thrust, d/b for Table 1) about z_B; the sign of
            the torque gear follows the spin direction (conventions.md). -->
-      <general dyntype="filterexact" dynprm="0.02" gaintype="fixed" gainprm="1"
+      <general dyntype="filterexact" dynprm="0.02" gaintype="fixed" gainprm="2.817"
                biastype="none" ctrllimited="false"/>
     </default>
     <default class="spin">

@@ -21,7 +21,7 @@ def _set(r, data, euler, pqr, omega_rad_s):
     state.set_attitude(r, data, euler, pqr)
     for i in range(4):
         data.qvel[r.rotor_dof_adr[i]] = omega_rad_s[i]
-        data.ctrl[r.thrust_act[i]] = B * omega_rad_s[i] ** 2
+        data.ctrl[r.thrust_act[i]] = r.rotors.ctrl(omega_rad_s[i])  # the MJCF's curve: thrust = B Omega^2 here
         data.ctrl[r.spin_act[i]] = omega_rad_s[i]  # servo force 0: the rotors freewheel
     mujoco.mj_forward(r.model, data)
     mujoco.mj_rnePostConstraint(r.model, data)
@@ -163,3 +163,12 @@ def test_added_masses_sit_where_the_table_says():
     for _, m, (x, y, z) in model.ADDED_MASSES:
         expect += m * np.array([y * y + z * z, x * x + z * z, x * x + y * y])
     assert gimbal_inertia(added) - gimbal_inertia(nominal) == pytest.approx(expect, abs=1e-8)  # + 1e-9 each
+
+
+def test_the_thrust_curve_is_table_1s_b_omega_squared():
+    """The actuators' thrust curve k (W / W0)^n of the shipped model is Table 1's b Omega^2
+    (n = 2, k = b W0^2), typed in here independently."""
+    r = rig("ideal")
+    w = np.array([150.0, 250.0, 400.0, 600.0])
+    np.testing.assert_allclose(r.rotors.thrust_n(w), B * w**2, rtol=1e-3)
+    np.testing.assert_allclose(np.abs(r.rotors.drag_arm_m), D / B, rtol=1e-6)

@@ -450,7 +450,7 @@ def needs_model_copy(faults) -> bool:
 
 
 def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req, dly, sent,
-            n_done: int, b_thrust: float) -> tuple[FaultEffect, ...]:
+            n_done: int, rotors) -> tuple[FaultEffect, ...]:
     """For every fault, whether it changed its signal or the model during its window (ticks < n_done).
 
     Args:
@@ -461,7 +461,8 @@ def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req
         dly: the same after the delay (n, 4), or None.
         sent: rotor commands sent (n, 4).
         n_done: ticks run (less than n when the run diverged).
-        b_thrust: thrust factor b [N s^2/rad^2], for the thrust-loss evidence.
+        rotors: the rig's rotor constants (`twin.model.RotorConstants`: the thrust curve), for
+            the thrust-loss evidence.
     """
     out = []
     for f, info in zip(faults, sch.per_fault):
@@ -520,8 +521,8 @@ def effects(faults, sch: FaultSchedule, t_s, state, raw, measured, rejected, req
             g0, g1 = info["gain"]
             eff = win if g1 != g0 else 0
             w = rpm_to_rad_s(sent[k, f.rotor - 1])
-            ev = (f"rotor {f.rotor} thrust gain {g0:g} -> {g1:g} for {win} ticks; commanded thrust reduced by up to "
-                  f"{(1 - g1 / g0) * b_thrust * float(np.max(w * w)):.4g} N")
+            ev = (f"rotor {f.rotor} thrust gain {g0:g} -> {g1:g} N for {win} ticks; commanded thrust reduced by up to "
+                  f"{(g0 - g1) * float(np.max(rotors.ctrl(w))):.4g} N")
         elif f.kind == "friction-change":
             fl0, fl1 = info["friction"]
             eff = win if np.any(fl0 != fl1) else 0
@@ -707,7 +708,7 @@ class FaultHooks:
                    None if sch.events is None else ModelEvents(sch.events), sch.torque_add)
 
     def effects(self, t_s: np.ndarray, state: np.ndarray, measured: np.ndarray, sent: np.ndarray, n_done: int,
-                b_thrust: float) -> tuple[FaultEffect, ...]:
+                rotors) -> tuple[FaultEffect, ...]:
         """`effects` of the faults over the first n_done ticks, from the hooks' records.
 
         Args:
@@ -716,10 +717,10 @@ class FaultHooks:
             measured: what the controller got (n, 6).
             sent: rotor commands sent (n, 4) [rpm].
             n_done: ticks run.
-            b_thrust: thrust factor b [N s^2/rad^2].
+            rotors: the rig's rotor constants (the thrust curve).
         """
         raw, rejected = (None, None) if self.ahrs is None else (self.ahrs.raw, self.ahrs.rejected)
         req, dly = (None, sent) if self.command is None else (self.command.requested(n_done),
                                                               self.command.delayed(n_done))
         return effects(self.faults, self.schedule, t_s, state, raw, measured, rejected, req, dly, sent, n_done,
-                       b_thrust)
+                       rotors)

@@ -18,6 +18,7 @@ from quad3dof.twin.gamma import Gamma
 from quad3dof.twin.loop import RunPlan, initial_data
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import Rig
+from quad3dof.twin.units import RPM_PER_RAD_S
 
 STATE_NAMES = ("p", "phi", "q", "theta", "r", "psi")
 RATE_ROWS = (0, 2, 4)
@@ -116,8 +117,12 @@ def linearized(rig: Rig, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     finally:
         model.opt.disableflags = flags
     dt = model.opt.timestep
-    # dThrust_i / du: thrust = b Omega^2, Omega^2 = Om^2 + mixer.matrix u
-    dthrust_du = rig.rotors.b * mixer.matrix
+    # d ctrl_i / du: the thrust actuators' ctrl is (W / W0)^n, so d ctrl / d W^2 =
+    # (n / 2) W^(n - 2) / W0^n at hover, and W^2 = Om^2 + mixer.matrix u
+    r = rig.rotors
+    w_h = mixer.hover_rpm / RPM_PER_RAD_S
+    dthrust_du = 0.5 * r.thrust_exponent * w_h ** (r.thrust_exponent - 2.0) / r.ref_speed_rad_s ** r.thrust_exponent \
+        * mixer.matrix
     if model.na:
         cols = [2 * model.nv + model.actuator_actadr[a] for a in rig.thrust_act]
         dv_dthrust = ad[:, cols]

@@ -269,7 +269,7 @@ def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
     _apply_rotors(rig, data, omega0 / RPM_PER_RAD_S)
     if rig.model.na:
         for i, a in enumerate(rig.thrust_act):
-            data.act[rig.model.actuator_actadr[a]] = rig.rotors.b * (omega0[i] / RPM_PER_RAD_S) ** 2
+            data.act[rig.model.actuator_actadr[a]] = rig.rotors.ctrl(omega0[i] / RPM_PER_RAD_S)
     for i, adr in enumerate(rig.rotor_dof_adr):
         data.qvel[adr] = omega0[i] / RPM_PER_RAD_S
     mujoco.mj_forward(rig.model, data)
@@ -277,12 +277,12 @@ def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
 
 
 def _apply_rotors(rig: Rig, data: mujoco.MjData, omega_rad_s: np.ndarray) -> None:
-    """Set thrust (b Omega^2) and spin (Omega) controls; the loop inlines the same."""
-    b = rig.rotors.b
+    """Set thrust ((Omega / W0)^n, the actuators' thrust curve) and spin (Omega) controls; the
+    loop inlines the same."""
     ctrl = data.ctrl
     for i in range(4):
         w = omega_rad_s[i]
-        ctrl[rig.thrust_act[i]] = b * w * w
+        ctrl[rig.thrust_act[i]] = rig.rotors.ctrl(w)
         ctrl[rig.spin_act[i]] = w
 
 
@@ -337,7 +337,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
     rotor_dof, quad, pitch_limit = np.asarray(rig.rotor_dof_adr), rig.quad_body, math.radians(PITCH_LIMIT_DEG)
     rotor_qvel = _contiguous_view(data.qvel, rig.rotor_dof_adr)  # rotor speeds [rad/s], or None
-    ctrl, b, thrust_act, spin_act = data.ctrl, rig.rotors.b, rig.thrust_act, rig.spin_act
+    ctrl, thrust_act, spin_act = data.ctrl, rig.thrust_act, rig.spin_act
+    # the thrust curve's ctrl (W / W0)^n, W [rad/s] from the command [rpm]: (W_rpm * rpm_to_w0)^n
+    rpm_to_w0, thrust_n = 1.0 / (RPM_PER_RAD_S * rig.rotors.ref_speed_rad_s), rig.rotors.thrust_exponent
     warn_count = data.warning.number  # a view: every mjtWarning, not only BADQACC
     live = None if observer is None else LiveRows(
         rig, plan, t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist, saturated,
@@ -397,9 +399,8 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             held = clipped
         omega_cmd[k] = held
         for i in range(4):
-            w = held[i] / RPM_PER_RAD_S
-            ctrl[thrust_act[i]] = b * w * w
-            ctrl[spin_act[i]] = w
+            ctrl[thrust_act[i]] = (held[i] * rpm_to_w0) ** thrust_n
+            ctrl[spin_act[i]] = held[i] / RPM_PER_RAD_S
         if has_torque_dist:
             data.xfrc_applied[quad, 3:] = data.xmat[quad].reshape(3, 3) @ torque_dist[k]
         mujoco.mj_step(model, data, nstep)
@@ -461,7 +462,7 @@ class _Records:
         ahrs = None if hooks is None else hooks.ahrs
         command = None if hooks is None else hooks.command
         effects = () if hooks is None else hooks.effects(self.t_s, self.state[:k], self.measured, self.omega_cmd, k,
-                                                         self.rig.rotors.b)
+                                                         self.rig.rotors)
         poses = (None if self.pose_pos is None or self.pose_quat is None  # (both or neither)
                  else np.concatenate([self.pose_pos[:k], self.pose_quat[:k]], axis=2))
         return Trajectory(self.t_s[:k], self.state[:k], self.measured[:k], self.ref[:k], self.omega_cmd[:k],

@@ -41,9 +41,13 @@ _MASSLESS_INERTIA = 1e-10  # [kg m^2]
 class RotorConstants:
     """Rotor and mixer constants, all read from the compiled model.
 
+    b and d are the controllers' model of the rotors (the mixer of eq. 5-8); the physics is
+    the actuators' thrust curve: thrust_i = thrust_at_ref_n[i] (W_i / ref_speed_rad_s)^n on
+    the commanded speed W_i, and a yaw drag torque of drag_arm_m[i] per N of thrust.
+
     Attributes:
-        b: thrust factor [N s^2/rad^2].
-        d: drag factor [N m s^2/rad^2].
+        b: thrust factor of the mixer [N s^2/rad^2].
+        d: drag factor of the mixer [N m s^2/rad^2].
         d_cg: arm length from the pivot axis to each rotor [m].
         inertia: rotor spin inertia I_rotor [kg m^2].
         spin: +1 for rotors turning CCW seen from above, -1 for CW, shape (4,).
@@ -51,6 +55,10 @@ class RotorConstants:
         omega_min_rpm: lowest speed the ESCs accept [rpm].
         omega_max_rpm: highest speed the ESCs accept [rpm].
         tau_s: first-order motor time constant, 0 for none [s].
+        thrust_exponent: n of the thrust curve [-].
+        ref_speed_rad_s: W0 of the thrust curve [rad/s].
+        thrust_at_ref_n: each rotor's thrust at W0 [N], (4,).
+        drag_arm_m: each rotor's yaw torque per N of thrust, signed by its spin [m], (4,).
     """
 
     b: float
@@ -62,6 +70,19 @@ class RotorConstants:
     omega_min_rpm: float
     omega_max_rpm: float
     tau_s: float
+    thrust_exponent: float
+    ref_speed_rad_s: float
+    thrust_at_ref_n: tuple[float, float, float, float]
+    drag_arm_m: tuple[float, float, float, float]
+
+    def ctrl(self, omega_rad_s: float) -> float:
+        """The thrust actuators' ctrl for a commanded speed: (W / W0)^n [-]."""
+        return (omega_rad_s / self.ref_speed_rad_s) ** self.thrust_exponent
+
+    def thrust_n(self, omega_rad_s) -> np.ndarray:
+        """Steady thrust of each rotor (4,) [N] at commanded speeds (4,) [rad/s]."""
+        w = np.asarray(omega_rad_s, dtype=float) / self.ref_speed_rad_s
+        return np.asarray(self.thrust_at_ref_n) * w ** self.thrust_exponent
 
     def __post_init__(self) -> None:
         for name in ("b", "d", "d_cg", "inertia", "omega_mean_rpm", "omega_max_rpm"):
@@ -71,6 +92,14 @@ class RotorConstants:
             raise ValueError("RotorConstants: need 0 <= omega_min_rpm < omega_max_rpm")
         if self.tau_s < 0:
             raise ValueError(f"RotorConstants.tau_s must be >= 0, got {self.tau_s}")
+        for name in ("thrust_exponent", "ref_speed_rad_s"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"RotorConstants.{name} must be a finite number > 0, got {getattr(self, name)}")
+        if len(self.thrust_at_ref_n) != 4 or not all(v > 0 for v in self.thrust_at_ref_n):
+            raise ValueError(f"RotorConstants.thrust_at_ref_n must be 4 thrusts > 0, got {self.thrust_at_ref_n}")
+        if len(self.drag_arm_m) != 4 or any(a * s <= 0 for a, s in zip(self.drag_arm_m, self.spin)):
+            raise ValueError(f"RotorConstants.drag_arm_m must follow the spin directions {self.spin}, "
+                             f"got {self.drag_arm_m}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -370,10 +399,13 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
         spin_act.append(sa)
         gear = model.actuator_gear[ta]
         # the drag torque must follow the spin: CCW (spin up) -> reaction about +z_B
-        if not np.allclose(gear[:3], [0, 0, -1]) or not math.isclose(gear[5], spins[-1] * d / b, rel_tol=1e-6):
+        if not np.allclose(gear[:3], [0, 0, -1]) or not gear[5] * spins[-1] > 0:
             raise InputError(f"model actuator thrust{i} gear",
-                             f"0 0 -1 0 0 {spins[-1] * d / b:.8g} (spin {spins[-1]:+d}, d/b)",
-                             " ".join(f"{g:.8g}" for g in gear))
+                             f"0 0 -1 0 0 ARM with ARM of the sign {spins[-1]:+d} (the rotor's spin; Table 1: "
+                             f"{spins[-1] * d / b:.8g} = d/b)", " ".join(f"{g:.8g}" for g in gear))
+        if not model.actuator_gainprm[ta, 0] > 0:
+            raise InputError(f"model actuator thrust{i} gainprm", "the thrust at the reference speed > 0 [N]",
+                             float(model.actuator_gainprm[ta, 0]))
     if max(arms) - min(arms) > 1e-9:
         raise InputError("model rotor bodies", "all four rotors at the same arm length", arms)
     for ta in thrust_act:
@@ -387,7 +419,11 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
     rotors = RotorConstants(
         b=b, d=d, d_cg=arms[0], inertia=inertia, spin=per_rotor(spins),
         omega_mean_rpm=float(_numeric(model, "omega_mean_rpm")[0]),
-        omega_min_rpm=float(omega_range[0]), omega_max_rpm=float(omega_range[1]), tau_s=tau_s)
+        omega_min_rpm=float(omega_range[0]), omega_max_rpm=float(omega_range[1]), tau_s=tau_s,
+        thrust_exponent=float(_numeric(model, "thrust_exponent")[0]),
+        ref_speed_rad_s=float(_numeric(model, "thrust_ref_speed_rad_s")[0]),
+        thrust_at_ref_n=per_rotor([float(model.actuator_gainprm[a, 0]) for a in thrust_act]),
+        drag_arm_m=per_rotor([float(model.actuator_gear[a, 5]) for a in thrust_act]))
     return Rig(model=model, variant=variant, free=free, qpos_adr=per_axis(qpos_adr), dof_adr=per_axis(dof_adr),
                rotor_dof_adr=per_rotor(rotor_dof), thrust_act=per_rotor(thrust_act), spin_act=per_rotor(spin_act),
                quad_body=quad, rotors=rotors, limits_rad=tuple(limits))

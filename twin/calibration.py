@@ -1,0 +1,140 @@
+"""The rig's identifiable parameters, and their place in the MJCF (applied to an MjSpec).
+
+Every parameter is a physical term of the model, written where the MJCF keeps it:
+
+- actuators: the thrust of rotor i on its commanded speed W_i [rad/s] is
+  k_i W_i^n (`<general gainprm>` of `thrust<i>` holds k_i [N / (rad/s)^n], the numeric
+  `thrust_exponent` holds n; the loop sends ctrl = W^n, so that the first-order motor lag
+  (`dynprm`, `motor_tau_s`) acts on the thrust), and its yaw drag is the gear's torque arm
+  [m] per N of thrust, one value per spin direction (CCW rotors 1, 3; CW rotors 2, 4);
+- mass properties: the frame's CG as a 3-vector in the body frame (x forward, y right,
+  z down: a negative z is above the pivot), with the inertia about the pivot kept; the
+  pitch ring's CG height (its gravity term);
+- the gimbal: Coulomb (`frictionloss`) and viscous (`damping`) friction per axis, and the
+  stops (joint ranges) at the measured angles.
+
+Inertia is held at Table 1's: attitude data identify the input gain over inertia only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from quad3dof.twin.errors import InputError
+from quad3dof.twin.variants import AXES
+
+#: rotors turning counter-clockwise seen from above (conventions.md): 1 and 3
+CCW_ROTORS = (0, 2)
+
+
+def _finite(name: str, values, n: int, low: float | None = None, high: float | None = None) -> tuple[float, ...]:
+    vals = tuple(float(v) for v in values)
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise InputError(name, f"{n} finite numbers", values)
+    for v in vals:
+        if (low is not None and v < low) or (high is not None and v > high):
+            raise InputError(name, f"values in [{low}, {high}]", values)
+    return vals
+
+
+@dataclasses.dataclass(frozen=True)
+class RigParameters:
+    """The identifiable parameters of the rig model (SI units).
+
+    Attributes:
+        thrust_gain: k_i per rotor, thrust = k_i W_i^n [N / (rad/s)^n], (4,).
+        thrust_exponent: n [-] (2: the paper's b Omega^2).
+        yaw_drag_arm_m: yaw torque per N of thrust [m], (CCW rotors 1 and 3, CW rotors 2 and 4).
+        cg_m: the frame's CG in the body frame (x forward, y right, z down) [m], (3,).
+        pitch_ring_cg_z_m: the pitch ring's CG along its z axis (down) [m].
+        friction_nm: Coulomb friction (roll, pitch, yaw) [N m].
+        damping_nms: viscous friction (roll, pitch, yaw) [N m s/rad].
+        motor_tau_s: first-order lag of the thrust [s] (0: none).
+        stops_deg: (low, high) stop of roll and of pitch [deg].
+    """
+
+    thrust_gain: tuple[float, float, float, float]
+    thrust_exponent: float
+    yaw_drag_arm_m: tuple[float, float]
+    cg_m: tuple[float, float, float]
+    pitch_ring_cg_z_m: float
+    friction_nm: tuple[float, float, float]
+    damping_nms: tuple[float, float, float]
+    motor_tau_s: float
+    stops_deg: tuple[tuple[float, float], tuple[float, float]]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "thrust_gain", _finite("thrust_gain", self.thrust_gain, 4, 0.0))
+        if not self.thrust_exponent > 0 or not math.isfinite(self.thrust_exponent):
+            raise InputError("thrust_exponent", "a finite exponent > 0", self.thrust_exponent)
+        if not all(k > 0 for k in self.thrust_gain):
+            raise InputError("thrust_gain", "4 gains > 0", self.thrust_gain)
+        object.__setattr__(self, "yaw_drag_arm_m", _finite("yaw_drag_arm_m", self.yaw_drag_arm_m, 2, 0.0, 1.0))
+        object.__setattr__(self, "cg_m", _finite("cg_m", self.cg_m, 3, -0.2, 0.2))
+        if not (math.isfinite(self.pitch_ring_cg_z_m) and abs(self.pitch_ring_cg_z_m) <= 1.0):
+            raise InputError("pitch_ring_cg_z_m", "a height within +-1 m", self.pitch_ring_cg_z_m)
+        object.__setattr__(self, "friction_nm", _finite("friction_nm", self.friction_nm, 3, 0.0))
+        object.__setattr__(self, "damping_nms", _finite("damping_nms", self.damping_nms, 3, 0.0))
+        if not (math.isfinite(self.motor_tau_s) and 0 <= self.motor_tau_s <= 5.0):
+            raise InputError("motor_tau_s", "a time constant in [0, 5] s", self.motor_tau_s)
+        stops = tuple(_finite(f"stops_deg[{i}]", s, 2, -90.0, 90.0) for i, s in enumerate(self.stops_deg))
+        if len(stops) != 2 or not all(lo < 0 < hi for lo, hi in stops):
+            raise InputError("stops_deg", "(low < 0 < high) for roll and for pitch [deg]", self.stops_deg)
+        object.__setattr__(self, "stops_deg", stops)
+
+    @classmethod
+    def of_spec(cls, spec: mujoco.MjSpec) -> RigParameters:
+        """The parameters a spec holds now (the inverse of `apply`)."""
+        gains, arms = [], [0.0, 0.0]
+        for i in range(4):
+            act = spec.actuator(f"thrust{i + 1}")
+            gains.append(float(act.gainprm[0]))
+            arms[0 if i in CCW_ROTORS else 1] = abs(float(act.gear[5]))
+        quad = spec.body("quad")
+        roll, pitch, yaw = (spec.joint(a) for a in AXES)
+        cx, cy, cz = (float(v) for v in quad.ipos)
+
+        def stop(j) -> tuple[float, float]:
+            return math.degrees(float(j.range[0])), math.degrees(float(j.range[1]))
+
+        return cls(thrust_gain=(gains[0], gains[1], gains[2], gains[3]),
+                   thrust_exponent=float(spec.numeric("thrust_exponent").data[0]),
+                   yaw_drag_arm_m=(arms[0], arms[1]), cg_m=(cx, cy, cz),
+                   pitch_ring_cg_z_m=float(spec.body("pitch_ring").ipos[2]),
+                   friction_nm=(float(roll.frictionloss), float(pitch.frictionloss), float(yaw.frictionloss)),
+                   damping_nms=(float(roll.damping[0]), float(pitch.damping[0]), float(yaw.damping[0])),
+                   motor_tau_s=float(spec.numeric("motor_tau_s").data[0]), stops_deg=(stop(roll), stop(pitch)))
+
+    def apply(self, spec: mujoco.MjSpec) -> None:
+        """Write the parameters into a spec (in place); the frame's inertia about the pivot is
+        kept when its CG moves (parallel axes)."""
+        from quad3dof.twin.model import set_motor_tau  # the lag's two places (thrust dynprm, spin kv)
+
+        spec.numeric("thrust_exponent").data = [self.thrust_exponent]
+        for i in range(4):
+            act = spec.actuator(f"thrust{i + 1}")
+            act.gainprm[0] = self.thrust_gain[i]
+            act.gear[5] = math.copysign(self.yaw_drag_arm_m[0 if i in CCW_ROTORS else 1], act.gear[5])
+        quad = spec.body("quad")
+        old = np.asarray(quad.ipos, dtype=float)
+        new = np.asarray(self.cg_m, dtype=float)
+        m = float(quad.mass)
+        full = np.asarray(quad.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz about the CG
+        tensor = np.array([[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]])
+        pivot = tensor + m * (float(old @ old) * np.eye(3) - np.outer(old, old))
+        tensor = pivot - m * (float(new @ new) * np.eye(3) - np.outer(new, new))
+        quad.fullinertia = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
+        quad.ipos = list(new)
+        ring = spec.body("pitch_ring")
+        ring.ipos = [0.0, 0.0, self.pitch_ring_cg_z_m]
+        for i, a in enumerate(AXES):
+            j = spec.joint(a)
+            j.frictionloss = self.friction_nm[i]
+            j.damping = [self.damping_nms[i], 0.0, 0.0]
+        for a, (lo, hi) in zip(("roll", "pitch"), self.stops_deg):
+            spec.joint(a).range = [math.radians(lo), math.radians(hi)]
+        set_motor_tau(spec, self.motor_tau_s)
