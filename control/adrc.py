@@ -58,7 +58,10 @@ class Adrc:
         self.period_s = positive(period_s, "period_s")
         wo = np.array(gains.omega_o)
         wc = np.array(gains.omega_c)
-        self._kp, self._kd = wc * wc, 2.0 * wc
+        # per-tick work on 3 axes is cheaper on Python floats than in numpy; each axis's
+        # arithmetic is the numpy expression's, in the same order (the observer's 2 x 2
+        # products stay numpy's: BLAS fuses their multiply-adds)
+        self._kp, self._kd = (wc * wc).tolist(), (2.0 * wc).tolist()
         # per axis: [w, f]' = F [w, f] + G [a, rate], F = [[-l1, 1], [-l2, 0]], G = [[b0, l1], [0, l2]]
         self._phi, self._gam = [], []
         for w in wo:
@@ -69,35 +72,43 @@ class Adrc:
             ex = scipy.linalg.expm(big * self.period_s)
             self._phi.append(ex[:2, :2])
             self._gam.append(ex[:2, 2:])
-        self._w = np.zeros(3)
-        self._f = np.zeros(3)
-        self._a = np.zeros(3)
-        self._prev_rate = np.zeros(3)
+        self._w = [0.0, 0.0, 0.0]
+        self._f = [0.0, 0.0, 0.0]
+        self._a = [0.0, 0.0, 0.0]
+        self._prev_rate = [0.0, 0.0, 0.0]
         self._first = True
 
     def reset(self) -> None:
         """Zero the observer."""
-        self._w[:] = 0.0
-        self._f[:] = 0.0
-        self._a[:] = 0.0
+        self._w = [0.0, 0.0, 0.0]
+        self._f = [0.0, 0.0, 0.0]
+        self._a = [0.0, 0.0, 0.0]
         self._first = True
 
     def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """Torques (3,) [N m]."""
         b0 = self.gains.b0
-        rate = y[3:]
+        yl, rl = y.tolist(), ref.tolist()
+        rate = yl[3:6]
+        w, f = self._w, self._f
         if self._first:
-            self._w[:] = rate
+            w = rate
             self._first = False
         else:  # observer update over the last period, with the command that was held
+            a, prev = self._a, self._prev_rate
+            w, f = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
             for i in range(3):
-                s = self._phi[i] @ (self._w[i], self._f[i]) + self._gam[i] @ (self._a[i], self._prev_rate[i])
-                self._w[i], self._f[i] = s
-        self._prev_rate = rate.copy()
-        e = ref - y[:3]
-        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
-        a = (self._kp * e - self._kd * self._w - self._f) / b0
-        if self.gains.u_max is not None:
-            a = np.clip(a, -self.gains.u_max, self.gains.u_max)
+                s0, s1 = self._phi[i].dot(np.array((self._w[i], self._f[i]))).tolist()
+                g0, g1 = self._gam[i].dot(np.array((a[i], prev[i]))).tolist()
+                w[i], f[i] = s0 + g0, s1 + g1
+        self._w, self._f = w, f
+        self._prev_rate = rate
+        e = [rl[0] - yl[0], rl[1] - yl[1], (rl[2] - yl[2] + math.pi) % (2.0 * math.pi) - math.pi]
+        kp, kd = self._kp, self._kd
+        a = [(kp[i] * e[i] - kd[i] * w[i] - f[i]) / b0 for i in range(3)]
+        u = self.gains.u_max
+        if u is not None:
+            lo = -u
+            a = [lo if v < lo else u if v > u else v for v in a]  # np.clip, NaN kept
         self._a = a
-        return self._to_torque @ a
+        return self._to_torque.dot(np.array(a))

@@ -46,27 +46,33 @@ class Dobc:
         self._to_torque = np.asarray(to_torque, dtype=float)
         self.period_s = positive(period_s, "period_s")
         self._alpha = self.period_s * gains.omega_q / (1.0 + self.period_s * gains.omega_q)
-        self._d = np.zeros(3)
-        self._prev_rate: np.ndarray | None = None
-        self._prev_a = np.zeros(3)
+        # per-tick work on 3 axes is cheaper on Python floats than in numpy; each axis's
+        # arithmetic is the numpy expression's, in the same order
+        self._d = [0.0, 0.0, 0.0]
+        self._prev_rate: list[float] | None = None
+        self._prev_a = [0.0, 0.0, 0.0]
 
     def reset(self) -> None:
         """Zero the PID and the observer."""
         self._pid.reset()
-        self._d[:] = 0.0
+        self._d = [0.0, 0.0, 0.0]
         self._prev_rate = None
-        self._prev_a[:] = 0.0
+        self._prev_a = [0.0, 0.0, 0.0]
 
     def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """Torques (3,) [N m]."""
-        rate = y[3:]
-        if self._prev_rate is not None:
-            measured = (rate - self._prev_rate) / self.period_s
-            self._d += self._alpha * (measured - self._prev_a - self._d)
-        self._prev_rate = rate.copy()
-        a = self._pid.step(y, ref) - self._d
+        rate = y[3:].tolist()
+        d, prev = self._d, self._prev_rate
+        if prev is not None:
+            dt, alpha, prev_a = self.period_s, self._alpha, self._prev_a
+            measured = [(rate[i] - prev[i]) / dt for i in range(3)]
+            d = self._d = [d[i] + alpha * (measured[i] - prev_a[i] - d[i]) for i in range(3)]
+        self._prev_rate = rate
+        pid = self._pid.step(y, ref).tolist()  # (through the identity, as the PID's own torques)
+        a = [pid[i] - d[i] for i in range(3)]
         u = self.gains.pid.u_max
         if u is not None:
-            a = np.clip(a, -u, u)
+            lo = -u
+            a = [lo if v < lo else u if v > u else v for v in a]  # np.clip, NaN kept
         self._prev_a = a
-        return self._to_torque @ a
+        return self._to_torque.dot(np.array(a))

@@ -33,32 +33,41 @@ class StateFeedback:
         self._to_torque = matrix(to_torque, (3, 3), "to_torque")
         self.period_s = positive(period_s, "period_s")
         self.u_max = None if u_max is None else positive(u_max, "u_max")
-        self._k = [gains[:, j].copy() for j in range(gains.shape[1])]
-        self._z = np.zeros(3)
-        self._zr = np.zeros(3)
+        # per-tick work on 3 channels is cheaper on Python floats than in numpy; each
+        # channel's arithmetic is the numpy expression's, in the same order
+        self._k = [tuple(gains[:, j].tolist()) for j in range(gains.shape[1])]
+        self._z = [0.0, 0.0, 0.0]
+        self._zr = [0.0, 0.0, 0.0]
 
     def reset(self) -> None:
         """Zero the integrators."""
-        self._z[:] = 0.0
-        self._zr[:] = 0.0
+        self._z = [0.0, 0.0, 0.0]
+        self._zr = [0.0, 0.0, 0.0]
 
     def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """Torques (3,) [N m]; the yaw error is wrapped to [-pi, pi)."""
-        e = y[:3] - ref
-        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
-        rate = y[3:]
-        acc = -(self._k[0] * rate + self._k[1] * e + self._k[2] * self._z)
+        y0, y1, y2, p, q, r = y.tolist()
+        r0, r1, r2 = ref.tolist()
+        e0, e1, e2 = y0 - r0, y1 - r1, (y2 - r2 + math.pi) % (2.0 * math.pi) - math.pi
+        (z0, z1, z2), (k0, k1, k2) = self._z, self._k[:3]
+        acc = [-(k0[0] * p + k1[0] * e0 + k2[0] * z0), -(k0[1] * q + k1[1] * e1 + k2[1] * z1),
+               -(k0[2] * r + k1[2] * e2 + k2[2] * z2)]
+        zr0, zr1, zr2 = self._zr
         if len(self._k) == 4:
-            acc -= self._k[3] * self._zr
-        if self.u_max is not None:
-            free = np.abs(acc) < self.u_max
-            acc = np.clip(acc, -self.u_max, self.u_max)
-            self._z += self.period_s * e * free
-            self._zr += self.period_s * rate * free
+            k3 = self._k[3]
+            acc = [acc[0] - k3[0] * zr0, acc[1] - k3[1] * zr1, acc[2] - k3[2] * zr2]
+        dt = self.period_s
+        u_max = self.u_max
+        if u_max is not None:
+            lo = -u_max
+            f0, f1, f2 = (1.0 if abs(a) < u_max else 0.0 for a in acc)  # as numpy's bool -> float
+            acc = [lo if a < lo else u_max if a > u_max else a for a in acc]  # np.clip, NaN kept
+            self._z = [z0 + dt * e0 * f0, z1 + dt * e1 * f1, z2 + dt * e2 * f2]
+            self._zr = [zr0 + dt * p * f0, zr1 + dt * q * f1, zr2 + dt * r * f2]
         else:
-            self._z += self.period_s * e
-            self._zr += self.period_s * rate
-        return self._to_torque @ acc
+            self._z = [z0 + dt * e0, z1 + dt * e1, z2 + dt * e2]
+            self._zr = [zr0 + dt * p, zr1 + dt * q, zr2 + dt * r]
+        return self._to_torque.dot(np.array(acc))
 
 
 class MimoFeedback:
@@ -73,18 +82,18 @@ class MimoFeedback:
     def __init__(self, gains, period_s: float) -> None:
         self.gains = matrix(gains, (3, 9), "gains")
         self.period_s = positive(period_s, "period_s")
-        self._z = np.zeros(3)
-        self._x = np.zeros(9)
+        self._z = [0.0, 0.0, 0.0]
 
     def reset(self) -> None:
         """Zero the integrators."""
-        self._z[:] = 0.0
+        self._z = [0.0, 0.0, 0.0]
 
     def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """Torques (3,) [N m]; the yaw error is wrapped to [-pi, pi)."""
-        e = y[:3] - ref
-        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
-        x = self._x
-        x[0::3], x[1::3], x[2::3] = y[3:], e, self._z
-        self._z += self.period_s * e
-        return -(self.gains @ x)
+        yl, rl = y.tolist(), ref.tolist()
+        e = [yl[0] - rl[0], yl[1] - rl[1], (yl[2] - rl[2] + math.pi) % (2.0 * math.pi) - math.pi]
+        z = self._z
+        x = np.array([yl[3], e[0], z[0], yl[4], e[1], z[1], yl[5], e[2], z[2]])
+        dt = self.period_s
+        self._z = [z[i] + dt * e[i] for i in range(3)]
+        return -(self.gains.dot(x))

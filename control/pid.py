@@ -55,35 +55,51 @@ class Pid:
         self.gains = gains
         self._to_torque = matrix(to_torque, (3, 3), "to_torque")
         self.period_s = positive(period_s, "period_s")
-        self._kp, self._ki, self._kd = (np.array(v) for v in (gains.kp, gains.ki, gains.kd))
+        # per-tick work on 3 axes is cheaper on Python floats than in numpy; each axis's
+        # arithmetic is the numpy expression's, in the same order
+        self._kp, self._ki, self._kd = (tuple(np.array(v).tolist()) for v in (gains.kp, gains.ki, gains.kd))
         tau = gains.tau_d_s
         self._alpha = self.period_s / (tau + self.period_s) if tau > 0 else 1.0
-        self._z = np.zeros(3)
-        self._d = np.zeros(3)
+        self._z = [0.0, 0.0, 0.0]
+        self._d = [0.0, 0.0, 0.0]
         self._first = True
 
     def reset(self) -> None:
         """Zero the integrators and the derivative filter."""
-        self._z[:] = 0.0
-        self._d[:] = 0.0
+        self._z = [0.0, 0.0, 0.0]
+        self._d = [0.0, 0.0, 0.0]
         self._first = True
 
     def step(self, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """Torques (3,) [N m]."""
-        e = ref - y[:3]
-        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
-        edot = -y[3:]
+        return self._to_torque.dot(np.array(self._accelerations(y, ref)))
+
+    def _accelerations(self, y: np.ndarray, ref: np.ndarray) -> list[float]:
+        """The acceleration commands (3,) [rad/s^2] behind `step`'s torques (advances the state)."""
+        yl, rl = y.tolist(), ref.tolist()
+        e = [rl[0] - yl[0], rl[1] - yl[1], (rl[2] - yl[2] + math.pi) % (2.0 * math.pi) - math.pi]
+        edot = [-yl[3], -yl[4], -yl[5]]
         if self._first:
-            self._d[:] = edot
+            d = edot
             self._first = False
         else:
-            self._d += self._alpha * (edot - self._d)
-        acc = self._kp * e + self._ki * self._z + self._kd * self._d
+            d, alpha = self._d, self._alpha
+            d = [d[i] + alpha * (edot[i] - d[i]) for i in range(3)]
+        self._d = d
+        z, kp, ki, kd = self._z, self._kp, self._ki, self._kd
+        acc = [kp[i] * e[i] + ki[i] * z[i] + kd[i] * d[i] for i in range(3)]
+        dt = self.period_s
         if self.gains.u_max is not None:
             u = self.gains.u_max
-            free = (np.abs(acc) < u) | (np.sign(acc) != np.sign(e))
-            acc = np.clip(acc, -u, u)
-            self._z += self.period_s * e * free
+            lo = -u
+            free = [1.0 if abs(acc[i]) < u or sign(acc[i]) != sign(e[i]) else 0.0 for i in range(3)]
+            acc = [lo if a < lo else u if a > u else a for a in acc]  # np.clip, NaN kept
+            self._z = [z[i] + dt * e[i] * free[i] for i in range(3)]
         else:
-            self._z += self.period_s * e
-        return self._to_torque @ acc
+            self._z = [z[i] + dt * e[i] for i in range(3)]
+        return acc
+
+
+def sign(x: float) -> float:
+    """np.sign on a Python float: 1, -1, 0, or NaN for NaN (which compares unequal to all)."""
+    return 1.0 if x > 0.0 else -1.0 if x < 0.0 else x

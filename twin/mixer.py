@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -55,8 +56,18 @@ class Mixer:
 
     def omega_rpm(self, torque_nm) -> np.ndarray:
         """Unclipped rotor speed commands [rpm] for torques (3,) [N m]; negative squares give 0."""
-        om2 = self._hover2 + self._matrix @ torque_nm
-        return np.sqrt(np.maximum(om2, 0.0)) * RPM_PER_RAD_S
+        if type(torque_nm) is not np.ndarray or torque_nm.ndim != 1:
+            return np.sqrt(np.maximum(self._hover2 + self._matrix @ torque_nm, 0.0)) * RPM_PER_RAD_S
+        # per tick: 4 Python floats are cheaper than numpy (and ndarray.dot than @, the same
+        # BLAS call); math.sqrt and np.sqrt are both correctly rounded, and the test keeps
+        # np.maximum's NaN (v != v) and -0.0 (v >= 0)
+        h2, sqrt = self._hover2, math.sqrt
+        m0, m1, m2, m3 = self._matrix.dot(torque_nm).tolist()
+        v0, v1, v2, v3 = h2 + m0, h2 + m1, h2 + m2, h2 + m3
+        return np.array([sqrt(v0 if v0 >= 0.0 or v0 != v0 else 0.0) * RPM_PER_RAD_S,
+                         sqrt(v1 if v1 >= 0.0 or v1 != v1 else 0.0) * RPM_PER_RAD_S,
+                         sqrt(v2 if v2 >= 0.0 or v2 != v2 else 0.0) * RPM_PER_RAD_S,
+                         sqrt(v3 if v3 >= 0.0 or v3 != v3 else 0.0) * RPM_PER_RAD_S])
 
     def clip_rpm(self, omega_rpm) -> np.ndarray:
         """Clip speeds to the ESC range [rpm]."""

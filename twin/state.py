@@ -15,15 +15,14 @@ from quad3dof.twin.model import AXES, Rig
 
 def attitude(rig: Rig, data: mujoco.MjData) -> np.ndarray:
     """(phi, theta, psi, p, q, r) [rad, rad/s] of the rig's body in the paper's frames."""
-    qpos, qvel = data.qpos, data.qvel
+    qpos, qvel = data.qpos.tolist(), data.qvel.tolist()  # Python floats: cheaper per tick than numpy scalars
     e = [0.0, 0.0, 0.0]
     de = [0.0, 0.0, 0.0]
-    for i in range(3):
-        a = rig.qpos_adr[i]
+    for i, a in enumerate(rig.qpos_adr):
         if a >= 0:
             e[i] = qpos[a]
             de[i] = qvel[rig.dof_adr[i]]
-    p, q, r = kinematics.body_rates(e[0], e[1], de[0], de[1], de[2])
+    p, q, r = kinematics.body_rates_scalar(e[0], e[1], de[0], de[1], de[2])
     return np.array([e[0], e[1], e[2], p, q, r])
 
 
