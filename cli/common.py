@@ -31,6 +31,10 @@ class Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        # "argument --rate: --rate: expected ..." (argparse's prefix before our own): once is enough
+        head, sep, rest = message.partition(": ")
+        if sep and head.startswith("argument ") and rest.startswith(head.removeprefix("argument ").split("/")[0] + ":"):
+            message = rest
         sys.stderr.write(f"quad3dof: error: {message}\n")
         raise SystemExit(EXIT_BAD_INPUT)
 

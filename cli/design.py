@@ -16,8 +16,7 @@ from quad3dof.twin.gamma import TABLE10
 
 def gains(args) -> int:
     """Print (or --json) a controller design."""
-    rig = model.build(args.variant, path=args.model_path)
-    designs.check_rate(rig, args.rate)
+    rig = model.build(args.variant, path=args.model_path)  # (the rate was checked up front by the CLI)
     weights = None
     if args.gains:
         from quad3dof.tuning import tune

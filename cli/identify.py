@@ -16,6 +16,14 @@ from quad3dof.twin.errors import InputError
 REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent.parent / "shared" / "rig-data" / "manifest.toml"
 
 
+def _logs(args) -> list:
+    """The logs LOG... and --manifest/--kind/--match name (a .mat LOG needs the --manifest describing it)."""
+    mats = [p for p in args.logs if Path(p).suffix.lower() == ".mat"]
+    if mats and not args.manifest:
+        raise InputError(mats[0], "a .mat log named with --manifest (its layout lives there)", "no --manifest")
+    return workflow.read_logs(args.logs, args.manifest, args.kind, args.match)
+
+
 def _names(text: str | None) -> tuple[str, ...] | None:
     return None if text is None else tuple(s.strip() for s in text.split(",") if s.strip())
 
@@ -23,7 +31,7 @@ def _names(text: str | None) -> tuple[str, ...] | None:
 def identify(args) -> int:
     """Fit the Gamma model; print the parameters and the fit per log; write the parameter file."""
     check_out(args.out, folder=False)
-    logs = () if args.twin else tuple(workflow.read_logs(args.logs, args.manifest, args.kind, args.match))
+    logs = () if args.twin else tuple(_logs(args))
     if args.twin and (args.logs or args.manifest):
         raise InputError("--twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")
     req = workflow.IdentifyRequest(logs=logs, extras=_names(args.extras) or (), params_file=args.params,
@@ -65,7 +73,7 @@ def _row(e) -> str:
 def compare(args) -> int:
     """Replay logs on a parameter set and print the scores; --out writes compare.json (and .rrd)."""
     check_out(args.out, folder=True)
-    logs = workflow.read_logs(args.logs, args.manifest, args.kind, args.match)
+    logs = _logs(args)
     report, replayed, preds = workflow.compare(logs, args.params, args.model, args.horizon)
     result = {**outputs.json_ready(report), "versions": versions()}
     if args.out:
@@ -86,8 +94,8 @@ def compare(args) -> int:
     ol = report.open_loop
     if ol is None:
         return EXIT_OK
-    for path in ol.skipped:
-        print(f"  left out: {path}: no free motion to replay between the stops")
+    for sk in ol.skipped:
+        print(f"  left out: {sk.path}: {sk.reason}")
     print(f"open-loop replay on the {args.model} model with {args.params}:")
     ahead = f"{ol.horizon_s:g} s ahead" if ol.horizon_s else ""
     for scores, title in ((ol.logs, "open loop"), (ol.horizon_logs, ahead)):

@@ -22,7 +22,7 @@ def tune(args) -> int:
     scenarios = tuple(args.scenario or ["regulation"])
     task, note = tune_lib.plan_task(args.controller, scenarios, args.rate, args.cost, args.duration, args.model)
     if note:
-        sys.stderr.write(f"quad3dof: tune: {note}\n")
+        sys.stderr.write(f"quad3dof: tune: {note}; searching with --model twin\n")
     stop = StopRequest(f"tune {args.controller}: searching ({args.iterations} iterations of {args.ants} ants); SIGINT "
                        "(Ctrl-C) or SIGTERM ends it after the current iteration and writes the best point so far")
     progress = Progress("iterations")

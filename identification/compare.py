@@ -18,7 +18,9 @@ import numpy as np
 from quad3dof.identification import fit as fitmod
 from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log
-from quad3dof.twin import kinematics, loop, model
+from quad3dof.identification import rig_chain
+from quad3dof.twin import kinematics, linear, loop, model
+from quad3dof.twin.schedule import Setpoint
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.model import AXES
@@ -67,8 +69,6 @@ def calibrated_spec(values: dict[str, float], free: tuple[str, ...], variant: st
     The pendulum terms give the CG height (k = G m g h), viscous and Coulomb terms the joint
     damping and friction (c / G, f / G), and tau_motor the motor lag.
     """
-    from quad3dof.twin import linear
-
     spec, _, _ = model.build_spec(variant, free=free)
     full = model.build(variant)
     g = linear.rig_gamma(full)
@@ -186,14 +186,14 @@ class OpenLoopComparison:
     Attributes:
         model: "gamma" or "twin".
         logs: the whole-window replay's score per log.
-        skipped: the logs without free motion to replay.
+        skipped: the logs left out (no free motion to replay), and why.
         horizon_s: the restart horizon of `horizon_logs` [s] (None: not scored).
         horizon_logs: the score of the prediction restarted from the log every horizon_s.
     """
 
     model: str
     logs: tuple[fitmod.LogScore, ...]
-    skipped: tuple[str, ...] = ()
+    skipped: tuple[Skipped, ...] = ()
     horizon_s: float | None = None
     horizon_logs: tuple[fitmod.LogScore, ...] = ()
 
@@ -208,11 +208,12 @@ def compare(logs: list[Log], values: dict[str, float], which: str = "gamma", hor
         (result, replayed logs, their open-loop predictions): the last two for a recording,
         so that nothing is simulated twice.
     """
-    skipped = [lg.source for lg in logs if lg.window[1] - lg.window[0] < fitmod.MIN_WINDOW_ROWS]
-    logs = [lg for lg in logs if lg.source not in skipped]
+    skipped = [Skipped(lg.source, why) for lg in logs if (why := fitmod.unusable_reason(lg)) is not None]
+    left_out = {sk.path for sk in skipped}
+    logs = [lg for lg in logs if lg.source not in left_out]
     if not logs and skipped:  # nothing left to replay: a bad input, not an empty result
-        raise InputError(skipped[0], f"free motion to replay (a window of {fitmod.MIN_WINDOW_ROWS} or more rows "
-                         "between the stops)", "a shorter log or window")
+        raise InputError(skipped[0].path, f"free motion to replay (a window of {fitmod.MIN_WINDOW_ROWS} or more "
+                         "rows between the stops)", skipped[0].reason)
     predict = predict_gamma if which == "gamma" else predict_twin
     preds = predict(logs, values, None)
     ahead = tuple(score(logs, predict(logs, values, horizon_s))) if horizon_s is not None else ()
@@ -236,8 +237,6 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
     Returns:
         (scores, skipped): one score per re-run log; the logs that could not be re-run, with why.
     """
-    from quad3dof.identification import rig_chain
-
     scores: list[ClosedLoopScore] = []
     skipped: list[Skipped] = []
     for lg in logs:
@@ -266,8 +265,6 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
                                      if j == i else v for j, v in enumerate(x0)])
         t_rel = lg.t_s - lg.t_s[0]
         ref = rig_chain.reference_rad(desc, lg.t_s)
-        from quad3dof.twin.schedule import Setpoint
-
         plan = loop.RunPlan(duration_s=len(lg.t_s) / rate, rate_hz=rate, attitude0_deg=x0,
                             ahrs=AhrsConfig(angle_noise_deg=0.0, rate_noise_dps=0.0, rates="euler",
                                             rate_bias_dps=model.per_axis([float(v)

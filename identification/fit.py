@@ -298,7 +298,9 @@ def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), const
     window.  Other arguments as `identify_once`.
     """
     skipped = tuple((lg.source, why) for lg in logs if (why := unusable_reason(lg)) is not None)
-    logs = [lg for lg in usable(logs) if unusable_reason(lg) is None]
+    logs = [lg for lg in logs if unusable_reason(lg) is None]
+    if skipped and not logs:
+        raise FitError("no log can be fitted: " + "; ".join(f"{p}: {w}" for p, w in skipped))
     if skipped:
         return dataclasses.replace(identify(logs, gamma0, extras, constants, names, initial, b_source, max_nfev,
                                             horizon_s), skipped=skipped)

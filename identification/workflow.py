@@ -26,14 +26,15 @@ def read_logs(paths: list[str], manifest_path: str | None = None, kind: str | No
     out: list[Log] = []
     mats = [p for p in paths if Path(p).suffix.lower() == ".mat"]
     if mats and not manifest_path:
-        raise InputError(mats[0], "a .mat log named with --manifest (its layout lives there)", "no manifest")
-    if manifest_path and (kind or pattern or not paths):
+        raise InputError(mats[0], "a .mat log with the manifest that describes it (its layout lives there)",
+                         "no manifest")
+    if manifest_path and (kind or pattern or not mats):  # the selection, unless only described .mat files are named
         out += manifest.read_all(manifest_path, kind=kind, pattern=pattern)
     if mats and manifest_path:  # (mats without a manifest were refused above)
         out += [lg for lg in manifest.read_described(manifest_path, mats) if lg.source not in {o.source for o in out}]
     out += [logs_lib.read_csv(p) for p in paths if Path(p).suffix.lower() != ".mat"]
     if not out:
-        raise InputError("LOG", "one or more logs or a --manifest", "none")
+        raise InputError("LOG", "one or more logs or a manifest", "none")
     return out
 
 
@@ -78,7 +79,7 @@ class IdentifyRequest:
             raise InputError("variant", "a variant with all axes free (the Gamma model has all three): "
                              + ", ".join(v.name for v in model.VARIANTS if len(v.free) == 3), self.variant)
         if self.twin and self.logs:
-            raise InputError("twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")
+            raise InputError("twin", "no logs with the twin's own runs (it makes its own logs)", "both")
         if self.max_nfev < 1:
             raise InputError("max_nfev", "an integer >= 1", self.max_nfev)
 
@@ -123,10 +124,8 @@ def identify(req: IdentifyRequest) -> IdentifyReport:
         InputError: a bad --fit name (field "fit") or parameter file.
         fit.FitError: the fit did not converge, or nothing can be fitted.
     """
-    base_rig = model.build(req.variant or ("ideal" if req.twin else "nominal"))
-    gamma0 = linear.rig_gamma(base_rig)
-    values = im.default_values(gamma0)
-    values.update({"b": base_rig.rotors.b, "d": base_rig.rotors.d, "d_cg": base_rig.rotors.d_cg})
+    values = base_values(req.variant or ("ideal" if req.twin else "nominal"))
+    gamma0 = im.gamma_of(values)
     if req.params_file:
         values = params.load(req.params_file, values)
     if req.twin:
@@ -141,7 +140,8 @@ def identify(req: IdentifyRequest) -> IdentifyReport:
         allowed = [n for n in im.UNITS if n in gamma0.as_dict() or any(n in im.EXTRA_GROUPS[g] for g in req.extras)]
         bad = [n for n in req.fit_names if n not in allowed]
         if bad or len(set(req.fit_names)) != len(req.fit_names):
-            raise InputError("fit", f"distinct names from {', '.join(allowed)} (extras need --extras)",
+            raise InputError("fit", f"distinct names from {', '.join(allowed)} (an extra's names need its group "
+                             "in extras)",
                              ",".join(bad) or ",".join(req.fit_names))
     t0 = time.perf_counter()
     result = fit.identify(logs, gamma_start, extras=req.extras, constants=params.constants(values),

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quad3dof.control import registry
 from quad3dof.twin import logio, loop, model
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.errors import InputError
@@ -56,7 +57,7 @@ def replay(log_path: Path | str, variant: str = "nominal", free: str | None = No
                          f"spacing {dt.min():.6g} to {dt.max():.6g} s" if len(dt) else "one row")
     rate = round(1.0 / float(dt.mean()), 6)
     try:
-        loop.steps_per_tick(rig.timestep_s, rate)
+        registry.check_rate(rig.timestep_s, rate)
     except InputError as exc:
         raise InputError(f"{log_path}: column t_s (row spacing {float(dt.mean()):.6g} s)", exc.expected,
                          exc.found) from None

@@ -107,12 +107,11 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
     changes = plan_changes or {}
 
     def named(exc: InputError) -> InputError:
-        """A plan field's error, named by the option that set it or by the scenario file."""
+        """A plan field's error: the bare field when the caller's plan_changes set it (the caller
+        names its source), else named by the scenario file."""
         field = exc.where.split(" ")[0]
-        key = {"rate_hz": "rate_hz", "duration_s": "duration_s", "initial": "attitude0_deg"}.get(field)
-        option = {"rate_hz": "--rate", "duration_s": "--duration"}.get(field)
-        if key in changes and option:
-            return InputError(option, exc.expected, exc.found)
+        if field in ("rate_hz", "duration_s") and field in changes:
+            return InputError(field, exc.expected, exc.found)
         where = f"{sc.source}: " + ("initial.attitude_deg" + exc.where[len("initial attitude"):]
                                     if field == "initial" else exc.where)
         return InputError(where, exc.expected, exc.found)

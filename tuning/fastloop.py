@@ -33,6 +33,7 @@ from quad3dof.twin.metrics import SATURATION_FULL_RPM
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import rotor_disturbance_rpm
+from quad3dof.twin.gamma import GAMMA_NAMES
 from quad3dof.twin.units import RAD_S_PER_RPM
 
 FRICTION_SMOOTH = 1e-3  # [rad/s], below it Coulomb friction is linear in the rate
@@ -74,9 +75,9 @@ class FastPlant:
         Raises:
             InputError: the plan has something the compiled loop does not model (`unsupported`).
         """
-        why = unsupported(plan)
+        why = unsupported(plan) or unsupported_rotors(rig.rotors)
         if why is not None:
-            raise InputError("--model", f"twin for {where} (the fast model has no {why})", "fast")
+            raise InputError("model", f"twin for {where} (the fast model has no {why})", "fast")
         g = linear.rig_gamma(rig)
         hp = linear.hover_physics(rig)
         r = rig.rotors
@@ -84,8 +85,6 @@ class FastPlant:
         n = plan.n_ticks()
         t = np.arange(n) / plan.rate_hz
         mask = np.array([1.0 if a in free else 0.0 for a in AXES])
-        from quad3dof.twin.gamma import GAMMA_NAMES
-
         return cls(gamma=np.array([getattr(g, k) for k in GAMMA_NAMES]), mgh=np.array(hp.mgh_nm), friction=fr,
                    rotor=np.array([r.b, r.d, r.d_cg, r.inertia, r.tau_s, r.omega_min_rpm, r.omega_max_rpm,
                                    r.omega_mean_rpm]),
@@ -95,6 +94,14 @@ class FastPlant:
                    rotor_dist=rotor_disturbance_rpm(plan.rotor_steps, t), dt=rig.timestep_s,
                    nstep=steps_per_tick(rig.timestep_s, plan.rate_hz), period=1.0 / plan.rate_hz, free=mask,
                    limits=np.array([SATURATION_FULL_RPM, math.radians(PITCH_LIMIT_DEG)]))
+
+
+def unsupported_rotors(r) -> str | None:
+    """What of a rig's thrust curve the compiled loop (b Omega^2 on every rotor, drag d/b) lacks, or None."""
+    quadratic = r.thrust_exponent == 2.0 and all(
+        math.isclose(k, r.b * r.ref_speed_rad_s**2, rel_tol=1e-9) for k in r.thrust_at_ref_n)
+    same_drag = all(math.isclose(abs(a), r.d / r.b, rel_tol=1e-6) for a in r.drag_arm_m)
+    return None if quadratic and same_drag else "thrust curve other than b Omega^2 with drag d/b on every rotor"
 
 
 def unsupported(plan: RunPlan) -> str | None:

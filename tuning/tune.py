@@ -29,7 +29,7 @@ from quad3dof.control.dobc import DobcGains
 from quad3dof.control.pid import PidGains
 from quad3dof.scenarios import batch, loader, runner
 from quad3dof.tuning import fastdesign, fastloop, tcacs
-from quad3dof.twin import model, tomlfile
+from quad3dof.twin import model, tomlfile, variants
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.metrics import angle_error_rad
 
@@ -328,7 +328,7 @@ def plan_task(controller: str, scenarios: tuple[str, ...], rate_hz: float, cost:
     entry = registry.tunable(controller)
     if cost not in COSTS:
         raise InputError("cost", f"one of {', '.join(COSTS)}", cost)
-    registry.check_rate(model.build("nominal").timestep_s, rate_hz)
+    registry.check_rate(variants.timestep_s(), rate_hz)
     if duration_s is not None and not 1.0 / rate_hz <= duration_s <= MAX_DURATION_S:
         raise InputError("duration_s", f"a duration of one controller period (1/{rate_hz:g} Hz) to "
                          f"{MAX_DURATION_S:g} s per candidate run", duration_s)
@@ -348,7 +348,7 @@ def plan_task(controller: str, scenarios: tuple[str, ...], rate_hz: float, cost:
             if model_kind == "fast":
                 raise
             task, note = twin_task(task), (f"{', '.join(scenarios)} need the MuJoCo twin (the fast model lacks faults, "
-                                           "torque pulses, delay, set rotor speeds or Euler-rate AHRS); model twin")
+                                           "torque pulses, delay, set rotor speeds or Euler-rate AHRS)")
     for name in scenarios:  # one MuJoCo run with the preset weights: a scenario error is the user's, not a refusal
         runner.run_scenario(loader.find(name), controller=controller, plan_changes=plan_changes(task), warn=None)
     return task, note

@@ -48,6 +48,7 @@ from quad3dof.twin.schedule import (RotorSpeedStep, Setpoint, TorquePulse, rotor
 from quad3dof.twin.state import attitude, set_attitude
 from quad3dof.twin.kinematics import euler_rates
 from quad3dof.twin.units import RPM_PER_RAD_S
+from quad3dof.twin.variants import steps_per_tick  # noqa: F401 (the loop's rate rule, re-exported)
 
 #: |pitch| beyond which a run is declared diverged: the ZYX gimbal locks at 90 deg [deg].
 PITCH_LIMIT_DEG = 85.0
@@ -72,18 +73,6 @@ class Commander(Protocol):
             Rotor speed commands (4,) [rpm], before clipping, and the body torque
             command (3,) [N m] behind them (zeros for open-loop playback).
         """
-
-
-def steps_per_tick(timestep_s: float, rate_hz: float) -> int:
-    """Physics steps per controller tick, refusing rates that do not divide the physics rate."""
-    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-        raise InputError("rate_hz", "a positive controller rate [Hz]", rate_hz)
-    physics_hz = 1.0 / timestep_s
-    n = physics_hz / rate_hz
-    if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
-        raise InputError("rate_hz", f"a rate that divides the physics rate {physics_hz:g} Hz "
-                         f"(e.g. 50, 100, 250, 500 Hz)", f"{rate_hz:g} Hz ({n:.4g} steps per tick)")
-    return int(round(n))
 
 
 @dataclasses.dataclass(frozen=True)
