@@ -1,6 +1,6 @@
 """Lint and type check: `ruff check .` and `mypy` from the repository root, as the pre-commit
-hooks run them (configuration in pyproject.toml).  The tools come with the `dev` extra
-(pip install -e '.[test,dev]'); without them the tests skip."""
+hooks run them (configuration in pyproject.toml).  The tools come with the `test` extra
+(pip install -e '.[test]'); without them the tests skip."""
 
 import subprocess
 import sys
@@ -15,7 +15,7 @@ BIN = Path(sys.executable).parent
 def _tool(name: str) -> str:
     exe = BIN / name  # the environment's own tool, not whatever else is on PATH
     if not exe.exists():
-        pytest.skip(f"{name} is not installed next to {sys.executable} (pip install '.[dev]')")
+        pytest.skip(f"{name} is not installed next to {sys.executable} (pip install '.[test]')")
     return str(exe)
 
 
