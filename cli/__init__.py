@@ -129,8 +129,16 @@ def _log_selection(p: argparse.ArgumentParser) -> None:
 
 
 def _add_identify(sub) -> None:
-    idp = sub.add_parser("identify", help="fit the Gamma model (and extras) to logs or to the twin (TRR least squares)")
+    idp = sub.add_parser("identify", help="fit the Gamma model (and extras) to logs or to the twin (TRR least "
+                         "squares), or identify the MuJoCo twin itself (--model twin)")
     _log_selection(idp)
+    idp.add_argument("--model", choices=("gamma", "twin"), default="gamma",
+                     help="gamma: the paper's Gamma model (NLS-TRR); twin: the MJCF's own terms (thrust curve, CG "
+                          "vector, friction), replayed by MuJoCo itself over the open-loop windows")
+    idp.add_argument("--validate", default="*OpenLoop/3DOF/*", metavar="GLOB",
+                     help="--model twin: logs whose file matches are held out and scored only ('none': fit all)")
+    idp.add_argument("--starts", type=integer("--starts", 1), default=3,
+                     help="--model twin: least-squares starts (the prior, then seeded perturbations of it)")
     idp.add_argument("--extras", help=f"comma list of extra terms from {', '.join(EXTRA_GROUPS)} (default: none)")
     idp.add_argument("--params", type=existing_file("--params", "a parameter TOML"),
                      help="initial values (a FIT.toml or a [values] table; default: the model's)")

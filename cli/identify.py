@@ -8,7 +8,7 @@ from pathlib import Path
 
 from quad3dof.cli import recording
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
-from quad3dof.identification import fit, manifest, workflow
+from quad3dof.identification import fit, manifest, twin_fit, workflow
 from quad3dof.twin import outputs, tomlfile
 from quad3dof.twin.errors import InputError
 
@@ -28,9 +28,40 @@ def _names(text: str | None) -> tuple[str, ...] | None:
     return None if text is None else tuple(s.strip() for s in text.split(",") if s.strip())
 
 
+def _identify_twin(args) -> int:
+    """Identify the MuJoCo twin; print the terms and the fit per family; write the rig file."""
+    logs = _logs(args)
+    fitted, skipped = workflow.identify_twin(logs, None if args.validate == "none" else args.validate, args.starts)
+    for path, why in skipped:
+        print(f"  left out: {path}: {why}")
+    doc = twin_fit.document(fitted, skipped)
+    if args.out:
+        doc["versions"] = versions()
+        doc["fit"]["command"] = "quad3dof identify " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["identify"] else ""
+        tomlfile.write(args.out, doc, "quad3dof identified rig (quad3dof identify --model twin); [rig] is what the "
+                       "twin reads")
+    if args.json:
+        print(json.dumps(outputs.json_ready(doc), indent=2, sort_keys=True))
+        return EXIT_OK
+    print(f"identified the twin's {len(twin_fit.TERMS)} terms on {len(fitted.train)} windows in "
+          f"{fitted.elapsed_s:.1f} s "
+          f"({fitted.nfev} evaluations, starts ending at cost {', '.join(f'{c:.4g}' for c in fitted.starts)})")
+    for term, v in zip(twin_fit.TERMS, twin_fit.to_vector(fitted.parameters)):
+        print(f"  {term.name:18s} {v:12.6g} {term.unit}")
+    for title, fam in (("training", doc["families"]["train"]), ("validation", doc["families"]["validate"])):
+        for f, axes in fam.items():
+            print(f"  {title} {f}: " + ", ".join(f"{a} {v:.1f} %" for a, v in axes.items()))
+    if args.out:
+        print(f"-> {args.out}")
+    return EXIT_OK
+
+
 def identify(args) -> int:
-    """Fit the Gamma model; print the parameters and the fit per log; write the parameter file."""
+    """Fit the Gamma model (or the twin: --model twin); print the parameters and the fit per log;
+    write the parameter file."""
     check_out(args.out, folder=False)
+    if args.model == "twin":
+        return _identify_twin(args)
     logs = () if args.twin else tuple(_logs(args))
     if args.twin and (args.logs or args.manifest):
         raise InputError("--twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")

@@ -142,8 +142,8 @@ def design_model(rig: Rig, gammas: str | DesignModel = "model") -> DesignModel:
         raise InputError("gammas", f"one of {', '.join(GAMMA_SOURCES)} or an identified parameter file", gammas)
     if gammas == "paper":
         return DesignModel(TABLE10, channel_models(TABLE10), "paper")
-    full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in ("nominal", "ideal", "added-mass")
-                                                else "nominal")
+    full_axes = ("nominal", "ideal", "added-mass", "identified")  # the variants that free every axis
+    full = rig if len(rig.free) == 3 else build(rig.variant if rig.variant in full_axes else "nominal")
     hp = hover_physics(full)
     g = rig_gamma(full)
     return DesignModel(g, channel_models(g, hp.mgh_nm, hp.damping), "model")

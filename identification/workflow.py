@@ -4,11 +4,12 @@ the logs, set the start point, fit or replay, and report."""
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import time
 from pathlib import Path
 
 from quad3dof.identification import compare as compare_lib
-from quad3dof.identification import fit, logs as logs_lib, manifest, params, twin_runs
+from quad3dof.identification import fit, logs as logs_lib, manifest, params, twin_fit, twin_runs, windows
 from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log
 from quad3dof.twin import linear, model
@@ -201,3 +202,42 @@ def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: 
     report = CompareReport(str(params_name), open_loop, tuple(scores), tuple(skipped),
                            "nominal" if nominal else "calibrated")
     return report, replayed, preds
+
+
+#: why closed-loop logs are not fitted by the twin identification (measured: 63 windows of 0.5 s
+#: from the closed-loop runs, their commands recomputed by the rig chain, took the 3-DoF
+#: validation from 67 / 51 / 26 % to 67 / 22 / 0 % on roll / pitch / yaw)
+CLOSED_LOOP_NOT_FITTED = ("closed loop: its commands near hover and the open-loop steps far from it do not fit one "
+                          "thrust curve (as windows they lowered the validation); re-run with compare instead")
+
+
+def identify_twin(logs: list[Log], validate_pattern: str | None = "*OpenLoop/3DOF/*", starts: int = 3,
+                  timestep_s: float = twin_fit.FIT_TIMESTEP_S, seed: int = 0
+                  ) -> tuple[twin_fit.TwinFit, list[tuple[str, str]]]:
+    """Identify the MuJoCo twin from open-loop logs: their windows (`identification.windows`),
+    those whose file matches validate_pattern held out and scored only (None: fit them all).
+
+    Returns:
+        (the fit, the logs left out with the reason each).
+    """
+    train: list[windows.Window] = []
+    validate: list[windows.Window] = []
+    skipped: list[tuple[str, str]] = []
+    for lg in logs:
+        if (lg.description or {}).get("kind") == "closed-loop":
+            skipped.append((lg.source, CLOSED_LOOP_NOT_FITTED))
+            continue
+        if lg.omega_rpm is None:
+            skipped.append((lg.source, "no rotor commands"))
+            continue
+        w = windows.select(lg)
+        if w is None:
+            skipped.append((lg.source, "no free motion (it never leaves its stop, or moves less than "
+                                       f"{windows.EXCURSION_DEG:g} deg)"))
+            continue
+        if w.family == "other":
+            skipped.append((lg.source, "not a motor-driven open-loop step (hand-driven swings, another stop)"))
+            continue
+        held_out = validate_pattern is not None and fnmatch.fnmatch(lg.source.split(": ")[-1], validate_pattern)
+        (validate if held_out else train).append(w)
+    return twin_fit.fit(train, validate, starts=starts, timestep_s=timestep_s, seed=seed), skipped

@@ -24,6 +24,7 @@ import math
 import mujoco
 import numpy as np
 
+from quad3dof.twin import tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.variants import AXES
 
@@ -87,7 +88,7 @@ class RigParameters:
         object.__setattr__(self, "stops_deg", stops)
 
     @classmethod
-    def of_spec(cls, spec: mujoco.MjSpec) -> RigParameters:
+    def of_spec(cls, spec: mujoco.MjSpec) -> RigParameters:  # noqa: D417
         """The parameters a spec holds now (the inverse of `apply`)."""
         gains, arms = [], [0.0, 0.0]
         for i in range(4):
@@ -112,8 +113,6 @@ class RigParameters:
     def apply(self, spec: mujoco.MjSpec) -> None:
         """Write the parameters into a spec (in place); the frame's inertia about the pivot is
         kept when its CG moves (parallel axes)."""
-        from quad3dof.twin.model import set_motor_tau  # the lag's two places (thrust dynprm, spin kv)
-
         spec.numeric("thrust_exponent").data = [self.thrust_exponent]
         for i in range(4):
             act = spec.actuator(f"thrust{i + 1}")
@@ -138,3 +137,88 @@ class RigParameters:
         for a, (lo, hi) in zip(("roll", "pitch"), self.stops_deg):
             spec.joint(a).range = [math.radians(lo), math.radians(hi)]
         set_motor_tau(spec, self.motor_tau_s)
+
+
+def set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
+    """Set the first-order motor lag of thrust and spin together.
+
+    tau_s = 0 removes the lag: thrust follows the command at once and the spin servo
+    gets the shortest time constant the integrator represents (one physics step).
+    """
+    spec.numeric("motor_tau_s").data = [tau_s]
+    inertia = float(spec.body("rotor1").inertia[2])
+    spin_tau = tau_s if tau_s > 0 else spec.option.timestep
+    for i in range(1, 5):
+        thrust = spec.actuator(f"thrust{i}")
+        if tau_s > 0:
+            thrust.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+            thrust.dynprm[0] = tau_s
+        else:
+            thrust.dyntype = mujoco.mjtDyn.mjDYN_NONE
+        spin = spec.actuator(f"spin{i}")
+        kv = inertia / spin_tau
+        spin.gainprm[0] = kv
+        spin.biasprm[2] = -kv
+
+
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """An identified rig: its parameters, the physics step they were identified at, and where
+    they came from.
+
+    Attributes:
+        parameters: the MJCF terms.
+        timestep_s: the physics step the twin runs at [s].
+        hover_rpm: the speed at which the mixer's b and d are matched to the thrust curve [rpm].
+        source: the file.
+    """
+
+    parameters: RigParameters
+    timestep_s: float
+    hover_rpm: float
+    source: str
+
+    def apply(self, spec: mujoco.MjSpec) -> None:
+        """The parameters, the physics step, and the mixer's b and d set to the thrust curve's
+        slope at hover (so that the controllers' model of the rotors is the identified one):
+        b = (n / 2) k W_h^(n - 2) / W0^n with k the rotors' mean thrust at W0, d = b times the
+        mean yaw drag arm."""
+        self.parameters.apply(spec)
+        spec.option.timestep = self.timestep_s
+        p = self.parameters
+        w0 = float(spec.numeric("thrust_ref_speed_rad_s").data[0])
+        w_h = self.hover_rpm * math.pi / 30.0
+        k = float(np.mean(p.thrust_gain))
+        b = 0.5 * p.thrust_exponent * k * w_h ** (p.thrust_exponent - 2.0) / w0 ** p.thrust_exponent
+        spec.numeric("thrust_factor_b").data = [b]
+        spec.numeric("drag_factor_d").data = [b * float(np.mean(p.yaw_drag_arm_m))]
+
+
+RIG_KEYS = {"thrust_gain", "thrust_exponent", "yaw_drag_arm_m", "cg_m", "pitch_ring_cg_z_m", "friction_nm",
+            "damping_nms", "motor_tau_s", "stops_deg"}
+
+
+def load(path, hover_rpm: float = 2000.0) -> Calibration:
+    """An identified rig from a parameter file's `[rig]` table (written by `quad3dof identify
+    --model twin`); every field is checked (InputError naming the file and the field)."""
+    doc = tomlfile.read(path, "identified rig TOML file")
+    rig = doc.get("rig")
+    if not isinstance(rig, dict):
+        raise InputError(f"{path}: rig", "a [rig] table (quad3dof identify --model twin --out FILE)", "missing")
+    unknown = sorted(set(rig) - RIG_KEYS - {"timestep_s"})
+    if unknown:
+        raise InputError(f"{path}: rig.{unknown[0]}", f"a rig parameter ({', '.join(sorted(RIG_KEYS))})",
+                         "unknown key")
+    missing = sorted(RIG_KEYS - set(rig))
+    if missing:
+        raise InputError(f"{path}: rig.{missing[0]}", "present", "missing")
+    step = rig.get("timestep_s", 0.001)
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not 0 < step <= 0.01:
+        raise InputError(f"{path}: rig.timestep_s", "a physics step in (0, 0.01] s", step)
+    try:
+        params = RigParameters(**{k: rig[k] for k in RIG_KEYS})
+    except (InputError, TypeError) as exc:
+        where = exc.where if isinstance(exc, InputError) else "rig"
+        raise InputError(f"{path}: rig.{where}", exc.expected if isinstance(exc, InputError) else "valid values",
+                         exc.found if isinstance(exc, InputError) else str(exc)) from None
+    return Calibration(params, float(step), hover_rpm, str(path))

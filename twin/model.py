@@ -16,7 +16,7 @@ from typing import TypeVar
 import mujoco
 import numpy as np
 
-from quad3dof.twin import meshes, variants
+from quad3dof.twin import calibration, meshes, variants
 from quad3dof.twin.errors import InputError
 
 MODEL_PATH = variants.MODEL_PATH
@@ -179,26 +179,7 @@ def _added_mass(spec: mujoco.MjSpec) -> None:
         child.explicitinertial = True
 
 
-def set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
-    """Set the first-order motor lag of thrust and spin together.
-
-    tau_s = 0 removes the lag: thrust follows the command at once and the spin servo
-    gets the shortest time constant the integrator represents (one physics step).
-    """
-    spec.numeric("motor_tau_s").data = [tau_s]
-    inertia = float(spec.body("rotor1").inertia[2])
-    spin_tau = tau_s if tau_s > 0 else spec.option.timestep
-    for i in range(1, N_ROTORS + 1):
-        thrust = spec.actuator(f"thrust{i}")
-        if tau_s > 0:
-            thrust.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
-            thrust.dynprm[0] = tau_s
-        else:
-            thrust.dyntype = mujoco.mjtDyn.mjDYN_NONE
-        spin = spec.actuator(f"spin{i}")
-        kv = inertia / spin_tau
-        spin.gainprm[0] = kv
-        spin.biasprm[2] = -kv
+set_motor_tau = calibration.set_motor_tau  # (its home is twin.calibration, with the other terms)
 
 
 def _identity(spec: mujoco.MjSpec) -> None:
@@ -257,8 +238,13 @@ class VariantSpec:
     free: tuple[str, ...] = AXES
 
 
+def _identified(spec: mujoco.MjSpec) -> None:
+    """The rig's identified parameters (models/rig.toml) on the MJCF."""
+    calibration.load(variants.IDENTIFIED_PATH).apply(spec)
+
+
 _EDITS: dict[str, Callable[[mujoco.MjSpec], None]] = {
-    "nominal": _identity, "ideal": _ideal, "added-mass": _added_mass,
+    "nominal": _identity, "ideal": _ideal, "added-mass": _added_mass, "identified": _identified,
     "roll": _identity, "pitch": _identity, "yaw": _identity, "roll-pitch": _identity,
 }
 VARIANTS: tuple[VariantSpec, ...] = tuple(VariantSpec(v.name, v.description, _EDITS[v.name], v.free)
@@ -293,26 +279,48 @@ def load_spec(path: Path | str = MODEL_PATH) -> mujoco.MjSpec:
         raise InputError(str(path), "a readable MJCF model", first) from None
 
 
+#: the body each gimbal joint turns, and the joint's axis in that body's frame
+LOCKED_BODY = {"roll": ("quad", (1.0, 0.0, 0.0)), "pitch": ("pitch_ring", (0.0, 1.0, 0.0)),
+               "yaw": ("yaw_ring", (0.0, 0.0, 1.0))}
+
+
 def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH,
-               perturbation: Perturbation | None = None) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
-    """Apply a variant's edits and lock the axes that are not free.
+               perturbation: Perturbation | None = None, parameters: calibration.RigParameters | None = None,
+               locked_rad: Sequence[float] | None = None, visuals: bool = True
+               ) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
+    """Apply a variant's edits (then identified parameters, then a perturbation) and lock the
+    axes that are not free.
+
+    Args:
+        locked_rad: the angle each locked axis is welded at (roll, pitch, yaw) [rad]; default 0
+            (a rig log's locked axes read a few degrees).
+        visuals: add the visual meshes (simulation alone does not need them).
 
     Returns:
-        The edited spec (with visual meshes), the variant and the free axes.
+        The edited spec, the variant and the free axes.
     """
     vs = variant_spec(variant)
     spec = load_spec(path)
     vs.edit(spec)
+    if parameters is not None:
+        parameters.apply(spec)
     if perturbation is not None:
         perturbation.apply(spec)
     free_axes = vs.free if free is None else parse_axes(free)
-    if free is not None and variant not in ("nominal", "ideal", "added-mass") and set(free_axes) - set(vs.free):
+    if free is not None and variant not in ("nominal", "ideal", "added-mass", "identified") \
+            and set(free_axes) - set(vs.free):
         raise InputError("free", f"a subset of the axes variant {variant!r} leaves free ({','.join(vs.free)})",
                          ",".join(free_axes))
-    for axis in AXES:
+    for i, axis in enumerate(AXES):
         if axis not in free_axes:
-            spec.delete(spec.joint(axis))  # welds the ring or body to its parent at 0
-    meshes.add_visuals(spec)
+            spec.delete(spec.joint(axis))  # welds the ring or body to its parent, at 0 unless locked_rad says
+            angle = 0.0 if locked_rad is None else float(locked_rad[i])
+            if angle:
+                body, ax = LOCKED_BODY[axis]
+                half = 0.5 * angle
+                spec.body(body).quat = [math.cos(half)] + [math.sin(half) * c for c in ax]
+    if visuals:
+        meshes.add_visuals(spec)
     return spec, vs, free_axes
 
 

@@ -16,6 +16,9 @@ from quad3dof.twin.errors import InputError
 
 #: the shipped MJCF of the rig (the single source of truth of its numbers)
 MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "quad3dof.xml"
+#: the rig's identified parameters (written by quad3dof identify --model twin), applied to the
+#: MJCF by the `identified` variant
+IDENTIFIED_PATH = MODEL_PATH.parent / "rig.toml"
 AXES = ("roll", "pitch", "yaw")
 
 
@@ -31,6 +34,8 @@ class VariantInfo:
 VARIANTS: tuple[VariantInfo, ...] = (
     VariantInfo("nominal", "the real rig's best-known values (stops, CG 2 cm above the pivot, friction, motor lag)"),
     VariantInfo("ideal", "the paper's rigid body exactly: massless rings, no lag, friction or stops, CG at the pivot"),
+    VariantInfo("identified", "the rig as identified from its logs (models/rig.toml: thrust curve, CG vector, "
+                "friction; quad3dof identify --model twin)"),
     VariantInfo("added-mass", "nominal plus 50 g on the roll arm and 100 g on the pitch arm (paper 5.4.3)"),
     VariantInfo("roll", "nominal with pitch and yaw locked (Table 9 scenario I, roll free)", ("roll",)),
     VariantInfo("pitch", "nominal with roll and yaw locked (Table 9 scenario I, pitch free)", ("pitch",)),

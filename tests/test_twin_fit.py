@@ -1,0 +1,98 @@
+"""The MuJoCo twin's identification: it recovers a known truth from logs the twin made with
+secret parameters, and the identified twin's own loop replays a window exactly as the fit
+simulated it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from quad3dof.identification import manifest, twin_fit, windows
+from quad3dof.twin import kinematics, loop, model
+from quad3dof.twin.ahrs import AhrsConfig
+from quad3dof.twin.calibration import Calibration
+
+from support import SHARED, needs_shared
+
+pytestmark = needs_shared
+MANIFEST = SHARED / "rig-data" / "manifest.toml"
+
+
+@pytest.fixture(scope="module")
+def rig_windows():
+    logs = [lg for lg in manifest.read_all(MANIFEST, kind="open-loop") if lg.omega_rpm is not None]
+    return [w for w in (windows.select(lg) for lg in logs) if w is not None and w.family != "other"]
+
+
+def _with_angles(w: windows.Window, q: np.ndarray) -> windows.Window:
+    """The window with its log's angles over the window replaced by q (rows, 3)."""
+    att = w.log.attitude.copy()
+    att[w.start:w.stop] = q
+    return dataclasses.replace(w, log=dataclasses.replace(w.log, attitude=att))
+
+
+def test_the_window_rule_finds_the_reference_fits_27_windows(rig_windows):
+    fams = [w.family for w in rig_windows]
+    assert len(rig_windows) == 27  # reference-fit.md: 4 pitch (Pitch IV never leaves its stop), 5 roll, 5 yaw, 10, 3
+    assert {f: fams.count(f) for f in set(fams)} == {"pitch": 4, "roll": 5, "yaw": 5, "roll-pitch": 10, "3dof": 3}
+
+
+def test_recovers_secret_parameters_from_logs_the_twin_made(rig_windows):
+    base = twin_fit.RigParameters.of_spec(model.build_spec("nominal", visuals=False)[0])
+    # the secret: 10-25 % away from the prior on every term (a different thrust curve, CG vector, friction)
+    secret_x = twin_fit.PRIOR * np.array([1.15, 0.9, 1.1, 0.85, 1.05, 1.2, 0.8, 1.2, 0.8, 1.15, 0.85, 1.2, 1.0, 0.8,
+                                          1.25, 0.8, 1.2])
+    secret_x[12] = 0.004  # pitch Coulomb friction (the prior's is ~0)
+    secret = twin_fit.from_vector(secret_x, base)
+    made = [_with_angles(w, q) for w, q in zip(rig_windows, twin_fit.simulate(rig_windows, [secret])[0])]
+    found = twin_fit.fit(made, starts=1, max_nfev=80, tol=1e-12)
+    x = twin_fit.to_vector(found.parameters)
+    rel = dict(zip(twin_fit.NAMES, np.abs(x - secret_x) / np.abs(secret_x)))
+    # measured: the thrust curve of rotors 1 and 3, the exponent, the CW yaw arm, the CG's x and z
+    # and the yaw damping come back within 5 %; rotors 2 and 4 trade off against the lateral CG
+    # and the ring, the Coulomb terms against the viscous ones (within 30 %: the windows are 1 s)
+    well = ("thrust_at_ref_1", "thrust_at_ref_3", "thrust_exponent", "yaw_drag_arm_cw", "cg_x", "cg_z", "damping_yaw")
+    assert max(rel[n] for n in well) < 0.05, rel
+    assert max(rel.values()) < 0.3, rel
+    fits = sorted(v for s in found.scores_train for v in s.fit_percent.values())
+    assert fits[len(fits) // 2] > 97.0  # the median window is reproduced (noise-free data)
+
+
+def test_the_identified_twins_loop_replays_a_window_as_the_fit_simulated_it(rig_windows):
+    w = next(w for w in rig_windows if w.family == "3dof")
+    base = twin_fit.RigParameters.of_spec(model.build_spec("nominal", visuals=False)[0])
+    params = twin_fit.from_vector(twin_fit.PRIOR, base)
+    fitted = twin_fit.simulate([w], [params])[0][0]
+    spec, _, axes = model.build_spec("nominal", free=w.log.free)
+    Calibration(params, twin_fit.FIT_TIMESTEP_S, 2000.0, "test").apply(spec)
+    rig = model.rig_from_model(spec.compile(), "identified", axes)
+    pqr = kinematics.body_rates(*w.attitude0[:2], *w.euler_rates0)
+    cmd = w.log.omega_rpm[w.start]
+    plan = loop.RunPlan(duration_s=w.rows / 50.0, rate_hz=50.0, attitude0_deg=tuple(np.degrees(w.attitude0)),
+                        rates0_dps=tuple(np.degrees(pqr)), omega0_rpm=tuple(cmd), ahrs=AhrsConfig.noiseless(),
+                        record_poses=False)
+    traj = loop.simulate(rig, plan, loop.Playback(np.tile(cmd, (w.rows, 1))))
+    np.testing.assert_allclose(np.degrees(traj.state[:, :3]), np.degrees(fitted), atol=1e-3)
+
+
+def test_the_shipped_identified_rig_replays_as_its_file_reports(rig_windows):
+    """models/rig.toml says how each window fitted; the `identified` variant's parameters replay
+    every window to the same figures (the file is the fit's own output, not a copy)."""
+    import tomllib
+
+    from quad3dof.twin import calibration, variants
+
+    doc = tomllib.loads(variants.IDENTIFIED_PATH.read_text())
+    cal = calibration.load(variants.IDENTIFIED_PATH)
+    by_path = {w.log.source.split(": ")[-1]: w for w in rig_windows}
+    reported = {e["path"].split(": ")[-1]: e["fit_percent"] for e in doc["train"]}
+    assert set(reported) == set(by_path)
+    ws = [by_path[p] for p in sorted(reported)]
+    scores = twin_fit.score(ws, twin_fit.simulate(ws, [cal.parameters], cal.timestep_s)[0])
+    for w, s in zip(ws, scores):
+        for axis, v in s.fit_percent.items():
+            assert v == pytest.approx(reported[w.log.source.split(": ")[-1]][axis], abs=1e-6), (w.log.source, axis)
+    rig = model.build("identified")
+    assert rig.timestep_s == cal.timestep_s and rig.rotors.thrust_exponent == cal.parameters.thrust_exponent
