@@ -20,6 +20,7 @@ from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log
 from quad3dof.identification import rig_chain
 from quad3dof.twin import kinematics, linear, loop, model
+from quad3dof.twin.calibration import Calibration
 from quad3dof.twin.schedule import Setpoint
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.errors import InputError
@@ -226,10 +227,12 @@ def physics_step_for(period_s: float, timestep_s: float) -> float:
     return period_s / n
 
 
-def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[ClosedLoopScore], list[Skipped]]:
+def closed_loop(logs: list[Log], values: dict[str, float] | Calibration | None
+                ) -> tuple[list[ClosedLoopScore], list[Skipped]]:
     """Re-run closed-loop rig logs on the twin with the rig's own controller chain.
 
-    The twin is the calibrated one (values from a fit) or `nominal` (values None); each run
+    The twin is the identified one (values a Calibration: `identify --model twin`), the
+    Gamma-calibrated one (values from a Gamma fit) or `nominal` (values None); each run
     starts from the log's first row and lasts as long as the log; the AHRS streams
     Euler-angle rates like the UM7, with the gyro bias the reader measured on the log.  Scores cover the
     rows after the motors start.
@@ -245,12 +248,17 @@ def closed_loop(logs: list[Log], values: dict[str, float] | None) -> tuple[list[
             skipped.append(Skipped(lg.source, why or "no [log.controller] description"))
             continue
         desc = lg.description
-        spec = model.build_spec("nominal", free=lg.free)[0] if values is None else calibrated_spec(values, lg.free)
+        if isinstance(values, Calibration):
+            spec = model.build_spec("nominal", free=lg.free, visuals=False)[0]
+            values.apply(spec)
+        else:
+            spec = model.build_spec("nominal", free=lg.free)[0] if values is None else calibrated_spec(values, lg.free)
         rate = 1.0 / lg.sample_time_s
         # a row spacing the physics step does not divide (data_film_1: 22.5 ms) gets the
         # largest physics step below the model's that does (22.5 / 23 = 0.978 ms)
         spec.option.timestep = physics_step_for(lg.sample_time_s, spec.option.timestep)
-        rig = model.rig_from_model(spec.compile(), "nominal" if values is None else "calibrated", tuple(lg.free))
+        kind = "nominal" if values is None else "identified" if isinstance(values, Calibration) else "calibrated"
+        rig = model.rig_from_model(spec.compile(), kind, tuple(lg.free))
         try:
             loop.steps_per_tick(rig.timestep_s, rate)
         except InputError as exc:

@@ -12,7 +12,7 @@ from quad3dof.identification import compare as compare_lib
 from quad3dof.identification import fit, logs as logs_lib, manifest, params, twin_fit, twin_runs, windows
 from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log
-from quad3dof.twin import linear, model
+from quad3dof.twin import calibration, linear, model, tomlfile
 from quad3dof.twin.errors import InputError
 
 
@@ -186,9 +186,11 @@ def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: 
     Returns:
         (report, replayed logs, their predictions): the last two for a recording.
     """
+    closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
+    if params_name not in NAMED_SETS and "rig" in tomlfile.read(params_name, "parameter TOML file"):
+        return _compare_identified(logs, closed, params_name)
     base = base_values()
     values = NAMED_SETS[params_name](base) if params_name in NAMED_SETS else params.load(params_name, base)
-    closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
     opened = [lg for lg in logs if lg not in closed]
     for lg in opened:
         if lg.omega_rpm is None:
@@ -202,6 +204,28 @@ def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: 
     report = CompareReport(str(params_name), open_loop, tuple(scores), tuple(skipped),
                            "nominal" if nominal else "calibrated")
     return report, replayed, preds
+
+
+def _compare_identified(logs: list[Log], closed: list[Log], path: str) -> tuple[CompareReport, list[Log], list]:
+    """The identified twin (a `[rig]` file) against logs: the open-loop logs' windows replayed by
+    MuJoCo from their measured state, the closed-loop logs re-run through the rig's chain."""
+    cal = calibration.load(path)
+    opened = [lg for lg in logs if lg not in closed]
+    wins: list[windows.Window] = []
+    left: list[compare_lib.Skipped] = []
+    for lg in opened:
+        w = windows.select(lg) if lg.omega_rpm is not None else None
+        if w is None:
+            left.append(compare_lib.Skipped(lg.source, "no rotor commands" if lg.omega_rpm is None else
+                                            "no free motion (it never leaves its stop)"))
+        else:
+            wins.append(w)
+    preds = twin_fit.simulate(wins, [cal.parameters], cal.timestep_s)[0] if wins else []
+    open_loop = compare_lib.OpenLoopComparison("identified twin", twin_fit.score(wins, preds), tuple(left)) \
+        if opened else None
+    scores, skipped = compare_lib.closed_loop(closed, cal) if closed else ([], [])
+    return (CompareReport(path, open_loop, tuple(scores), tuple(skipped), "identified"),
+            [dataclasses.replace(w.log, window=(w.start, w.stop)) for w in wins], preds)
 
 
 #: why closed-loop logs are not fitted by the twin identification (measured: 63 windows of 0.5 s

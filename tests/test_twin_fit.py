@@ -96,3 +96,16 @@ def test_the_shipped_identified_rig_replays_as_its_file_reports(rig_windows):
             assert v == pytest.approx(reported[w.log.source.split(": ")[-1]][axis], abs=1e-6), (w.log.source, axis)
     rig = model.build("identified")
     assert rig.timestep_s == cal.timestep_s and rig.rotors.thrust_exponent == cal.parameters.thrust_exponent
+
+
+def test_the_identified_twin_re_runs_closed_loop_logs_closer_to_the_rig_than_nominal():
+    """pitch_LQR1 (the rig's LQR holding pitch against its CG offset): the identified twin's
+    re-run through the rig's chain stays within 6 deg RMS of the log, the nominal twin's does not
+    (16 deg)."""
+    from quad3dof.identification import compare
+    from quad3dof.twin import calibration, variants
+
+    lg = manifest.read_all(MANIFEST, pattern="*LQR/Pitch/pitch_LQR1.mat")[0]
+    ident, _ = compare.closed_loop([lg], calibration.load(variants.IDENTIFIED_PATH))
+    nominal, _ = compare.closed_loop([lg], None)
+    assert ident[0].score.rmse_deg["pitch"] < 6.0 < 12.0 < nominal[0].score.rmse_deg["pitch"]

@@ -132,10 +132,13 @@ class RigParameters:
         ring.ipos = [0.0, 0.0, self.pitch_ring_cg_z_m]
         for i, a in enumerate(AXES):
             j = spec.joint(a)
+            if j is None:  # a locked axis (deleted joint) has no friction
+                continue
             j.frictionloss = self.friction_nm[i]
             j.damping = [self.damping_nms[i], 0.0, 0.0]
         for a, (lo, hi) in zip(("roll", "pitch"), self.stops_deg):
-            spec.joint(a).range = [math.radians(lo), math.radians(hi)]
+            if spec.joint(a) is not None:
+                spec.joint(a).range = [math.radians(lo), math.radians(hi)]
         set_motor_tau(spec, self.motor_tau_s)
 
 
