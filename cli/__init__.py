@@ -132,9 +132,11 @@ def _add_identify(sub) -> None:
     idp = sub.add_parser("identify", help="fit the Gamma model (and extras) to logs or to the twin (TRR least "
                          "squares), or identify the MuJoCo twin itself (--model twin)")
     _log_selection(idp)
-    idp.add_argument("--model", choices=("gamma", "twin"), default="gamma",
-                     help="gamma: the paper's Gamma model (NLS-TRR); twin: the MJCF's own terms (thrust curve, CG "
-                          "vector, friction), replayed by MuJoCo itself over the open-loop windows")
+    idp.add_argument("--model", choices=("gamma", "twin"),
+                     help="twin: the MJCF's own terms (thrust curve, CG vector, friction), replayed by MuJoCo "
+                          "itself over the open-loop windows; gamma: the paper's Gamma model (NLS-TRR) (default: "
+                          "gamma when a Gamma option is given: --twin, --extras, --params, --horizon, --fit, "
+                          "--max-nfev; else twin)")
     idp.add_argument("--validate", default="*OpenLoop/3DOF/*", metavar="GLOB",
                      help="--model twin: logs whose file matches are held out and scored only ('none': fit all)")
     idp.add_argument("--starts", type=integer("--starts", 1), default=3,
@@ -148,8 +150,9 @@ def _add_identify(sub) -> None:
                           "(default: whole-window replays)")
     idp.add_argument("--fit", help="comma list of the parameters to fit (default: every one the logs inform); the "
                      "others stay at their start values")
-    idp.add_argument("--max-nfev", type=integer("--max-nfev", 1), default=200,
-                     help="residual evaluations per fit stage before it counts as unconverged")
+    idp.add_argument("--max-nfev", type=integer("--max-nfev", 1),
+                     help="Gamma model: residual evaluations per fit stage before it counts as unconverged "
+                          "(default 200)")
     idp.add_argument("--variant", choices=variants.NAMES, help="with --twin: the variant that makes the runs "
                      "(default ideal); otherwise the initial model (default nominal)")
     idp.add_argument("--out", help="write the result TOML here (default: print only)")

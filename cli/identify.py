@@ -12,6 +12,8 @@ from quad3dof.identification import fit, manifest, twin_fit, workflow
 from quad3dof.twin import outputs, tomlfile
 from quad3dof.twin.errors import InputError
 
+#: the Gamma fit's default evaluation budget (the parser's --max-nfev default)
+GAMMA_MAX_NFEV = 200
 #: the shared real-rig manifest beside a checkout (shared/ next to the repository)
 REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent.parent / "shared" / "rig-data" / "manifest.toml"
 
@@ -60,14 +62,19 @@ def identify(args) -> int:
     """Fit the Gamma model (or the twin: --model twin); print the parameters and the fit per log;
     write the parameter file."""
     check_out(args.out, folder=False)
-    if args.model == "twin":
+    gamma_options = [flag for flag, given in (("--twin", args.twin), ("--extras", args.extras),
+                                               ("--params", args.params), ("--horizon", args.horizon),
+                                               ("--fit", args.fit), ("--max-nfev", args.max_nfev is not None)) if given]
+    if args.model == "twin" and gamma_options:
+        raise InputError(gamma_options[0], "no Gamma-model option with --model twin", "given")
+    if (args.model or ("gamma" if gamma_options else "twin")) == "twin":
         return _identify_twin(args)
     logs = () if args.twin else tuple(_logs(args))
     if args.twin and (args.logs or args.manifest):
         raise InputError("--twin", "no LOG or --manifest with --twin (it makes its own logs)", "both")
     req = workflow.IdentifyRequest(logs=logs, extras=_names(args.extras) or (), params_file=args.params,
                                    twin=args.twin, variant=args.variant, horizon_s=args.horizon,
-                                   fit_names=_names(args.fit), max_nfev=args.max_nfev)
+                                   fit_names=_names(args.fit), max_nfev=args.max_nfev or GAMMA_MAX_NFEV)
     try:
         rep = workflow.identify(req)
     except fit.FitError as exc:

@@ -7,16 +7,18 @@ A file holds `[values]` (every model value: Gamma G1..G11, extras, b, d, d_cg) a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
 from quad3dof.control.base import CHANNELS, ChannelModel
+from quad3dof.control import designs
 from quad3dof.control.designs import DesignModel
 from quad3dof.identification import model as im
 from quad3dof.twin import linear, model
-from quad3dof.twin import tomlfile
+from quad3dof.twin import calibration, tomlfile
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import GAMMA_NAMES, TABLE10, Gamma
 
@@ -110,12 +112,19 @@ def authors_set(base: dict[str, float]) -> dict[str, float]:
 
 
 def design_model_file(path: Path | str):
-    """The design model of an identified parameter file: its Gamma, and its pendulum (k_roll,
-    k_pitch) and viscous (c_*) terms, already in the channels' acceleration units.
+    """The design model of an identified parameter file: for an identified twin (a `[rig]`
+    table, `identify --model twin`) the twin's own (its MuJoCo inertia, pendulum and damping,
+    `designs.design_model`); for a Gamma fit its Gamma, and its pendulum (k_roll, k_pitch) and
+    viscous (c_*) terms, already in the channels' acceleration units.
 
     Raises:
         InputError: the file is not a valid parameter file (named by file and field).
     """
+    if "rig" in tomlfile.read(path, "parameter TOML file"):
+        spec, _, axes = model.build_spec("nominal", visuals=False)
+        calibration.load(path).apply(spec)
+        dm = designs.design_model(model.rig_from_model(spec.compile(), "identified", axes))
+        return dataclasses.replace(dm, source=str(path))
     vals = load(path, im.default_values(linear.rig_gamma(model.build("nominal"))))
     roll, pitch, yaw = (ChannelModel(a=np.array([[-vals[f"c_{ax}"], vals.get(f"k_{ax}", 0.0)], [1.0, 0.0]]),
                                      b=np.array([[1.0], [0.0]])) for ax in CHANNELS)

@@ -40,6 +40,8 @@ from quad3dof.twin.variants import AXES
 #: within 2 points of NRMSE on every family; 5 ms costs a fifth of 1 ms
 FIT_TIMESTEP_S = 0.005
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+#: residual evaluations every start gets before the best start goes on to convergence
+SCREEN_NFEV = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,7 +178,7 @@ class TwinFit:
         train: the windows fitted; validate: the windows scored only.
         scores_train, scores_validate: fit per window over the window (`LogScore`).
         cost: the weighted least-squares cost; nfev: residual evaluations over all starts.
-        starts: the cost each start ended at (the best is kept).
+        starts: the cost each start reached in its screening (the best went on).
         elapsed_s: fitting time [s].
     """
 
@@ -245,17 +247,24 @@ def fit(train: Sequence[Window], validate: Sequence[Window] = (), base: RigParam
         return np.column_stack([(rs[k + 1] - rs[0]) / steps[k] for k in range(len(x))])
 
     t0 = time.perf_counter()
-    best, costs, messages = None, [], []
+    costs: list[float] = []
+    messages: list[str] = []
+    # every start runs SCREEN_NFEV evaluations; the best of them goes on to convergence (a start
+    # that ends in another minimum is 10x the best's cost by then: measured on the shared runs)
+    screened = []
     for s in range(starts):
         x0 = PRIOR.copy() if s == 0 else PRIOR * np.exp(0.3 * rng.standard_normal(len(PRIOR)))
         x0 = np.clip(x0, lo + 1e-12, hi - 1e-12)
-        sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=scale, method="trf", max_nfev=max_nfev,
-                            xtol=tol, ftol=tol)
+        sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=scale, method="trf",
+                            max_nfev=min(SCREEN_NFEV, max_nfev) if starts > 1 else max_nfev, xtol=tol, ftol=tol)
+        screened.append(sol)
         costs.append(float(sol.cost))
         messages.append(str(sol.message))
-        if best is None or sol.cost < best.cost:
-            best = sol
-    assert best is not None
+    best = min(screened, key=lambda sol: sol.cost)
+    if starts > 1 and best.status == 0:  # the budget ended the screening: go on from the best start
+        best = least_squares(fun, np.clip(best.x, lo + 1e-12, hi - 1e-12), jac=jac, bounds=(lo, hi), x_scale=scale,
+                             method="trf", max_nfev=max_nfev, xtol=tol, ftol=tol)
+        messages.append(str(best.message))
     params = from_vector(best.x, base)
     pred_t = simulate(train, [params], timestep_s, nthread)[0]
     pred_v = simulate(validate, [params], timestep_s, nthread)[0] if validate else []

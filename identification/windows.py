@@ -96,13 +96,17 @@ def _euler(log: Log) -> np.ndarray:
 
 
 def family(log: Log) -> str:
-    """The experiment family of a rig log, from its manifest path (.../OpenLoop/<family>/...)."""
+    """The experiment family of a rig log: from its manifest path (.../OpenLoop/<family>/...),
+    else (a CSV log) from its free axes; "other" for the rig's hand-driven motor-less swings."""
     path = log.source.replace("\\", "/")
     for key, name in (("/OpenLoop/Pitch/", "pitch"), ("/OpenLoop/Roll/", "roll"), ("/OpenLoop/Yaw/", "yaw"),
                       ("/OpenLoop/Roll-Pitch/", "roll-pitch"), ("/OpenLoop/3DOF/", "3dof")):
         if key in path:
             return name
-    return "other"
+    if "/OpenLoop/" in path:
+        return "other"
+    return {("roll",): "roll", ("pitch",): "pitch", ("yaw",): "yaw", ("roll", "pitch"): "roll-pitch",
+            AXES: "3dof"}.get(log.free, "other")
 
 
 def _mean(x: np.ndarray, n: int) -> np.ndarray:

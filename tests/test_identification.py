@@ -170,7 +170,7 @@ def test_unconverged_fit_is_an_error(capsys):
 
 def test_fit_file_loads_back(tmp_path, capsys):
     out = tmp_path / "fit.toml"
-    args = ["identify", *(str(SAMPLE / f"{n}.csv") for n in ("I_roll", "I_pitch", "I_yaw")), "--out", str(out)]
+    args = ["identify", *(str(SAMPLE / f"{n}.csv") for n in ("I_roll", "I_pitch", "I_yaw")), "--model", "gamma", "--out", str(out)]
     assert main(args) == 0
     capsys.readouterr()
     doc = tomllib.loads(out.read_text())

@@ -109,3 +109,17 @@ def test_the_identified_twin_re_runs_closed_loop_logs_closer_to_the_rig_than_nom
     ident, _ = compare.closed_loop([lg], calibration.load(variants.IDENTIFIED_PATH))
     nominal, _ = compare.closed_loop([lg], None)
     assert ident[0].score.rmse_deg["pitch"] < 6.0 < 12.0 < nominal[0].score.rmse_deg["pitch"]
+
+
+def test_default_identify_writes_a_rig_file_that_compare_gains_and_run_accept(tmp_path, capsys):
+    from quad3dof.cli import main
+
+    out = tmp_path / "rig.toml"
+    sel = ["--manifest", str(MANIFEST), "--kind", "open-loop", "--match", "*OpenLoop/Roll/Scenario_I*"]
+    assert main(["identify", *sel, "--starts", "1", "--out", str(out)]) == 0  # no --model: the twin
+    assert "[rig]" in out.read_text()
+    assert main(["compare", *sel, "--params", str(out)]) == 0
+    assert main(["gains", "--controller", "lqir-dg", "--gammas", str(out), "--json"]) == 0
+    assert main(["run", "regulation", "--gammas", str(out), "--duration", "1", "--no-record",
+                 "--out", str(tmp_path / "run")]) in (0, 1)  # a run (its criteria need the full 30 s)
+    assert (tmp_path / "run" / "regulation.json").exists()
