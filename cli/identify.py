@@ -117,8 +117,9 @@ def compare(args) -> int:
     if args.out:
         out = Path(args.out)
         if not args.no_record:  # the recording first: the JSON on disk means both are written
+            which = report.open_loop.model if report.open_loop is not None else args.model
             result["recording_id"] = recording.write_compare(
-                out / "compare.rrd", "compare", replayed, preds, args.model,
+                out / "compare.rrd", "compare", replayed, preds, which,
                 settings={"params": str(args.params), "model": args.model, "logs": [lg.source for lg in replayed],
                           "horizon_s": args.horizon}, versions=result["versions"])
         outputs.write_json(out / "compare.json", result)

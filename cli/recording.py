@@ -50,6 +50,9 @@ from quad3dof.twin.outputs import atomic_path
 from quad3dof.twin.units import DEG_PER_RAD, wxyz_to_xyzw
 
 TIMELINE = "sim_time"
+#: series colours: a log in black, a model per axis (roll red, pitch green, yaw blue)
+LOG_RGB = (20, 20, 20)
+AXIS_RGB = {"roll": (214, 39, 40), "pitch": (44, 160, 44), "yaw": (31, 119, 180)}
 _RATES = ("p", "q", "r")
 #: wall time between two live batches [s]
 LIVE_BATCH_S = 0.25
@@ -256,10 +259,28 @@ def write_compare(path: Path | str, name: str, logs, preds, which: str, settings
             times = rr.TimeColumn("rig_log_time", duration=lg.t_s[a:b])
             for j, axis in enumerate(AXES):
                 if axis in lg.free:
-                    _scalars(rec, f"compare/{stem}/{axis}_log_deg", times, lg.attitude[a:b, j] * DEG_PER_RAD)
-                    _scalars(rec, f"compare/{stem}/{axis}_{which}_deg", times, pr[:, j] * DEG_PER_RAD)
+                    # the log in black, the model in the axis's colour, the error in the same colour
+                    # (light): told apart at a glance
+                    rec.log(f"compare/{stem}/angles/{axis}_log_deg",
+                            rr.SeriesLines(colors=[LOG_RGB], widths=2.5, names=f"{axis} log"), static=True)
+                    rec.log(f"compare/{stem}/angles/{axis}_{which}_deg",
+                            rr.SeriesLines(colors=[AXIS_RGB[axis]], widths=1.5, names=f"{axis} {which}"), static=True)
+                    rec.log(f"compare/{stem}/error/{axis}_deg",
+                            rr.SeriesLines(colors=[AXIS_RGB[axis]], names=f"{axis} {which} - log"), static=True)
+                    _scalars(rec, f"compare/{stem}/angles/{axis}_log_deg", times, lg.attitude[a:b, j] * DEG_PER_RAD)
+                    _scalars(rec, f"compare/{stem}/angles/{axis}_{which}_deg", times, pr[:, j] * DEG_PER_RAD)
+                    _scalars(rec, f"compare/{stem}/error/{axis}_deg", times,
+                             (pr[:, j] - lg.attitude[a:b, j]) * DEG_PER_RAD)
+            if lg.omega_rpm is not None:
+                for i in range(4):
+                    _scalars(rec, f"compare/{stem}/rotors/omega{i + 1}_cmd_rpm", times, lg.omega_rpm[a:b, i])
             rec.log(f"compare/{stem}", rr.TextDocument(lg.source), static=True)
-            views.append(rrb.TimeSeriesView(origin=f"compare/{stem}", name=f"{lg.source.split('/')[-1]} [deg]"))
+            title = lg.source.split("/")[-1]
+            views.append(rrb.Vertical(
+                rrb.TimeSeriesView(origin=f"compare/{stem}/angles", name=f"{title}: angles [deg]"),
+                rrb.TimeSeriesView(origin=f"compare/{stem}/error", name=f"{title}: {which} - log [deg]"),
+                rrb.TimeSeriesView(origin=f"compare/{stem}/rotors", name=f"{title}: rotor commands [rpm]"),
+                row_shares=[3, 2, 2]))
         _send_blueprint(rec, rid, rrb.Blueprint(rrb.Grid(*views)))
         _provenance(rec, settings, versions)
         rec.flush(timeout_sec=60.0)

@@ -221,7 +221,7 @@ def _compare_identified(logs: list[Log], closed: list[Log], path: str) -> tuple[
         else:
             wins.append(w)
     preds = twin_fit.simulate(wins, [cal.parameters], cal.timestep_s)[0] if wins else []
-    open_loop = compare_lib.OpenLoopComparison("identified twin", twin_fit.score(wins, preds), tuple(left)) \
+    open_loop = compare_lib.OpenLoopComparison("twin", twin_fit.score(wins, preds), tuple(left)) \
         if opened else None
     scores, skipped = compare_lib.closed_loop(closed, cal) if closed else ([], [])
     return (CompareReport(path, open_loop, tuple(scores), tuple(skipped), "identified"),

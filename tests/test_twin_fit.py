@@ -123,3 +123,17 @@ def test_default_identify_writes_a_rig_file_that_compare_gains_and_run_accept(tm
     assert main(["run", "regulation", "--gammas", str(out), "--duration", "1", "--no-record",
                  "--out", str(tmp_path / "run")]) in (0, 1)  # a run (its criteria need the full 30 s)
     assert (tmp_path / "run" / "regulation.json").exists()
+
+
+def test_compare_recording_shows_log_model_error_and_rotor_commands(tmp_path):
+    from quad3dof.cli import main
+    from quad3dof.twin import variants
+    from rerun.chunk import RrdReader
+
+    sel = ["--manifest", str(MANIFEST), "--match", "*OpenLoop/3DOF/scenario_I.mat"]
+    assert main(["compare", *sel, "--params", str(variants.IDENTIFIED_PATH), "--out", str(tmp_path)]) == 0
+    paths = {str(c.entity_path) for c in RrdReader(str(tmp_path / "compare.rrd")).store().stream().to_chunks()}
+    for axis in ("roll", "pitch", "yaw"):
+        assert {f"/compare/log00/angles/{axis}_log_deg", f"/compare/log00/angles/{axis}_twin_deg",
+                f"/compare/log00/error/{axis}_deg"} <= paths
+    assert "/compare/log00/rotors/omega1_cmd_rpm" in paths
