@@ -139,6 +139,8 @@ def _add_identify(sub) -> None:
                           "--max-nfev; else twin)")
     idp.add_argument("--validate", default="*OpenLoop/3DOF/*", metavar="GLOB",
                      help="--model twin: logs whose file matches are held out and scored only ('none': fit all)")
+    idp.add_argument("--report", metavar="FILE.html",
+                     help="--model twin: also write an HTML report (fit per family, terms, every window's replay)")
     idp.add_argument("--starts", type=integer("--starts", 1), default=3,
                      help="--model twin: least-squares starts (the prior, then seeded perturbations of it)")
     idp.add_argument("--extras", help=f"comma list of extra terms from {', '.join(EXTRA_GROUPS)} (default: none)")

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from quad3dof.cli import recording
+from quad3dof.cli import recording, report
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
 from quad3dof.identification import fit, manifest, twin_fit, workflow
 from quad3dof.twin import outputs, tomlfile
@@ -37,6 +37,8 @@ def _identify_twin(args) -> int:
     for path, why in skipped:
         print(f"  left out: {path}: {why}")
     doc = twin_fit.document(fitted, skipped)
+    if args.report:
+        report.write(args.report, fitted, skipped, "quad3dof: the MuJoCo twin identified from the rig's logs")
     if args.out:
         doc["versions"] = versions()
         doc["fit"]["command"] = "quad3dof identify " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["identify"] else ""
@@ -62,11 +64,14 @@ def identify(args) -> int:
     """Fit the Gamma model (or the twin: --model twin); print the parameters and the fit per log;
     write the parameter file."""
     check_out(args.out, folder=False)
+    check_out(args.report, folder=False, option="--report")
     gamma_options = [flag for flag, given in (("--twin", args.twin), ("--extras", args.extras),
                                                ("--params", args.params), ("--horizon", args.horizon),
                                                ("--fit", args.fit), ("--max-nfev", args.max_nfev is not None)) if given]
     if args.model == "twin" and gamma_options:
         raise InputError(gamma_options[0], "no Gamma-model option with --model twin", "given")
+    if args.report and gamma_options:
+        raise InputError("--report", "the twin's identification (the Gamma fit has no report)", "a Gamma option")
     if (args.model or ("gamma" if gamma_options else "twin")) == "twin":
         return _identify_twin(args)
     logs = () if args.twin else tuple(_logs(args))

@@ -137,3 +137,31 @@ def test_compare_recording_shows_log_model_error_and_rotor_commands(tmp_path):
         assert {f"/compare/log00/angles/{axis}_log_deg", f"/compare/log00/angles/{axis}_twin_deg",
                 f"/compare/log00/error/{axis}_deg"} <= paths
     assert "/compare/log00/rotors/omega1_cmd_rpm" in paths
+
+
+def test_identify_writes_a_report_that_renders_its_plots(tmp_path):
+    """The HTML report holds the tables and one plot per window, and headless Chromium renders it."""
+    import shutil
+    import subprocess
+
+    from quad3dof.cli import main
+
+    page = tmp_path / "report.html"
+    sel = ["--manifest", str(MANIFEST), "--kind", "open-loop", "--match", "*OpenLoop/Roll/Scenario_I.mat",
+           "--validate", "none", "--starts", "1"]
+    assert main(["identify", *sel, "--report", str(page)]) == 0
+    text = page.read_text()
+    assert text.count("<img alt=") == 1 and "data:image/png;base64," in text and "Identified terms" in text
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("chromium is not installed (.ci/run installs it)")
+    shot = tmp_path / "shot.png"
+    proc = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                           "--disable-component-update", "--disable-sync", "--no-first-run",
+                           f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1200,1600",
+                           f"--screenshot={shot}", page.as_uri()], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and shot.stat().st_size > 20_000, proc.stderr[-500:]
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(str(shot))
+    assert pixels.std() > 0.05  # not a blank page: text, tables and the plot's lines

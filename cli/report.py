@@ -1,0 +1,96 @@
+"""The identification report: one self-contained HTML page a person opens in a browser (an
+entry-point module: matplotlib draws the plots, embedded as PNG).
+
+It shows the fit per family (training and validation), the identified terms with their units,
+and for every window the log's angles against the twin's replay, training and validation
+apart."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from collections.abc import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from quad3dof.identification import twin_fit  # noqa: E402
+from quad3dof.identification.windows import Window  # noqa: E402
+from quad3dof.twin import outputs  # noqa: E402
+from quad3dof.twin.variants import AXES  # noqa: E402
+
+AXIS_COLOURS = {"roll": "#d62728", "pitch": "#2ca02c", "yaw": "#1f77b4"}
+STYLE = """body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;margin:1em 0}
+td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td.l{text-align:left}
+.grid{display:flex;flex-wrap:wrap;gap:8px}.grid figure{margin:0;width:380px}figcaption{font-size:12px}"""
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, metadata={"Software": None})
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+
+def _window_plot(w: Window, predicted: np.ndarray, fit: dict[str, float]) -> str:
+    fig, ax = plt.subplots(figsize=(4.8, 2.6))
+    t = w.log.t_s[w.start:w.stop] - w.log.t_s[w.start]
+    for j, axis in enumerate(AXES):
+        if axis in w.log.free:
+            c = AXIS_COLOURS[axis]
+            ax.plot(t, np.degrees(w.log.attitude[w.start:w.stop, j]), color="black", lw=2.2,
+                    label=f"{axis} log")
+            ax.plot(t, np.degrees(predicted[:, j]), color=c, lw=1.4, label=f"{axis} twin ({fit[axis]:.0f} %)")
+    ax.set_xlabel("time from the window start [s]")
+    ax.set_ylabel("angle [deg]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _family_table(title: str, fams: dict[str, dict[str, float]]) -> str:
+    rows = "".join(f"<tr><td class='l'>{html.escape(f)}</td>" + "".join(
+        f"<td>{fams[f][a]:.1f}</td>" if a in fams[f] else "<td></td>" for a in AXES) + "</tr>" for f in fams)
+    return (f"<h3>{html.escape(title)}</h3><table><tr><th>family</th>" + "".join(f"<th>{a} [%]</th>" for a in AXES)
+            + f"</tr>{rows}</table>")
+
+
+def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], title: str) -> None:
+    """Write the report of a twin identification (atomically)."""
+    pred_t = twin_fit.simulate(result.train, [result.parameters], result.timestep_s)[0]
+    pred_v = twin_fit.simulate(result.validate, [result.parameters], result.timestep_s)[0] if result.validate else []
+    terms = "".join(f"<tr><td class='l'>{t.name}</td><td>{v:.6g}</td><td class='l'>{t.unit}</td></tr>"
+                    for t, v in zip(twin_fit.TERMS, twin_fit.to_vector(result.parameters)))
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+             f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>",
+             f"<p>{len(result.train)} training and {len(result.validate)} validation windows; "
+             f"{result.nfev} evaluations in {result.elapsed_s:.1f} s; weighted cost {result.cost:.5g}; physics step "
+             f"{result.timestep_s * 1000:g} ms. NRMSE fit = 100 (1 - |y - y_hat| / |y - mean(y)|) per moving axis."
+             "</p>",
+             _family_table("Training fit per family (mean NRMSE fit)", twin_fit.family_means(result.train,
+                                                                                               result.scores_train))]
+    if result.validate:
+        parts.append(_family_table("Validation: windows the fit did not see",
+                                   twin_fit.family_means(result.validate, result.scores_validate)))
+    parts.append(f"<h3>Identified terms</h3><table><tr><th>term</th><th>value</th><th>unit</th></tr>{terms}</table>")
+    for label, ws, preds, scores in (("Training windows", result.train, pred_t, result.scores_train),
+                                     ("Validation windows", result.validate, pred_v, result.scores_validate)):
+        if not ws:
+            continue
+        figs = "".join(
+            f"<figure><img alt='{html.escape(w.log.source)}' src='{_window_plot(w, q, s.fit_percent)}'>"
+            f"<figcaption>{html.escape(w.log.source.split(': ')[-1])} ({w.family}, ended by {w.ended_by})"
+            f"</figcaption></figure>" for w, q, s in zip(ws, preds, scores)
+            if all(math.isfinite(v) for v in s.fit_percent.values()))
+        parts.append(f"<h2>{label}: the log (black) against the twin's replay</h2><div class='grid'>{figs}</div>")
+    if skipped:
+        parts.append("<h3>Logs left out</h3><ul>" + "".join(
+            f"<li>{html.escape(p)}: {html.escape(w)}</li>" for p, w in skipped) + "</ul>")
+    parts.append("</body></html>\n")
+    outputs.write_text(path, "".join(parts))
