@@ -21,7 +21,7 @@ from quad3dof import __version__, scenarios
 from quad3dof.cli.common import (EXIT_BAD_INPUT, Parser, as_option, existing_file, finite_float, integer, seed)
 from quad3dof.control import registry
 from quad3dof.identification.terms import EXTRA_GROUPS
-from quad3dof.twin import variants
+from quad3dof.twin import faultkinds, variants
 from quad3dof.twin.errors import InputError
 
 #: library fields set by options common to several commands
@@ -215,8 +215,9 @@ def _add_faults(sub) -> None:
                         "(starting at 10 s) for each controller, fault kind and severity.")
     fa.add_argument("--controller", action="append", choices=registry.NAMES,
                     help="controller, repeatable (default: lqir-dg, lqir, lqr, pid, adrc, dobc)")
-    fa.add_argument("--fault", action="append", metavar="KIND",
-                    help="a fault kind, repeatable (default: every kind; `quad3dof list` lists them)")
+    fa.add_argument("--fault", action="append", metavar="KIND", choices=faultkinds.KIND_NAMES,
+                    help="a fault kind, repeatable (default: every kind; `quad3dof list` lists them with their "
+                         "severity units)")
     fa.add_argument("--severity", action="append", help="low, medium or high, repeatable (default: all three); "
                     "with one --fault also a number in that kind's unit")
     fa.add_argument("--duration", type=finite_float("--duration", 0.0, high=3600.0), default=25.0,

@@ -27,6 +27,7 @@ sys.exit(code)
     (["run", "regulation", "--controller", "nope"], 2),      # a choice
     (["replay", "/nonexistent/log.csv"], 2),                 # a missing file
     (["faults", "--seed", "-1"], 2),
+    (["faults", "--fault", "rotor-explodes"], 2),           # a fault kind
 ])
 def test_fast_paths_import_nothing_heavy(argv, code):
     proc = subprocess.run([sys.executable, "-c", PROBE.format(heavy=HEAVY), *argv], capture_output=True, text=True,
