@@ -50,8 +50,9 @@ def _identify_twin(args) -> int:
     print(f"identified the twin's {len(twin_fit.TERMS)} terms on {len(fitted.train)} windows in "
           f"{fitted.elapsed_s:.1f} s "
           f"({fitted.nfev} evaluations, starts ending at cost {', '.join(f'{c:.4g}' for c in fitted.starts)})")
-    for term, v in zip(twin_fit.TERMS, twin_fit.to_vector(fitted.parameters)):
-        print(f"  {term.name:18s} {v:12.6g} {term.unit}")
+    for e in fitted.terms:
+        flag = f"  (not identifiable on its own: {e.reason})" if e.reason else ""
+        print(f"  {e.name:18s} {e.value:12.6g} +- {e.ci95:9.3g} {e.unit}{flag}")
     for title, fam in (("training", doc["families"]["train"]), ("validation", doc["families"]["validate"])):
         for f, axes in fam.items():
             print(f"  {title} {f}: " + ", ".join(f"{a} {v:.1f} %" for a, v in axes.items()))

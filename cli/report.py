@@ -65,8 +65,9 @@ def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], ti
     """Write the report of a twin identification (atomically)."""
     pred_t = twin_fit.simulate(result.train, [result.parameters], result.timestep_s)[0]
     pred_v = twin_fit.simulate(result.validate, [result.parameters], result.timestep_s)[0] if result.validate else []
-    terms = "".join(f"<tr><td class='l'>{t.name}</td><td>{v:.6g}</td><td class='l'>{t.unit}</td></tr>"
-                    for t, v in zip(twin_fit.TERMS, twin_fit.to_vector(result.parameters)))
+    terms = "".join(f"<tr><td class='l'>{e.name}</td><td>{e.value:.6g}</td><td>+-{e.ci95:.3g}</td>"
+                    f"<td class='l'>{e.unit}</td><td class='l'>{html.escape(e.reason)}</td></tr>"
+                    for e in result.terms)
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
              f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>",
              f"<p>{len(result.train)} training and {len(result.validate)} validation windows; "
@@ -78,7 +79,8 @@ def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], ti
     if result.validate:
         parts.append(_family_table("Validation: windows the fit did not see",
                                    twin_fit.family_means(result.validate, result.scores_validate)))
-    parts.append(f"<h3>Identified terms</h3><table><tr><th>term</th><th>value</th><th>unit</th></tr>{terms}</table>")
+    parts.append("<h3>Identified terms</h3><table><tr><th>term</th><th>value</th><th>95 % (Gauss-Newton)</th>"
+                 f"<th>unit</th><th>not identifiable on its own because</th></tr>{terms}</table>")
     for label, ws, preds, scores in (("Training windows", result.train, pred_t, result.scores_train),
                                      ("Validation windows", result.validate, pred_v, result.scores_validate)):
         if not ws:

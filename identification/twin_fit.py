@@ -169,6 +169,59 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
 
 
 @dataclasses.dataclass(frozen=True)
+class TermEstimate:
+    """A fitted term with its Gauss-Newton 95 % interval (optimistic: the residuals are serially
+    correlated) and why the data do not pin it down on its own ("" when they do).
+
+    Attributes:
+        name, unit: the term.
+        value: the fitted value; ci95: half-width of its interval (inf: not determined).
+        at_bound: it ended on a bound; correlated_with: the term it correlates most with, and how.
+        reason: why it is not identifiable on its own ("" when it is).
+    """
+
+    name: str
+    unit: str
+    value: float
+    ci95: float
+    at_bound: bool
+    correlated_with: tuple[str, float]
+    reason: str
+
+
+#: |correlation| above which two terms are reported as not separable by the data
+CORRELATION_LIMIT = 0.95
+
+
+def estimates(x: np.ndarray, jac: np.ndarray, residuals: np.ndarray) -> tuple[TermEstimate, ...]:
+    """Intervals, correlations and identifiability of the terms at a least-squares solution."""
+    m, n = jac.shape
+    sigma2 = float(residuals @ residuals) / max(1, m - n)
+    cov = sigma2 * np.linalg.pinv(jac.T @ jac, rcond=1e-12)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.nan_to_num(cov / np.outer(sd, sd))
+    out = []
+    for k, t in enumerate(TERMS):
+        others = np.abs(np.delete(corr[k], k))
+        j = int(np.argmax(others))
+        partner = [o.name for i, o in enumerate(TERMS) if i != k][j]
+        ci = 1.96 * float(sd[k])
+        at_bound = bool(x[k] - t.low < 1e-9 * (t.high - t.low) or t.high - x[k] < 1e-9 * (t.high - t.low))
+        reasons = []
+        if at_bound:
+            reasons.append(f"it sits on a bound [{t.low:g}, {t.high:g}] {t.unit}")
+        if not ci < 0.5 * max(abs(float(x[k])), 0.1 * t.scale):
+            reasons.append(f"its 95 % interval +-{ci:.3g} {t.unit} is wider than half its value")
+        if others[j] >= CORRELATION_LIMIT:
+            reasons.append(f"it correlates at {float(corr[k][[i for i in range(n) if i != k][j]]):+.3f} with "
+                           f"{partner}")
+        out.append(TermEstimate(t.name, t.unit, float(x[k]), ci, at_bound,
+                                (partner, float(corr[k][[i for i in range(n) if i != k][j]])), "; ".join(reasons)))
+    return tuple(out)
+
+
+@dataclasses.dataclass(frozen=True)
 class TwinFit:
     """An identified twin.
 
@@ -193,6 +246,7 @@ class TwinFit:
     starts: tuple[float, ...]
     elapsed_s: float
     messages: tuple[str, ...] = ()
+    terms: tuple[TermEstimate, ...] = ()
 
 
 def _residuals(windows: Sequence[Window], predicted: list[np.ndarray]) -> np.ndarray:
@@ -266,11 +320,12 @@ def fit(train: Sequence[Window], validate: Sequence[Window] = (), base: RigParam
                              method="trf", max_nfev=max_nfev, xtol=tol, ftol=tol)
         messages.append(str(best.message))
     params = from_vector(best.x, base)
+    terms = estimates(best.x, best.jac, best.fun)
     pred_t = simulate(train, [params], timestep_s, nthread)[0]
     pred_v = simulate(validate, [params], timestep_s, nthread)[0] if validate else []
     return TwinFit(params, timestep_s, tuple(train), tuple(validate), score(train, pred_t),
                    score(validate, pred_v) if validate else (), float(best.cost), counter["nfev"], tuple(costs),
-                   time.perf_counter() - t0, tuple(messages))
+                   time.perf_counter() - t0, tuple(messages), terms)
 
 
 def family_means(windows: Sequence[Window], scores: Sequence[LogScore]) -> dict[str, dict[str, float]]:
@@ -295,6 +350,7 @@ def document(result: TwinFit, skipped: Sequence[tuple[str, str]] = ()) -> dict:
                 "held": "inertia (Table 1: only input gain over inertia is identifiable), motor lag, rotor "
                         "inertia, stops (the windows end before them)",
                 "train": [w.log.source for w in result.train], "validate": [w.log.source for w in result.validate]},
+        "terms": {e.name: dataclasses.asdict(e) for e in result.terms},
         "families": {"train": family_means(result.train, result.scores_train),
                      "validate": family_means(result.validate, result.scores_validate)},
         "train": [dataclasses.asdict(s) | {"family": w.family, "ended_by": w.ended_by}
