@@ -81,6 +81,9 @@ def _add_run(sub) -> None:
     r.add_argument("--jobs", type=integer("--jobs", 1), default=1, help="processes for a comparison")
     r.add_argument("--gains", type=existing_file("--gains", "a gains file from quad3dof tune"),
                    help="a gains file from quad3dof tune (sets the controller)")
+    r.add_argument("--params", type=existing_file("--params", "an identified rig file"), metavar="RIG.toml",
+                   help="run on the rig identified in this file (quad3dof identify --out RIG.toml): its thrust "
+                        "curve, CG, friction on the variant")
     _model_option(r)
     r.set_defaults(command_module="run", command="run", fields={})
     rp = sub.add_parser("replay", help="drive the twin open loop with a log's rotor commands",

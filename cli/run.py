@@ -13,7 +13,7 @@ from quad3dof.cli.progress import Progress
 from quad3dof.identification import params
 from quad3dof.scenarios import comparison, loader, replay as replay_lib, runner
 from quad3dof.tuning import tune
-from quad3dof.twin import logio, outputs
+from quad3dof.twin import calibration, logio, outputs
 from quad3dof.twin.errors import InputError
 
 
@@ -39,6 +39,13 @@ def write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, 
 
 
 def _comparison(comp: comparison.Comparison, args) -> int:
+    for flag, given in (("--controller", args.controller), ("--variant", args.variant), ("--seed", args.seed),
+                        ("--gains", args.gains), ("--params", args.params), ("--connect", args.connect),
+                        ("--preset", args.preset != "twin"), ("--units", args.units != "acceleration"),
+                        ("--gammas", args.gammas != "model")):
+        if given:  # a comparison file sets these for every member (and its runs are not streamed)
+            raise InputError(flag, f"no {flag} with a comparison (its file sets the controllers, variants and seeds)",
+                             "given")
     check_out(args.out, folder=True)
     changes = _plan_changes(args)
     total = len(comparison.members(comp, changes, args.model_path))
@@ -76,8 +83,6 @@ def _comparison(comp: comparison.Comparison, args) -> int:
 def run(args) -> int:
     """Run a scenario (or a comparison) and write its outputs."""
     comp = comparison.find(args.scenario)
-    if comp is not None and args.connect is not None:
-        raise InputError("--connect", "a single scenario (a comparison's runs are not streamed)", args.scenario)
     if comp is not None:
         return _comparison(comp, args)
     if args.jobs != 1:
@@ -93,6 +98,7 @@ def run(args) -> int:
         if args.controller and args.controller != controller:
             raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
     gammas = args.gammas if args.gammas in ("model", "paper") else params.design_model_file(args.gammas)
+    rig_file = calibration.load(args.params) if args.params else None
     out = Path(args.out) if args.out else Path("runs") / sc.name
     duration = changes.get("duration_s", sc.plan.duration_s)
     stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "
@@ -103,12 +109,14 @@ def run(args) -> int:
         res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
                                   gammas=gammas, plan_changes=changes, model_path=args.model_path,
                                   versions=versions(), units=args.units, weights=weights, should_stop=stop,
-                                  observer=None if live is None else live.observe)
+                                  observer=None if live is None else live.observe, calibration=rig_file)
         summary = outputs.json_ready(res.summary)  # the JSON result: settings say what was loaded by name
         if args.gains:
             summary["settings"].update(preset="tuned", gains=str(args.gains))
         if args.gammas not in ("model", "paper"):
             summary["settings"]["gammas"] = str(args.gammas)
+        if args.params:
+            summary["settings"]["params"] = str(args.params)
         st = summary["settings"]
         write_outputs(out, sc.name, res.rig, res.trajectory, summary, not args.no_record, st["seed"])
         problem = None if live is None else live.finish(res.rig, res.trajectory, st, summary["versions"])
@@ -122,7 +130,8 @@ def run(args) -> int:
     m = res.summary.metrics
     rmse = ", ".join(f"{a} {v:.3f}" for a, v in m.rmse_deg.items())
     final = ", ".join(f"{a} {v:.3f}" for a, v in m.final_error_deg.items())
-    print(f"{sc.name}: {res.status} ({st['controller']} {st['preset']} on {st['variant']} at {st['rate_hz']:g} Hz, "
+    on = st["variant"] + (f" with {args.params}" if args.params else "")
+    print(f"{sc.name}: {res.status} ({st['controller']} {st['preset']} on {on} at {st['rate_hz']:g} Hz, "
           f"{st['duration_s']:g} s); RMSE deg: {rmse}; final |error| deg: {final}; ITSE {m.itse:.4g}; "
           f"saturated {m.saturation_time_s:.2f} s -> {out}/")
     for f in res.summary.failures:

@@ -17,6 +17,7 @@ from quad3dof.scenarios.loader import Scenario
 from quad3dof.twin import loop, metrics, model
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.mixer import Mixer
+from quad3dof.twin.calibration import Calibration
 from quad3dof.twin.model import MODEL_PATH, Rig
 from quad3dof.twin.units import rpm_to_rad_s
 
@@ -94,13 +95,16 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
                  gammas: str = "model", plan_changes: dict | None = None, model_path=MODEL_PATH,
                  versions: dict | None = None, warn=sys.stderr,
                  perturbation: model.Perturbation | None = None, units: str = "acceleration",
-                 weights=None, should_stop=None, observer=None) -> RunResult:
+                 weights=None, should_stop=None, observer=None,
+                 calibration: Calibration | None = None) -> RunResult:
     """Run a scenario with optional overrides (variant, controller, plan fields).
 
     With a perturbation, the rig that runs is perturbed and the controller is designed for
     the unperturbed variant (model error, as on a real rig).  `should_stop` is passed to
     loop.simulate (asked every tick; True ends the run as "interrupted"), and so is `observer`
-    (called every tick with the rows so far, e.g. to stream them to a viewer).
+    (called every tick with the rows so far, e.g. to stream them to a viewer).  With a
+    calibration (an identified rig, `twin.calibration.load`), the variant runs with its terms,
+    physics step and mixer constants, and the controller is designed for it too.
     """
     variant = variant or sc.variant
     name = controller or sc.controller
@@ -118,7 +122,7 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
 
     try:
         plan = dataclasses.replace(sc.plan, **changes)
-        rig = model.build(variant, path=model_path, perturbation=perturbation)
+        rig = model.build(variant, path=model_path, perturbation=perturbation, parameters=calibration)
         designs.check_rate(rig, plan.rate_hz)  # refuse a bad rate before designing
         if not 1 <= plan.duration_s * plan.rate_hz <= MAX_TICKS:
             raise InputError("duration_s", f"at least one controller period (1/{plan.rate_hz:g} Hz = "
@@ -130,9 +134,9 @@ def run_scenario(sc: Scenario, *, variant: str | None = None, controller: str | 
             raise named(exc) from None
         raise
     if sc.design_variant and variant == sc.variant:
-        design_rig = model.build(sc.design_variant, path=model_path)
+        design_rig = model.build(sc.design_variant, path=model_path, parameters=calibration)
     else:
-        design_rig = rig if perturbation is None else model.build(variant, path=model_path)
+        design_rig = rig if perturbation is None else model.build(variant, path=model_path, parameters=calibration)
     design = designs.design(name, design_rig, plan.rate_hz, preset=preset, gammas=gammas, units=units,
                              weights=weights)
     if not design.stable and warn is not None:

@@ -5,6 +5,7 @@ simulated it."""
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -123,6 +124,10 @@ def test_default_identify_writes_a_rig_file_that_compare_gains_and_run_accept(tm
     assert main(["run", "regulation", "--gammas", str(out), "--duration", "1", "--no-record",
                  "--out", str(tmp_path / "run")]) in (0, 1)  # a run (its criteria need the full 30 s)
     assert (tmp_path / "run" / "regulation.json").exists()
+    assert main(["run", "regulation", "--params", str(out), "--duration", "1", "--no-record",
+                 "--out", str(tmp_path / "on_rig")]) in (0, 1)
+    summary = json.loads((tmp_path / "on_rig" / "regulation.json").read_text())
+    assert summary["settings"]["params"] == str(out) and summary["settings"]["physics_timestep_s"] == 0.005
 
 
 def test_compare_recording_shows_log_model_error_and_rotor_commands(tmp_path):

@@ -285,13 +285,16 @@ LOCKED_BODY = {"roll": ("quad", (1.0, 0.0, 0.0)), "pitch": ("pitch_ring", (0.0, 
 
 
 def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH,
-               perturbation: Perturbation | None = None, parameters: calibration.RigParameters | None = None,
+               perturbation: Perturbation | None = None,
+               parameters: calibration.RigParameters | calibration.Calibration | None = None,
                locked_rad: Sequence[float] | None = None, visuals: bool = True
                ) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
     """Apply a variant's edits (then identified parameters, then a perturbation) and lock the
     axes that are not free.
 
     Args:
+        parameters: identified terms (RigParameters), or an identified rig (a Calibration: its
+            terms, physics step and mixer constants), applied after the variant's edits.
         locked_rad: the angle each locked axis is welded at (roll, pitch, yaw) [rad]; default 0
             (a rig log's locked axes read a few degrees).
         visuals: add the visual meshes (simulation alone does not need them).
@@ -325,7 +328,8 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path
 
 
 def build(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH,
-          perturbation: Perturbation | None = None) -> Rig:
+          perturbation: Perturbation | None = None,
+          parameters: calibration.RigParameters | calibration.Calibration | None = None) -> Rig:
     """Compile a variant of the rig.
 
     Args:
@@ -333,11 +337,12 @@ def build(variant: str = "nominal", free: Sequence[str] | None = None, path: Pat
         free: gimbal axes left free (default: the variant's).
         path: the base MJCF.
         perturbation: parameter changes applied after the variant's edits.
+        parameters: identified terms or an identified rig (see build_spec).
 
     Returns:
         The compiled rig with its indices and rotor constants.
     """
-    spec, vs, free_axes = build_spec(variant, free, path, perturbation)
+    spec, vs, free_axes = build_spec(variant, free, path, perturbation, parameters)
     try:
         model = spec.compile()
     except ValueError as exc:
