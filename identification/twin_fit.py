@@ -11,8 +11,9 @@ at its reading.  `scipy.optimize.least_squares(method="trf")` fits the weighted 
 (reference-fit.md's weights) from several starts.
 
 Held, with the reason: the inertia (Table 1: attitude data identify the input gain over
-inertia only), the motor lag (the windows start after the rotors settled; a lag fitted here
-collapses or hurts yaw), the rotor inertia (Table 1), the stops (the windows end before them).
+inertia only), the motor lag at the MJCF's 0.02 s guess (the windows start after the rotors
+settled; a lag fitted here collapses or hurts yaw), the rotor inertia (Table 1), the stops (the
+windows end before them).
 """
 
 from __future__ import annotations
@@ -58,8 +59,8 @@ class Term:
 TERMS: tuple[Term, ...] = (
     *(Term(f"thrust_at_ref_{i}", "N", 0.05, 5.0, 0.3) for i in range(1, 5)),
     Term("thrust_exponent", "-", 1.0, 4.0, 0.5),
-    Term("yaw_drag_arm_ccw", "m", 0.0, 0.5, 0.02),
-    Term("yaw_drag_arm_cw", "m", 0.0, 0.5, 0.02),
+    Term("yaw_drag_arm_ccw", "m", 0.001, 0.5, 0.02),
+    Term("yaw_drag_arm_cw", "m", 0.001, 0.5, 0.02),
     Term("cg_x", "m", -0.05, 0.05, 0.005),
     Term("cg_y", "m", -0.05, 0.05, 0.005),
     Term("cg_z", "m", -0.06, 0.03, 0.005),
@@ -90,7 +91,7 @@ def from_vector(x: np.ndarray, base: RigParameters) -> RigParameters:
 
 #: the start point: the reference fit's published values turned into these terms
 #: (reference-fit.md, V9 on all 27 windows; a prior, the fit moves it)
-PRIOR = np.array([0.639, 0.594, 0.863, 0.802, 2.77, 0.0437, 0.0437, 0.0052, 0.0023, -0.0103, -0.042,
+PRIOR = np.array([0.639, 0.594, 0.863, 0.802, 2.77, 0.0437, 0.0424, 0.0052, 0.0023, -0.0103, -0.042,
                   0.026, 0.001, 0.019, 0.061, 0.052, 0.205])
 
 

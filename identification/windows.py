@@ -7,11 +7,13 @@ within STOP_MARGIN_DEG of a stop (a stop the axis starts in is disarmed until th
 left it by REARM_DEG), an impact (a free rate changes by more than IMPACT_DPS within two
 rows, or reverses sign from above REVERSAL_DPS; the window ends three rows earlier), a
 stall (STALL_ROWS rows with every 5-row mean rate below STALL_DPS), a collapse of the
-dominant rate below COLLAPSE_FRACTION of its running peak for 3 rows, the log's end, or
+dominant rate below COLLAPSE_FRACTION of its running peak for 3 rows (once the peak passed
+COLLAPSE_PEAK_DPS, a guard the reference does not state: a window does not end on the noise of
+its first rows), the log's end, or
 MAX_WINDOW_S; fits use windows truncated to FIT_WINDOW_S (they generalize better).
 
-Moving a start by one row moves a short window's score by 5-15 points, so this rule is
-fixed here and used by the fit and the scores alike.
+Moving a start by one row moves a short window's score by up to 16 points (two rows: 28, on
+the 3-DoF runs), so this rule is fixed here and used by the fit and the scores alike.
 """
 
 from __future__ import annotations

@@ -3,10 +3,11 @@
 Every parameter is a physical term of the model, written where the MJCF keeps it:
 
 - actuators: the thrust of rotor i on its commanded speed W_i [rad/s] is
-  k_i W_i^n (`<general gainprm>` of `thrust<i>` holds k_i [N / (rad/s)^n], the numeric
-  `thrust_exponent` holds n; the loop sends ctrl = W^n, so that the first-order motor lag
-  (`dynprm`, `motor_tau_s`) acts on the thrust), and its yaw drag is the gear's torque arm
-  [m] per N of thrust, one value per spin direction (CCW rotors 1, 3; CW rotors 2, 4);
+  k_i (W_i / W0)^n (`<general gainprm>` of `thrust<i>` holds k_i, the thrust at W0 [N]; the
+  numerics `thrust_exponent` and `thrust_ref_speed_rad_s` hold n and W0; the loop sends
+  ctrl = (W / W0)^n, so that the first-order motor lag (`dynprm`, `motor_tau_s`) acts on the
+  thrust), and its yaw drag is the gear's torque arm [m] per N of thrust, one value per spin
+  direction (CCW rotors 1, 3; CW rotors 2, 4);
 - mass properties: the frame's CG as a 3-vector in the body frame (x forward, y right,
   z down: a negative z is above the pivot), with the inertia about the pivot kept; the
   pitch ring's CG height (its gravity term);
@@ -47,7 +48,8 @@ class RigParameters:
     """The identifiable parameters of the rig model (SI units).
 
     Attributes:
-        thrust_gain: k_i per rotor, thrust = k_i W_i^n [N / (rad/s)^n], (4,).
+        thrust_gain: k_i per rotor, the thrust at the reference speed W0: thrust = k_i (W_i / W0)^n
+            [N], (4,).
         thrust_exponent: n [-] (2: the paper's b Omega^2).
         yaw_drag_arm_m: yaw torque per N of thrust [m], (CCW rotors 1 and 3, CW rotors 2 and 4).
         cg_m: the frame's CG in the body frame (x forward, y right, z down) [m], (3,).
@@ -75,6 +77,9 @@ class RigParameters:
         if not all(k > 0 for k in self.thrust_gain):
             raise InputError("thrust_gain", "4 gains > 0", self.thrust_gain)
         object.__setattr__(self, "yaw_drag_arm_m", _finite("yaw_drag_arm_m", self.yaw_drag_arm_m, 2, 0.0, 1.0))
+        if not all(a > 0 for a in self.yaw_drag_arm_m):
+            raise InputError("yaw_drag_arm_m", "2 arms > 0 [m] (every rotor's drag reacts on the frame)",
+                             self.yaw_drag_arm_m)
         object.__setattr__(self, "cg_m", _finite("cg_m", self.cg_m, 3, -0.2, 0.2))
         if not (math.isfinite(self.pitch_ring_cg_z_m) and abs(self.pitch_ring_cg_z_m) <= 1.0):
             raise InputError("pitch_ring_cg_z_m", "a height within +-1 m", self.pitch_ring_cg_z_m)
@@ -90,11 +95,12 @@ class RigParameters:
     @classmethod
     def of_spec(cls, spec: mujoco.MjSpec) -> RigParameters:  # noqa: D417
         """The parameters a spec holds now (the inverse of `apply`)."""
-        gains, arms = [], [0.0, 0.0]
+        gains: list[float] = []
+        arms: tuple[list[float], list[float]] = ([], [])
         for i in range(4):
             act = spec.actuator(f"thrust{i + 1}")
             gains.append(float(act.gainprm[0]))
-            arms[0 if i in CCW_ROTORS else 1] = abs(float(act.gear[5]))
+            arms[0 if i in CCW_ROTORS else 1].append(abs(float(act.gear[5])))
         quad = spec.body("quad")
         roll, pitch, yaw = (spec.joint(a) for a in AXES)
         cx, cy, cz = (float(v) for v in quad.ipos)
@@ -104,7 +110,7 @@ class RigParameters:
 
         return cls(thrust_gain=(gains[0], gains[1], gains[2], gains[3]),
                    thrust_exponent=float(spec.numeric("thrust_exponent").data[0]),
-                   yaw_drag_arm_m=(arms[0], arms[1]), cg_m=(cx, cy, cz),
+                   yaw_drag_arm_m=(float(np.mean(arms[0])), float(np.mean(arms[1]))), cg_m=(cx, cy, cz),
                    pitch_ring_cg_z_m=float(spec.body("pitch_ring").ipos[2]),
                    friction_nm=(float(roll.frictionloss), float(pitch.frictionloss), float(yaw.frictionloss)),
                    damping_nms=(float(roll.damping[0]), float(pitch.damping[0]), float(yaw.damping[0])),
@@ -172,25 +178,25 @@ class Calibration:
     Attributes:
         parameters: the MJCF terms.
         timestep_s: the physics step the twin runs at [s].
-        hover_rpm: the speed at which the mixer's b and d are matched to the thrust curve [rpm].
         source: the file.
     """
 
     parameters: RigParameters
     timestep_s: float
-    hover_rpm: float
     source: str
 
     def apply(self, spec: mujoco.MjSpec) -> None:
-        """The parameters, the physics step, and the mixer's b and d set to the thrust curve's
-        slope at hover (so that the controllers' model of the rotors is the identified one):
-        b = (n / 2) k W_h^(n - 2) / W0^n with k the rotors' mean thrust at W0, d = b times the
-        mean yaw drag arm."""
+        """The physics step, the parameters, and the mixer's b and d set to the thrust curve's
+        slope at the mixer's hover speed (`omega_mean_rpm`), so that the controllers' model of the
+        rotors is the identified one: b = (n / 2) k W_h^(n - 2) / W0^n with k the rotors' mean
+        thrust at W0, d = b times the mean yaw drag arm.  The mixer of eq. (5-8) has one b for
+        every rotor: with the fitted rotors 1.36x apart, a roll torque command gives 0.90x and a
+        pitch one 1.10x its torque on this rig, and a yaw command leaks into roll and pitch."""
+        spec.option.timestep = self.timestep_s  # first: the spin servos' gain follows the step
         self.parameters.apply(spec)
-        spec.option.timestep = self.timestep_s
         p = self.parameters
         w0 = float(spec.numeric("thrust_ref_speed_rad_s").data[0])
-        w_h = self.hover_rpm * math.pi / 30.0
+        w_h = float(spec.numeric("omega_mean_rpm").data[0]) * math.pi / 30.0
         k = float(np.mean(p.thrust_gain))
         b = 0.5 * p.thrust_exponent * k * w_h ** (p.thrust_exponent - 2.0) / w0 ** p.thrust_exponent
         spec.numeric("thrust_factor_b").data = [b]
@@ -201,7 +207,7 @@ RIG_KEYS = {"thrust_gain", "thrust_exponent", "yaw_drag_arm_m", "cg_m", "pitch_r
             "damping_nms", "motor_tau_s", "stops_deg"}
 
 
-def load(path, hover_rpm: float = 2000.0) -> Calibration:
+def load(path) -> Calibration:
     """An identified rig from a parameter file's `[rig]` table (written by `quad3dof identify
     --model twin`); every field is checked (InputError naming the file and the field)."""
     doc = tomlfile.read(path, "identified rig TOML file")
@@ -224,4 +230,4 @@ def load(path, hover_rpm: float = 2000.0) -> Calibration:
         where = exc.where if isinstance(exc, InputError) else "rig"
         raise InputError(f"{path}: rig.{where}", exc.expected if isinstance(exc, InputError) else "valid values",
                          exc.found if isinstance(exc, InputError) else str(exc)) from None
-    return Calibration(params, float(step), hover_rpm, str(path))
+    return Calibration(params, float(step), str(path))
