@@ -40,6 +40,7 @@ def test_the_window_rule_finds_the_reference_fits_27_windows(rig_windows):
     assert {f: fams.count(f) for f in set(fams)} == {"pitch": 4, "roll": 5, "yaw": 5, "roll-pitch": 10, "3dof": 3}
 
 
+@pytest.mark.slow
 def test_recovers_secret_parameters_from_logs_the_twin_made(rig_windows):
     base = twin_fit.RigParameters.of_spec(model.build_spec("nominal", visuals=False)[0])
     # the secret: 5-25 % away from the prior on every term (a different thrust curve, CG vector, friction),
