@@ -120,7 +120,7 @@ def design_model_file(path: Path | str):
     Raises:
         InputError: the file is not a valid parameter file (named by file and field).
     """
-    if "rig" in tomlfile.read(path, "parameter TOML file"):
+    if calibration.is_rig_file(path):
         spec, _, axes = model.build_spec("nominal", visuals=False)
         calibration.load(path).apply(spec)
         dm = designs.design_model(model.rig_from_model(spec.compile(), "identified", axes))

@@ -82,7 +82,7 @@ class Window:
         """Bias-corrected Euler rates at the start, the mean of the rows around it (3,) [rad/s],
         zero on locked axes."""
         lg = self.log
-        rates = lg.rates if lg.rate_kind == "euler_rates" else _euler(lg)
+        rates = lg.rates if lg.rate_kind == "euler_rates" else kinematics.euler_rates_rows(lg.attitude, lg.rates)
         mean = rates[max(self.start - 1, 0):self.start + 2].mean(axis=0)
         return np.where(self.free_mask, mean, 0.0)
 
@@ -91,10 +91,6 @@ class Window:
         y = self.log.attitude[self.start:self.stop]
         floor = math.radians(WEIGHT_FLOOR_DEG)
         return np.where(self.free_mask, 1.0 / (math.sqrt(self.rows) * np.maximum(y.std(axis=0), floor)), 0.0)
-
-
-def _euler(log: Log) -> np.ndarray:
-    return kinematics.euler_rates_rows(log.attitude, log.rates)
 
 
 def family(log: Log) -> str:

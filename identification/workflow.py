@@ -12,7 +12,7 @@ from quad3dof.identification import compare as compare_lib
 from quad3dof.identification import fit, logs as logs_lib, manifest, params, twin_fit, twin_runs, windows
 from quad3dof.identification import model as im
 from quad3dof.identification.logs import Log
-from quad3dof.twin import calibration, linear, model, tomlfile
+from quad3dof.twin import calibration, linear, model
 from quad3dof.twin.errors import InputError
 
 
@@ -187,7 +187,7 @@ def compare(logs: list[Log], params_name: str, which: str = "gamma", horizon_s: 
         (report, replayed logs, their predictions): the last two for a recording.
     """
     closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
-    if params_name not in NAMED_SETS and "rig" in tomlfile.read(params_name, "parameter TOML file"):
+    if params_name not in NAMED_SETS and calibration.is_rig_file(params_name):
         return _compare_identified(logs, closed, params_name)
     base = base_values()
     values = NAMED_SETS[params_name](base) if params_name in NAMED_SETS else params.load(params_name, base)

@@ -207,6 +207,11 @@ RIG_KEYS = {"thrust_gain", "thrust_exponent", "yaw_drag_arm_m", "cg_m", "pitch_r
             "damping_nms", "motor_tau_s", "stops_deg"}
 
 
+def is_rig_file(path) -> bool:
+    """Whether a parameter file is an identified rig (a `[rig]` table) rather than a Gamma fit."""
+    return "rig" in tomlfile.read(path, "parameter TOML file")
+
+
 def load(path) -> Calibration:
     """An identified rig from a parameter file's `[rig]` table (written by `quad3dof identify
     --model twin`); every field is checked (InputError naming the file and the field)."""
