@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from quad3dof.identification import twin_fit, windows, workflow
+from quad3dof.identification import scores, twin_fit, windows, workflow
 from quad3dof.twin import calibration, variants
 
 
@@ -19,8 +19,8 @@ def main() -> None:
     raw = [dataclasses.replace(w, log=dataclasses.replace(w.log, rates=w.log.rates + w.log.rate_bias)) for w in ws]
 
     def families(sel):
-        scores = twin_fit.score(sel, twin_fit.simulate(sel, [rig.parameters], rig.timestep_s)[0])
-        return twin_fit.family_means(sel, scores)
+        scored = twin_fit.score(sel, twin_fit.simulate(sel, [rig.parameters], rig.timestep_s)[0])
+        return scores.family_means(sel, scored)
 
     synced, unsynced = families(ws), families(raw)
     print("family / axis: NRMSE fit with the bias removed, without, difference [%]")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from quad3dof.cli import plots, recording, report, traces
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
-from quad3dof.identification import fit, manifest, twin_fit, workflow
+from quad3dof.identification import fit, manifest, scores, twin_fit, workflow
 from quad3dof.scenarios import executors
 from quad3dof.twin import outputs, tomlfile
 from quad3dof.twin.errors import InputError
@@ -79,6 +79,10 @@ def _identify_twin(args) -> int:
     for title, fam in fams:
         for f, axes in fam.items():
             print(f"  {title} {f}: " + ", ".join(f"{a} {v:.1f} %" for a, v in axes.items()))
+    for title, windows_, scored in (("training", fitted.train, fitted.scores_train),
+                                    ("validation", fitted.validate, fitted.scores_validate)):
+        if windows_:
+            print(f"  {title}, {scores.moving_score(scored).text()}")
     if args.out:
         print(f"-> {args.out}")
     return EXIT_OK
@@ -202,11 +206,11 @@ def compare(args) -> int:
     print(f"open-loop replay on the {ol.model} model with {args.params}:")
     print(f"  synchronised to each log: {SYNC}")
     ahead = f"{ol.horizon_s:g} s ahead" if ol.horizon_s else ""
-    for scores, title in ((ol.logs, "open loop"), (ol.horizon_logs, ahead)):
+    for scored_logs, title in ((ol.logs, "open loop"), (ol.horizon_logs, ahead)):
         if not title:
             continue
         print(f"  {title}:")
-        for e in scores:
+        for e in scored_logs:
             print(f"    {e.path}: {_row(e)}")
     return EXIT_OK
 

@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quad3dof.identification import twin_fit  # noqa: E402
+from quad3dof.identification import scores, twin_fit  # noqa: E402
 from quad3dof.identification.windows import Window  # noqa: E402
 from quad3dof.twin import outputs  # noqa: E402
 from quad3dof.twin.variants import AXES  # noqa: E402
@@ -81,24 +81,29 @@ def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], ti
              f"{result.nfev} evaluations in {result.elapsed_s:.1f} s; weighted cost {result.cost:.5g}; physics step "
              f"{result.timestep_s * 1000:g} ms. NRMSE fit = 100 (1 - |y - y_hat| / |y - mean(y)|) per moving axis."
              "</p>",
-             _family_table("Training fit per family (mean NRMSE fit)", twin_fit.family_means(result.train,
+             _family_table("Training fit per family (mean NRMSE fit)", scores.family_means(result.train,
                                                                                                result.scores_train))]
     if result.validate:
         parts.append(_family_table("Validation: windows the fit did not see",
-                                   twin_fit.family_means(result.validate, result.scores_validate)))
+                                   scores.family_means(result.validate, result.scores_validate)))
+    parts.append("<p>By the reference fit's rule (an axis is scored by its fit when its logged angle moves "
+                 f"{scores.MOVING_DEG:g} deg or more in the window, by RMSE otherwise): training, "
+                 f"{html.escape(scores.moving_score(result.scores_train).text())}"
+                 + (f"; validation, {html.escape(scores.moving_score(result.scores_validate).text())}"
+                    if result.validate else "") + ".</p>")
     boot_head = (f"bootstrap 5-95 % ({boot.resamples} resamples, seed {boot.seed})" if boot is not None
                  else "bootstrap 5-95 % (not run: --bootstrap N)")
     parts.append("<h3>Identified terms</h3><table><tr><th>term</th><th>value</th><th>95 % (Gauss-Newton)</th>"
                  f"<th>{boot_head}</th><th>unit</th><th>not identifiable on its own because (held: held at its "
                  f"prior)</th></tr>{terms}</table>")
-    for label, ws, preds, scores in (("Training windows", result.train, pred_t, result.scores_train),
+    for label, ws, preds, scored in (("Training windows", result.train, pred_t, result.scores_train),
                                      ("Validation windows", result.validate, pred_v, result.scores_validate)):
         if not ws:
             continue
         figs = "".join(
             f"<figure><img alt='{html.escape(w.log.source)}' src='{_window_plot(w, q, s.fit_percent)}'>"
             f"<figcaption>{html.escape(w.log.source.split(': ')[-1])} ({w.family}, ended by {w.ended_by})"
-            f"</figcaption></figure>" for w, q, s in zip(ws, preds, scores)
+            f"</figcaption></figure>" for w, q, s in zip(ws, preds, scored)
             if all(math.isfinite(v) for v in s.fit_percent.values()))
         parts.append(f"<h2>{label}: the log (black) against the twin's replay</h2><div class='grid'>{figs}</div>")
     if skipped:

@@ -241,6 +241,7 @@ class LogScore:
         fit_percent: NRMSE fit, 100 (1 - |y - y_hat| / |y - mean(y)|) [%].
         rmse_deg: RMSE of the angle [deg].
         peak_deg: largest |error| of the angle [deg].
+        travel_deg: how far the logged angle moves over the range, max - min [deg].
     """
 
     path: str
@@ -248,21 +249,23 @@ class LogScore:
     fit_percent: dict[str, float]
     rmse_deg: dict[str, float]
     peak_deg: dict[str, float]
+    travel_deg: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def of(cls, log: Log, rows: slice | np.ndarray, predicted: np.ndarray) -> LogScore:
         """The score of predicted angles (n, >= 3) [rad] against the log's rows (a slice or mask)."""
         y_all = log.attitude[rows]
         t = log.t_s[rows]
-        fit, rmse, peak = {}, {}, {}
+        fit, rmse, peak, travel = {}, {}, {}, {}
         for j, axis in enumerate(AXES):
             if axis in log.free and len(y_all):
                 y, e = y_all[:, j], y_all[:, j] - predicted[:, j]
                 fit[axis] = nrmse_fit(y, predicted[:, j])
                 rmse[axis] = float(np.degrees(np.sqrt(np.mean(e**2))))
                 peak[axis] = float(np.degrees(np.max(np.abs(e))))
+                travel[axis] = float(np.degrees(np.ptp(y)))
         window = (float(t[0]), float(t[-1])) if len(t) else (math.nan, math.nan)
-        return cls(log.source, window, fit, rmse, peak)
+        return cls(log.source, window, fit, rmse, peak, travel)
 
 
 def per_log_fit(batch: im.Batch, traj: np.ndarray) -> list[LogScore]:

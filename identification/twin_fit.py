@@ -20,6 +20,7 @@ windows end before them).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
@@ -31,6 +32,7 @@ import mujoco.rollout
 import numpy as np
 from scipy.optimize import least_squares
 
+from quad3dof.identification import scores
 from quad3dof.identification.fit import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.scenarios import batch
@@ -170,8 +172,12 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                 ctrls.append(u[None])
                 where.append((c, i, rig))
         datas = [mujoco.MjData(ms[0]) for _ in range(nthread)]
-        st, _ = mujoco.rollout.rollout(ms, datas, np.array(states), np.array(ctrls), nstep=nstep,
-                                       initial_warmstart=np.zeros((len(ms), ms[0].nv)))
+        with _collected_warnings():
+            st, _ = mujoco.rollout.rollout(ms, datas, np.array(states), np.array(ctrls), nstep=nstep,
+                                           initial_warmstart=np.zeros((len(ms), ms[0].nv)))
+        # a replay that diverged was reset by MuJoCo (its clock restarts): nan from there on
+        clock = np.arange(1, nstep + 1) * timestep_s
+        diverged = np.abs(st[:, :, 0] - clock[None]) > 0.5 * timestep_s
         for k, (c, i, rig) in enumerate(where):
             w = windows[i]
             every = _steps(w, timestep_s)
@@ -179,8 +185,25 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
             for j in range(3):
                 if rig.qpos_adr[j] >= 0:  # the state is (time, qpos, qvel, act, ...)
                     q[1:, j] = st[k, every - 1::every, 1 + rig.qpos_adr[j]][:w.rows - 1]
+            bad = diverged[k, every - 1::every][:w.rows - 1]
+            if bad.any():
+                q[1 + int(np.argmax(bad)):] = np.nan
             out[c][i] = q
     return out
+
+
+@contextlib.contextmanager
+def _collected_warnings():
+    """MuJoCo's warnings kept from the terminal and from MUJOCO_LOG.TXT while candidates are replayed
+    (a candidate far from the optimum can diverge: "Nan, Inf or huge value in QACC"; `simulate` marks
+    such a replay nan, which the residuals count as a miss); the previous handler is restored."""
+    previous = mujoco.get_mju_user_warning()
+    caught: list[str] = []
+    mujoco.set_mju_user_warning(caught.append)
+    try:
+        yield caught
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -642,16 +665,6 @@ def bootstrap(result: TwinFit, resamples: int, seed: int = 0, jobs: int = 1, max
                      sum(1 for _, _, c in out if c))
 
 
-def family_means(windows: Sequence[Window], scores: Sequence[LogScore]) -> dict[str, dict[str, float]]:
-    """Mean NRMSE fit [%] per family and moving axis (the axes the family's rig frees)."""
-    out: dict[str, dict[str, list[float]]] = {}
-    for w, s in zip(windows, scores):
-        for axis, v in s.fit_percent.items():
-            if math.isfinite(v):
-                out.setdefault(w.family, {}).setdefault(axis, []).append(v)
-    return {f: {a: float(np.mean(v)) for a, v in axes.items()} for f, axes in out.items()}
-
-
 def _bootstrap_document(b: Bootstrap) -> dict:
     return {"resamples": b.resamples, "seed": b.seed, "max_nfev": b.max_nfev, "elapsed_s": b.elapsed_s,
             "capped": b.capped,
@@ -663,10 +676,16 @@ def _bootstrap_document(b: Bootstrap) -> dict:
             "names": list(b.names), "values": [list(v) for v in b.values], "draws": [list(d) for d in b.draws]}
 
 
+def _moving_document(m: scores.MovingScore) -> dict:
+    return {"moving_deg": m.moving_deg, "fit_percent": m.fit_percent, "rmse_deg": m.rmse_deg,
+            "moving": [f"{path}: {axis}" for path, axis in m.moving],
+            "still": [f"{path}: {axis}" for path, axis in m.still]}
+
+
 def document(result: TwinFit, skipped: Sequence[tuple[str, str]] = ()) -> dict:
     """The identified rig as a parameter file: `[rig]` (what `twin.calibration.load` reads),
     the fit, the terms (with the held ones and why), the fit before holding, the bootstrap
-    intervals, the scores per window and per family, and the logs left out with the reason."""
+    intervals, the scores per window, per family and by the moving-axes rule, and the logs left out with the reason."""
     p = result.parameters
     return {
         "rig": {**dataclasses.asdict(p), "timestep_s": result.timestep_s},
@@ -680,13 +699,18 @@ def document(result: TwinFit, skipped: Sequence[tuple[str, str]] = ()) -> dict:
         "held_at_prior": {h.name: {**dataclasses.asdict(h), "text": h.text} for h in result.held},
         **({"before_hold": {"cost": result.before_hold.cost,
                             "terms": dict(zip(NAMES, (float(v) for v in to_vector(result.before_hold.parameters)))),
-                            "families": {"train": family_means(result.train, result.before_hold.scores_train),
-                                         "validate": family_means(result.validate,
+                            "families": {"train": scores.family_means(result.train, result.before_hold.scores_train),
+                                         "validate": scores.family_means(result.validate,
                                                                   result.before_hold.scores_validate)}}}
            if result.before_hold is not None else {}),
         **({"bootstrap": _bootstrap_document(result.bootstrap)} if result.bootstrap is not None else {}),
-        "families": {"train": family_means(result.train, result.scores_train),
-                     "validate": family_means(result.validate, result.scores_validate)},
+        "families": {"train": scores.family_means(result.train, result.scores_train),
+                     "validate": scores.family_means(result.validate, result.scores_validate)},
+        "moving_axes": {"rule": f"NRMSE fit over the axes whose logged angle moves >= {scores.MOVING_DEG:g} deg in "
+                                "the window, RMSE over the others (reference-fit.md)",
+                        "train": _moving_document(scores.moving_score(result.scores_train)),
+                        **({"validate": _moving_document(scores.moving_score(result.scores_validate))}
+                           if result.validate else {})},
         "train": [dataclasses.asdict(s) | {"family": w.family, "ended_by": w.ended_by}
                   for w, s in zip(result.train, result.scores_train)],
         "validate": [dataclasses.asdict(s) | {"family": w.family, "ended_by": w.ended_by}

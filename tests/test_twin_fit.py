@@ -252,3 +252,26 @@ def test_identify_bootstrap_writes_intervals_and_held_terms(tmp_path, capsys):
     assert "friction_yaw" not in doc["bootstrap"]["terms"]
     assert main(["identify", *sel, "--bootstrap", "2", "--extras", "cg"]) == 2
     assert "--bootstrap" in capsys.readouterr().err
+
+
+def test_a_diverging_candidate_is_a_nan_replay_and_mujoco_prints_nothing(rig_windows, tmp_path, monkeypatch,
+                                                                        capfd):
+    """Far from the optimum (5 N rotors, exponent 4, no damping, a 10 ms step) MuJoCo resets the
+    replay of 3DOF/scenario_II part-way; the replay is nan from there (a miss for the residuals),
+    finite before, and MuJoCo's warning reaches neither the terminal nor MUJOCO_LOG.TXT."""
+    import mujoco
+
+    monkeypatch.chdir(tmp_path)
+    w = next(w for w in rig_windows if w.log.source.endswith("3DOF/scenario_II.mat"))
+    base = twin_fit.RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0])
+    x = twin_fit.PRIOR.copy()
+    x[:4], x[4], x[5:7], x[14:] = 5.0, 4.0, 0.5, 0.0
+    wild, prior = twin_fit.simulate([w], [twin_fit.from_vector(x, base), twin_fit.from_vector(twin_fit.PRIOR, base)],
+                                    timestep_s=0.01)
+    q = wild[0]
+    first = int(np.argmax(np.isnan(q).any(axis=1)))
+    assert 1 < first < w.rows and np.isnan(q[first:]).all() and np.isfinite(q[:first]).all()
+    assert np.isfinite(prior[0]).all()
+    out, err = capfd.readouterr()
+    assert "WARNING" not in out + err and not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert mujoco.get_mju_user_warning() is None  # the handler was put back
