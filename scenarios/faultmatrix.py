@@ -44,11 +44,15 @@ LEVELS = ("low", "medium", "high")
 MAIN_CONTROLLERS = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc")
 BASE_SCENARIO = "regulation"
 
-#: per kind: the target, and (severity, duration_s) of the low, medium and high levels.
+#: per kind: the target, and (severity, duration_s) of the low, medium and high levels.  The rotor
+#: levels are set against the identified rig's trim on the regulation scenario (`nominal`, hover
+#: 3500 rpm; lqir-dg at rest commands 3776 / 3714 / 3134 / 3336 rpm): rotor 1 stuck 76 rpm under its
+#: trim, at hover, 776 rpm under it; an ESC range of hover +- 350 / 330 / 300 rpm, about the 366 rpm
+#: rotor 3 needs below hover (a wider range never binds at rest: the fault would have no effect)
 MATRIX: dict[str, tuple[dict, tuple[tuple[float, float], ...]]] = {
     "rotor-thrust-loss": ({"rotor": 1}, ((0.1, 5.0), (0.3, 5.0), (1.0, 5.0))),
-    "rotor-stuck": ({"rotor": 1}, ((2100.0, 5.0), (2400.0, 5.0), (3000.0, 5.0))),
-    "rotor-saturation": ({}, ((8.0, 5.0), (3.0, 5.0), (1.0, 5.0))),
+    "rotor-stuck": ({"rotor": 1}, ((3700.0, 5.0), (3500.0, 5.0), (3000.0, 5.0))),
+    "rotor-saturation": ({}, ((350.0, 5.0), (330.0, 5.0), (300.0, 5.0))),
     "latency": ({}, ((1, 5.0), (3, 5.0), (8, 5.0))),
     "jitter": ({}, ((1, 5.0), (3, 5.0), (8, 5.0))),
     "ahrs-noise-burst": ({}, ((0.5, 5.0), (2.0, 5.0), (5.0, 5.0))),
