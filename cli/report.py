@@ -79,7 +79,7 @@ def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], ti
              f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>",
              f"<p>{len(result.train)} training and {len(result.validate)} validation windows; "
              f"{result.nfev} evaluations in {result.elapsed_s:.1f} s; weighted cost {result.cost:.5g}; physics step "
-             f"{result.timestep_s * 1000:g} ms. NRMSE fit = 100 (1 - |y - y_hat| / |y - mean(y)|) per moving axis."
+             f"{result.timestep_s * 1000:g} ms. NRMSE fit = 100 (1 - |y - y_hat| / |y - mean(y)|) per free axis."
              "</p>",
              _family_table("Training fit per family (mean NRMSE fit)", scores.family_means(result.train,
                                                                                                result.scores_train))]

@@ -25,12 +25,12 @@ MOVING_DEG = 10.0
 
 
 def family_means(windows: Sequence[Window], scores: Sequence[LogScore]) -> dict[str, dict[str, float]]:
-    """Mean NRMSE fit [%] per family and free axis (the axes the family's rig frees)."""
+    """Mean NRMSE fit [%] per family and free axis (the axes the family's rig frees).  Nothing is
+    dropped: a window whose replay failed (a fit that is not finite) makes its family's mean nan."""
     out: dict[str, dict[str, list[float]]] = {}
     for w, s in zip(windows, scores):
         for axis, v in s.fit_percent.items():
-            if math.isfinite(v):
-                out.setdefault(w.family, {}).setdefault(axis, []).append(v)
+            out.setdefault(w.family, {}).setdefault(axis, []).append(v)
     return {f: {a: float(np.mean(v)) for a, v in axes.items()} for f, axes in out.items()}
 
 

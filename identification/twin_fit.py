@@ -24,7 +24,9 @@ import contextlib
 import copy
 import dataclasses
 import math
+import threading
 import time
+import warnings
 from collections.abc import Sequence
 
 import mujoco
@@ -52,6 +54,13 @@ SCREEN_NFEV = 6
 HOLD_NFEV = 10
 #: residual evaluations of each bootstrap refit (from the full fit's optimum, one start)
 BOOTSTRAP_NFEV = 8
+#: the simulated clock at a replay's first row [s]: not 0, so that MuJoCo's reset of a diverged
+#: replay (time back to 0, then one step) is told from the replay's own first step
+CLOCK0_S = 1.0
+#: how MuJoCo's warnings of a diverged simulation begin (mj_checkPos / Vel / Acc)
+DIVERGENCE_WARNING = "Nan, Inf or huge value"
+#: one thread at a time installs MuJoCo's process-wide warning handler
+_WARNING_HANDLER = threading.Lock()
 #: the bootstrap's percentile interval [%]
 BOOTSTRAP_PERCENTILES = (5.0, 95.0)
 #: relative eigenvalue of the scaled normal matrix below which a direction is not determined by the
@@ -151,6 +160,7 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                         m.body_quat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)] = \
                             [math.cos(half)] + [math.sin(half) * v for v in ax]
                 mujoco.mj_resetData(m, d)
+                d.time = CLOCK0_S
                 for j in range(3):
                     if rig.qpos_adr[j] >= 0:
                         d.qpos[rig.qpos_adr[j]] = w.attitude0[j]
@@ -172,11 +182,11 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                 ctrls.append(u[None])
                 where.append((c, i, rig))
         datas = [mujoco.MjData(ms[0]) for _ in range(nthread)]
-        with _collected_warnings():
+        with _divergence_warnings():
             st, _ = mujoco.rollout.rollout(ms, datas, np.array(states), np.array(ctrls), nstep=nstep,
                                            initial_warmstart=np.zeros((len(ms), ms[0].nv)))
-        # a replay that diverged was reset by MuJoCo (its clock restarts): nan from there on
-        clock = np.arange(1, nstep + 1) * timestep_s
+        # a replay that diverged was reset by MuJoCo (its clock goes back to 0 or stops): nan from there on
+        clock = CLOCK0_S + np.arange(1, nstep + 1) * timestep_s
         diverged = np.abs(st[:, :, 0] - clock[None]) > 0.5 * timestep_s
         for k, (c, i, rig) in enumerate(where):
             w = windows[i]
@@ -193,17 +203,23 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
 
 
 @contextlib.contextmanager
-def _collected_warnings():
-    """MuJoCo's warnings kept from the terminal and from MUJOCO_LOG.TXT while candidates are replayed
-    (a candidate far from the optimum can diverge: "Nan, Inf or huge value in QACC"; `simulate` marks
-    such a replay nan, which the residuals count as a miss); the previous handler is restored."""
-    previous = mujoco.get_mju_user_warning()
-    caught: list[str] = []
-    mujoco.set_mju_user_warning(caught.append)
-    try:
-        yield caught
-    finally:
-        mujoco.set_mju_user_warning(previous)
+def _divergence_warnings():
+    """MuJoCo's divergence warnings ("Nan, Inf or huge value in ...": a candidate far from the
+    optimum) kept from the terminal and from MUJOCO_LOG.TXT while candidates are replayed;
+    `simulate` marks such a replay nan, which the residuals count as a miss.  Any other MuJoCo
+    warning is passed on as a Python warning.  The handler is process-wide, so one thread at a
+    time holds it (`_WARNING_HANDLER`); the previous handler is put back."""
+    with _WARNING_HANDLER:
+        previous = mujoco.get_mju_user_warning()
+        caught: list[str] = []
+        mujoco.set_mju_user_warning(caught.append)
+        try:
+            yield
+        finally:
+            mujoco.set_mju_user_warning(previous)
+    for text in dict.fromkeys(caught):
+        if not text.startswith(DIVERGENCE_WARNING):
+            warnings.warn(f"MuJoCo: {text}", RuntimeWarning, stacklevel=3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -533,16 +549,20 @@ def _all_terms(x: np.ndarray, free: np.ndarray, fitted: Sequence[TermEstimate],
 def fit(train: Sequence[Window], validate: Sequence[Window] = (), base: RigParameters | None = None,
         starts: int = 3, seed: int = 0, timestep_s: float = FIT_TIMESTEP_S, max_nfev: int = 60,
         nthread: int = 2, tol: float = 1e-6, fd_step: float = 0.01, hold: bool = True,
-        hold_nfev: int = HOLD_NFEV, jobs: int = 1, executor=None) -> TwinFit:
-    """Fit the twin's terms to the training windows from `starts` starts (the prior, then
-    log-normal perturbations of it, sd 0.3, seeded), keep the best, score both sets.  With hold,
+        hold_nfev: int = HOLD_NFEV, jobs: int = 1, executor=None, x0: np.ndarray | None = None) -> TwinFit:
+    """Fit the twin's terms to the training windows from `starts` starts (x0, default the prior,
+    then log-normal perturbations of it, sd 0.3, seeded), keep the best, score both sets.  With hold,
     the terms `hold_rule` names are then put at their priors and the others refitted from the
     optimum (hold_nfev evaluations); the fit before that is kept in before_hold.  The starts'
     screening runs in `jobs` processes or on `executor` (`scenarios.executors`): the same result.
 
     Raises:
-        InputError: no training window (field "train"), starts < 1 (field "starts").
+        InputError: no training window (field "train"), starts < 1 (field "starts"), an x0 that is not
+            len(TERMS) finite values (field "x0").
     """
+    first = PRIOR.copy() if x0 is None else np.asarray(x0, float)
+    if first.shape != PRIOR.shape or not np.isfinite(first).all():
+        raise InputError("x0", f"{len(TERMS)} finite values in TERMS order", x0)
     if not train:
         raise InputError("train", "one or more windows with free motion", "none")
     if starts < 1:
@@ -560,7 +580,7 @@ def fit(train: Sequence[Window], validate: Sequence[Window] = (), base: RigParam
     messages: list[str] = []
     # every start runs SCREEN_NFEV evaluations; the best of them goes on to convergence (a start
     # that ends in another minimum is 10x the best's cost by then: measured on the shared runs)
-    x0s = [np.clip(PRIOR.copy() if s == 0 else PRIOR * np.exp(0.3 * rng.standard_normal(len(PRIOR))),
+    x0s = [np.clip(first.copy() if s == 0 else first * np.exp(0.3 * rng.standard_normal(len(first))),
                    lo + 1e-12, hi - 1e-12) for s in range(starts)]
     work = [_Start(problem, x0, min(SCREEN_NFEV, max_nfev) if starts > 1 else max_nfev, tol) for x0 in x0s]
     if starts > 1 and (jobs > 1 or executor is not None):

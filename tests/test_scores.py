@@ -42,3 +42,16 @@ def test_a_failed_replay_is_not_dropped_and_bad_input_names_its_field():
     with pytest.raises(InputError) as e:
         MovingScore(0.0, 1.0, (), 1.0, ())
     assert e.value.where == "moving_deg"
+
+
+def test_family_means_keep_a_failed_window():
+    from types import SimpleNamespace
+
+    ws = [SimpleNamespace(family="roll"), SimpleNamespace(family="roll"), SimpleNamespace(family="yaw")]
+    scored = [_score("a", {"roll": 60.0}, {"roll": 1.0}, {"roll": 20.0}),
+              _score("b", {"roll": math.nan}, {"roll": math.nan}, {"roll": 20.0}),
+              _score("c", {"yaw": 40.0}, {"yaw": 1.0}, {"yaw": 5.0})]
+    from quad3dof.identification.scores import family_means
+
+    means = family_means(ws, scored)
+    assert math.isnan(means["roll"]["roll"]) and means["yaw"]["yaw"] == 40.0

@@ -275,3 +275,12 @@ def test_a_diverging_candidate_is_a_nan_replay_and_mujoco_prints_nothing(rig_win
     out, err = capfd.readouterr()
     assert "WARNING" not in out + err and not (tmp_path / "MUJOCO_LOG.TXT").exists()
     assert mujoco.get_mju_user_warning() is None  # the handler was put back
+
+
+def test_fit_refuses_a_start_that_is_not_one_value_per_term(rig_windows):
+    from quad3dof.twin.errors import InputError
+
+    for bad in (np.zeros(3), np.full(len(twin_fit.TERMS), np.nan)):
+        with pytest.raises(InputError) as e:
+            twin_fit.fit(rig_windows[:1], x0=bad)
+        assert e.value.where == "x0"
