@@ -20,14 +20,15 @@ SD = 0.3
 
 def main() -> None:
     logs = workflow.read_logs([], MANIFEST, kind="open-loop")
-    ref, _ = workflow.identify_twin(logs, hold=False, starts=1)  # from V9 itself: the windows and its minimum
+    train, validate, _ = workflow.twin_windows(logs)
+    ref = twin_fit.fit(train, validate, starts=1, hold=False, max_nfev=80)  # from V9 itself
     lo = np.array([t.low for t in twin_fit.TERMS])
     hi = np.array([t.high for t in twin_fit.TERMS])
     print("start            training cost   3-DoF validation r / p / y   moving axes")
     runs = [("V9", ref)]
     for seed in SEEDS:
         x0 = twin_fit.PRIOR * np.exp(SD * np.random.default_rng(seed).standard_normal(len(twin_fit.PRIOR)))
-        runs.append((f"seed {seed}", twin_fit.fit(ref.train, ref.validate, starts=1, hold=False, max_nfev=80,
+        runs.append((f"seed {seed}", twin_fit.fit(train, validate, starts=1, hold=False, max_nfev=80,
                                                   x0=np.clip(x0, lo + 1e-9, hi - 1e-9))))
     for label, r in runs:
         val = scores.family_means(r.validate, r.scores_validate)["3dof"]

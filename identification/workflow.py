@@ -263,6 +263,20 @@ def identify_twin(logs: list[Log], validate_pattern: str | None = "*OpenLoop/3DO
         raise InputError("bootstrap", "an integer >= 0 (0: no bootstrap)", bootstrap)
     if jobs < 1:
         raise InputError("jobs", "an integer >= 1", jobs)
+    train, validate, skipped = twin_windows(logs, validate_pattern)
+    result = twin_fit.fit(train, validate, starts=starts, timestep_s=timestep_s, seed=seed, hold=hold, jobs=jobs,
+                          executor=executor)
+    if bootstrap:
+        result = dataclasses.replace(result, bootstrap=twin_fit.bootstrap(result, bootstrap, seed, jobs,
+                                                                           max_nfev=bootstrap_nfev, executor=executor))
+    return result, skipped
+
+
+def twin_windows(logs: list[Log], validate_pattern: str | None = "*OpenLoop/3DOF/*"
+                 ) -> tuple[list[windows.Window], list[windows.Window], list[tuple[str, str]]]:
+    """The twin identification's windows of open-loop logs (`identification.windows`): (training,
+    validation: those whose file matches validate_pattern, None for none; the logs left out with
+    the reason each)."""
     train: list[windows.Window] = []
     validate: list[windows.Window] = []
     skipped: list[tuple[str, str]] = []
@@ -283,9 +297,4 @@ def identify_twin(logs: list[Log], validate_pattern: str | None = "*OpenLoop/3DO
             continue
         held_out = validate_pattern is not None and fnmatch.fnmatch(lg.source.split(": ")[-1], validate_pattern)
         (validate if held_out else train).append(w)
-    result = twin_fit.fit(train, validate, starts=starts, timestep_s=timestep_s, seed=seed, hold=hold, jobs=jobs,
-                          executor=executor)
-    if bootstrap:
-        result = dataclasses.replace(result, bootstrap=twin_fit.bootstrap(result, bootstrap, seed, jobs,
-                                                                           max_nfev=bootstrap_nfev, executor=executor))
-    return result, skipped
+    return train, validate, skipped
