@@ -78,6 +78,27 @@ class Adrc:
         self._prev_rate = [0.0, 0.0, 0.0]
         self._first = True
 
+    @property
+    def to_torque(self) -> np.ndarray:
+        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
+        return np.array(self._to_torque)
+
+    @property
+    def kp(self) -> tuple[float, float, float]:
+        """Per axis w_c^2 [1/s^2]."""
+        return (self._kp[0], self._kp[1], self._kp[2])
+
+    @property
+    def kd(self) -> tuple[float, float, float]:
+        """Per axis 2 w_c [1/s]."""
+        return (self._kd[0], self._kd[1], self._kd[2])
+
+    @property
+    def observer(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """Per axis the ESO's exact discretization (Phi (2, 2), Gamma (2, 2)): [w, f] <- Phi [w, f] +
+        Gamma [a, rate] each tick (copies)."""
+        return tuple((np.array(p), np.array(g)) for p, g in zip(self._phi, self._gam))
+
     def reset(self) -> None:
         """Zero the observer."""
         self._w = [0.0, 0.0, 0.0]

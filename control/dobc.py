@@ -58,6 +58,21 @@ class Dobc:
         self._prev_rate: list[float] | None = None
         self._prev_a = [0.0, 0.0, 0.0]
 
+    @property
+    def to_torque(self) -> np.ndarray:
+        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
+        return np.array(self._to_torque)
+
+    @property
+    def inner(self) -> Pid:
+        """The inner PID (identity map: it commands accelerations)."""
+        return self._pid
+
+    @property
+    def q_alpha(self) -> float:
+        """The Q-filter's step per tick, T w_q / (1 + T w_q) [-]."""
+        return self._alpha
+
     def reset(self) -> None:
         """Zero the PID and the observer."""
         self._pid.reset()

@@ -39,6 +39,11 @@ class StateFeedback:
         self._z = [0.0, 0.0, 0.0]
         self._zr = [0.0, 0.0, 0.0]
 
+    @property
+    def to_torque(self) -> np.ndarray:
+        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
+        return np.array(self._to_torque)
+
     def reset(self) -> None:
         """Zero the integrators."""
         self._z = [0.0, 0.0, 0.0]

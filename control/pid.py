@@ -64,6 +64,16 @@ class Pid:
         self._d = [0.0, 0.0, 0.0]
         self._first = True
 
+    @property
+    def to_torque(self) -> np.ndarray:
+        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
+        return np.array(self._to_torque)
+
+    @property
+    def derivative_alpha(self) -> float:
+        """The derivative filter's step per tick, T / (tau_d + T) (1 without a filter) [-]."""
+        return self._alpha
+
     def reset(self) -> None:
         """Zero the integrators and the derivative filter."""
         self._z = [0.0, 0.0, 0.0]

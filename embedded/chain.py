@@ -126,7 +126,7 @@ def _controller(name: str, ctl) -> tuple[str, list[Constant], list[tuple[str, in
                      f"state feedback on (rate, angle - ref, int(angle - ref), int(rate)), column {j + 1}")
                   for i in range(3) for j in range(k.shape[1])]
         um, fl = _u_max(ctl.u_max)
-        return "state_feedback", consts + um + _to_torque(ctl._to_torque), fl + [
+        return "state_feedback", consts + um + _to_torque(ctl.to_torque), fl + [
             ("HAS_ANTI_WINDUP", int(ctl.u_max is not None)), ("HAS_RATE_INTEGRAL", int(k.shape[1] == 4))]
     if isinstance(ctl, MimoFeedback):
         order = ("P", "E_ROLL", "Z_ROLL", "Q", "E_PITCH", "Z_PITCH", "R", "E_YAW", "Z_YAW")
@@ -134,31 +134,32 @@ def _controller(name: str, ctl) -> tuple[str, list[Constant], list[tuple[str, in
                      "coupled 9-state game, torque = -K x") for i in range(3) for j in range(9)]
         return "mimo", consts, []
     if isinstance(ctl, Dobc):
-        _, consts, fl = _controller(name, ctl._pid)
+        _, consts, fl = _controller(name, ctl.inner)
         consts = [c for c in consts if not c.name.startswith("TO_TORQUE")]
         observe = [(f"DOB_OBSERVE_{a.upper()}", int(o)) for a, o in zip(AXES, ctl.observed)]
-        return "dobc", consts + [_c("DOB_ALPHA", ctl._alpha, "-", "Q-filter step T w_q / (1 + T w_q), "
-                                    f"w_q = {ctl.gains.omega_q:g} rad/s")] + _to_torque(ctl._to_torque), fl + observe
+        return "dobc", consts + [_c("DOB_ALPHA", ctl.q_alpha, "-", "Q-filter step T w_q / (1 + T w_q), "
+                                    f"w_q = {ctl.gains.omega_q:g} rad/s")] + _to_torque(ctl.to_torque), fl + observe
     if isinstance(ctl, Pid):
         g = ctl.gains
         consts = (_per_axis("KP", g.kp, "1/s^2", "PID proportional gain")
                   + _per_axis("KI", g.ki, "1/s^3", "PID integral gain")
                   + _per_axis("KD", g.kd, "1/s", "PID derivative gain on -rate")
-                  + [_c("D_ALPHA", ctl._alpha, "-", f"derivative filter step T / (tau + T), tau = {g.tau_d_s:g} s")])
+                  + [_c("D_ALPHA", ctl.derivative_alpha, "-",
+                        f"derivative filter step T / (tau + T), tau = {g.tau_d_s:g} s")])
         um, fl = _u_max(g.u_max)
-        return "pid", consts + um + _to_torque(ctl._to_torque), fl
+        return "pid", consts + um + _to_torque(ctl.to_torque), fl
     if isinstance(ctl, Adrc):
         ag = ctl.gains
-        consts = (_per_axis("KP", ctl._kp, "1/s^2", "ADRC w_c^2")
-                  + _per_axis("KD", ctl._kd, "1/s", "ADRC 2 w_c")
+        consts = (_per_axis("KP", ctl.kp, "1/s^2", "ADRC w_c^2")
+                  + _per_axis("KD", ctl.kd, "1/s", "ADRC 2 w_c")
                   + [_c("B0", ag.b0, "-", "ADRC input gain estimate")])
-        for i, a in enumerate(AXES):
-            for m, mat in (("PHI", ctl._phi[i]), ("GAM", ctl._gam[i])):
+        for i, (a, (phi, gam)) in enumerate(zip(AXES, ctl.observer)):
+            for m, mat in (("PHI", phi), ("GAM", gam)):
                 consts += [_c(f"{m}_{a.upper()}_{r}{c}", mat[r, c], "-", f"ESO exact discretization "
                               f"(w_o = {ag.omega_o[i]:g} rad/s), {m} row {r} col {c}") for r in range(2)
                            for c in range(2)]
         um, fl = _u_max(ag.u_max)
-        return "adrc", consts + um + _to_torque(ctl._to_torque), fl
+        return "adrc", consts + um + _to_torque(ctl.to_torque), fl
     raise InputError("controller", "a controller with constant gains (state feedback, MIMO game, PID, ADRC, "
                      "DOBC)", f"{name} ({type(ctl).__name__}: no C export for it)")
 
