@@ -164,6 +164,9 @@ def compare(args) -> int:
     if hook is not None:
         result["embedded"] = figures
         result["not_rerun_with_impl"] = [{"path": p, "reason": why} for p, why in hook.refused]
+    over = over_period(figures)
+    if hook is not None:
+        result["over_period"] = over
     if args.out:
         out = Path(args.out)
         ol = report.open_loop
@@ -183,7 +186,7 @@ def compare(args) -> int:
         outputs.write_json(out / "compare.json", result)
     if args.json:
         print(json.dumps(result, indent=2, sort_keys=True))
-        return EXIT_OK
+        return EXIT_FAILED if over else EXIT_OK
     refused = dict(hook.refused) if hook is not None else {}
     chain = "" if hook is None else f" through its exported chain ({args.impl})"
     for c in report.closed_loop:
@@ -198,9 +201,11 @@ def compare(args) -> int:
             print(f"  not re-run with --impl {args.impl}: {sk.path}: {sk.reason}")
         else:
             print(f"  not re-run: {sk.path}: {sk.reason}")
+    for line in over:
+        print(f"  worst step longer than the log's period: {line}")
     ol = report.open_loop
     if ol is None:
-        return EXIT_OK
+        return EXIT_FAILED if over else EXIT_OK
     for sk in ol.skipped:
         print(f"  left out: {sk.path}: {sk.reason}")
     print(f"open-loop replay on the {ol.model} model with {args.params}:")
@@ -212,7 +217,16 @@ def compare(args) -> int:
         print(f"  {title}:")
         for e in scored_logs:
             print(f"    {e.path}: {_row(e)}")
-    return EXIT_OK
+    return EXIT_FAILED if over else EXIT_OK
+
+
+def over_period(figures: dict[str, dict]) -> list[str]:
+    """The re-runs (log path -> `embedded` figures) whose worst step at 16 MHz is longer than the
+    log's period, one line each with both numbers: that chain would not keep the rig's rate on the
+    board (compare reports it and exits 1; the re-run is still written)."""
+    return [f"{path}: {fig['step_ms_at_16mhz']:.3f} ms ({fig['cycles_per_step_max']} cycles) > {fig['period_ms']:g} ms"
+            for path, fig in sorted(figures.items())
+            if fig.get("cycles_per_step_max") is not None and fig["step_ms_at_16mhz"] > fig["period_ms"]]
 
 
 #: what a replay takes from the log's rows before its start (identification.logs, windows)

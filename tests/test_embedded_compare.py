@@ -193,3 +193,12 @@ def test_pil_rerun_equals_sil():
     assert counts["ticks"] == len(logs[0].t_s) and counts["mismatches"] == 0
     assert 1_000 < fig["cycles_per_step_max"] < 40_000 and fig["period_ms"] == pytest.approx(20.0)
     assert 1_000 < fig["flash_bytes"] < 16_000
+
+
+def test_a_step_longer_than_the_logs_period_is_reported_with_both_numbers():
+    from quad3dof.cli.identify import over_period
+
+    fig = {"cycles_per_step_max": 20480, "step_ms_at_16mhz": 1.28, "period_ms": 20.0}
+    assert over_period({"a.mat": fig, "b.mat": {**fig, "cycles_per_step_max": None}}) == []
+    slow = {**fig, "cycles_per_step_max": 480000, "step_ms_at_16mhz": 480000 / 16e3}
+    assert over_period({"b.mat": fig, "a.mat": slow}) == ["a.mat: 30.000 ms (480000 cycles) > 20 ms"]
