@@ -8,7 +8,7 @@ A wider held-out estimate than the 3-DoF split alone: 13 runs, each predicted by
 see it.  Every fit starts from the V9 values, which saw all 27 windows (bench/start_sensitivity.py
 shows perturbed starts reach the same minimum).
 
-    python bench/leave_one_out.py [--reference]      (about 7 min on 2 idle cores; 35 min more with
+    python bench/leave_one_out.py [--reference]      (about 7 min on 2 idle cores; 25 min in all with
                                                       --reference; docs/identification.md quotes it)
 """
 

@@ -52,8 +52,10 @@ STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 SCREEN_NFEV = 6
 #: residual evaluations of the refit after the held terms were put at their priors (from the optimum)
 HOLD_NFEV = 10
-#: residual evaluations of each bootstrap refit (from the full fit's optimum, one start)
-BOOTSTRAP_NFEV = 8
+#: residual evaluations of each bootstrap refit (from the full fit's optimum, one start): a cap, not a
+#: budget; on 4 resamples of the 27 windows 8 stopped all 4 short, 16 stopped 2, 40 none (their
+#: intervals within 0.3 mm of CG of 16's)
+BOOTSTRAP_NFEV = 40
 #: the simulated clock at a replay's first row [s]: not 0, so that MuJoCo's reset of a diverged
 #: replay (time back to 0, then one step) is told from the replay's own first step
 CLOCK0_S = 1.0
