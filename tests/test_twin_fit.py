@@ -126,6 +126,14 @@ def test_default_identify_writes_a_rig_file_that_compare_gains_and_run_accept(tm
     sel = ["--manifest", str(MANIFEST), "--kind", "open-loop", "--match", "*OpenLoop/Roll/Scenario_I*"]
     assert main(["identify", *sel, "--starts", "1", "--out", str(out)]) == 0  # no --model: the twin
     assert "[rig]" in out.read_text()
+    import tomllib
+
+    written = tomllib.loads(out.read_text())  # the moving-axes summary agrees with the file's own windows
+    rows = [(e["fit_percent"][a], e["travel_deg"][a]) for e in written["train"] for a in e["fit_percent"]]
+    moving = [f for f, travel in rows if travel >= 10.0]
+    assert moving and written["moving_axes"]["train"]["fit_percent"] == pytest.approx(np.mean(moving))
+    assert f"training, axes moving >= 10 deg: mean fit {np.mean(moving):.1f} % over {len(moving)}" in \
+        capsys.readouterr().out
     assert main(["compare", *sel, "--params", str(out)]) == 0
     assert main(["gains", "--controller", "lqir-dg", "--gammas", str(out), "--json"]) == 0
     assert main(["run", "regulation", "--gammas", str(out), "--duration", "1", "--no-record",
