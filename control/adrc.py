@@ -16,6 +16,7 @@ import math
 import numpy as np
 import scipy.linalg
 
+from quad3dof.control.base import TorqueMapped
 from quad3dof.control.linalg import matrix, positive, three
 
 
@@ -43,7 +44,7 @@ class AdrcGains:
             positive(self.u_max, "AdrcGains.u_max")
 
 
-class Adrc:
+class Adrc(TorqueMapped):
     """Three ADRC loops at a fixed period.
 
     Args:
@@ -77,11 +78,6 @@ class Adrc:
         self._a = [0.0, 0.0, 0.0]
         self._prev_rate = [0.0, 0.0, 0.0]
         self._first = True
-
-    @property
-    def to_torque(self) -> np.ndarray:
-        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
-        return np.array(self._to_torque)
 
     @property
     def kp(self) -> tuple[float, float, float]:

@@ -20,6 +20,18 @@ from quad3dof.twin.mixer import Mixer
 CHANNELS = ("roll", "pitch", "yaw")
 
 
+class TorqueMapped:
+    """A controller that commands accelerations and turns them into torques through a (3, 3)
+    map (`_to_torque`, set by the controller)."""
+
+    _to_torque: np.ndarray
+
+    @property
+    def to_torque(self) -> np.ndarray:
+        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
+        return np.array(self._to_torque)
+
+
 class Controller(Protocol):
     """reset(); step(y, ref) -> torques."""
 

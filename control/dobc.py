@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from quad3dof.control.linalg import positive
+from quad3dof.control.base import TorqueMapped
 from quad3dof.control.pid import Pid, PidGains
 
 
@@ -31,7 +32,7 @@ class DobcGains:
         positive(self.omega_q, "DobcGains.omega_q")
 
 
-class Dobc:
+class Dobc(TorqueMapped):
     """PID plus disturbance observer at a fixed period.
 
     Args:
@@ -57,11 +58,6 @@ class Dobc:
         self._d = [0.0, 0.0, 0.0]
         self._prev_rate: list[float] | None = None
         self._prev_a = [0.0, 0.0, 0.0]
-
-    @property
-    def to_torque(self) -> np.ndarray:
-        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
-        return np.array(self._to_torque)
 
     @property
     def inner(self) -> Pid:

@@ -11,10 +11,11 @@ import math
 
 import numpy as np
 
+from quad3dof.control.base import TorqueMapped
 from quad3dof.control.linalg import matrix, positive
 
 
-class StateFeedback:
+class StateFeedback(TorqueMapped):
     """acc = -K [rate, angle - ref, integral(angle - ref) (, integral(rate))], then torques.
 
     Args:
@@ -38,11 +39,6 @@ class StateFeedback:
         self._k = [tuple(gains[:, j].tolist()) for j in range(gains.shape[1])]
         self._z = [0.0, 0.0, 0.0]
         self._zr = [0.0, 0.0, 0.0]
-
-    @property
-    def to_torque(self) -> np.ndarray:
-        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
-        return np.array(self._to_torque)
 
     def reset(self) -> None:
         """Zero the integrators."""

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from quad3dof.control.base import TorqueMapped
 from quad3dof.control.linalg import matrix, positive, three
 
 
@@ -42,7 +43,7 @@ class PidGains:
             positive(self.u_max, "PidGains.u_max")
 
 
-class Pid:
+class Pid(TorqueMapped):
     """Three independent PIDs run at a fixed period.
 
     Args:
@@ -63,11 +64,6 @@ class Pid:
         self._z = [0.0, 0.0, 0.0]
         self._d = [0.0, 0.0, 0.0]
         self._first = True
-
-    @property
-    def to_torque(self) -> np.ndarray:
-        """(3, 3) map from accelerations [rad/s^2] to torques [N m] (a copy)."""
-        return np.array(self._to_torque)
 
     @property
     def derivative_alpha(self) -> float:
