@@ -27,7 +27,7 @@ import math
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import mujoco
 import mujoco.rollout
@@ -205,7 +205,7 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
 
 
 @contextlib.contextmanager
-def _divergence_warnings():
+def _divergence_warnings() -> Iterator[None]:
     """MuJoCo's divergence warnings ("Nan, Inf or huge value in ...": a candidate far from the
     optimum) kept from the terminal and from MUJOCO_LOG.TXT while candidates are replayed;
     `simulate` marks such a replay nan, which the residuals count as a miss.  Any other MuJoCo

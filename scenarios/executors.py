@@ -19,7 +19,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, Self
 
 from quad3dof import __version__
 from quad3dof.twin.errors import InputError
@@ -85,7 +85,20 @@ class Executor(Protocol):
         ...
 
 
-class LocalProcesses:
+class _Closing:
+    """A `with` block closes the executor (and whatever it started) also when the block fails."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class LocalProcesses(_Closing):
     """`jobs` processes on this machine (1: in this process); the pool lives until `close()` and
     serves every batch in between (a search's iterations)."""
 
@@ -106,12 +119,6 @@ class LocalProcesses:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
-
-    def __enter__(self) -> LocalProcesses:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def map_ordered(self, fn: Callable, items: Sequence, progress=None, should_stop=None) -> list:
         stop = should_stop or (lambda: False)
@@ -201,7 +208,7 @@ class _Quiet:
             logging.getLogger(n).setLevel(level)
 
 
-class DaskExecutor:
+class DaskExecutor(_Closing):
     """The workers of a Dask cluster: one task per item, the results gathered as they finish (so a
     scheduler lost later keeps them), a worker lost mid-task has its tasks re-run elsewhere.
 
@@ -281,12 +288,6 @@ class DaskExecutor:
         if self._quiet is not None:
             self._quiet.restore()
             self._quiet = None
-
-    def __enter__(self) -> DaskExecutor:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def _busy(self) -> str:
         """The workers running items now, of those connected."""

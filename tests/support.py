@@ -35,3 +35,12 @@ def pil_missing() -> str | None:
 
 #: skips a test that runs the firmware on simavr, with the reason, when the toolchain is missing
 needs_pil = pytest.mark.skipif(pil_missing() is not None, reason=pil_missing() or "")
+
+
+STEP_OUTPUTS = ("rpm", "rpm_unclipped", "torque_nm", "duty")
+
+
+def same_step(a, b, outputs: tuple[str, ...] = STEP_OUTPUTS) -> bool:
+    """Two steps of an exported chain (SIL, PIL, the float32 reference) equal bit for bit on these
+    outputs (float32 arrays)."""
+    return all(getattr(a, o).tobytes() == getattr(b, o).tobytes() for o in outputs)

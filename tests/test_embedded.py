@@ -20,7 +20,7 @@ from quad3dof.embedded.reference import Float32Chain
 from quad3dof.scenarios import loader, runner
 from quad3dof.twin.errors import InputError
 
-from support import needs_pil
+from support import needs_pil, same_step
 
 #: |SIL - Python float64| on the same measurements, per rotor command before the clip [rpm]:
 #: float32 carries 24 bits, so a 2000-6000 rpm command rounds at 1.2e-4 to 2.4e-4 rpm, and
@@ -51,8 +51,7 @@ class Tee:
 
     def command(self, k, y, ref):
         a, b = self.sil.step(y, ref), self.ref.step(y, ref)
-        same = all(x.tobytes() == z.tobytes() for x, z in ((a.rpm, b.rpm), (a.rpm_unclipped, b.rpm_unclipped),
-                                                          (a.torque_nm, b.torque_nm), (a.duty, b.duty)))
+        same = same_step(a, b)
         self.mismatches += not same
         py, _ = self.python.command(k, y, ref)
         self.worst_rpm = max(self.worst_rpm, float(np.abs(py - a.rpm_unclipped.astype(float)).max()))
@@ -212,8 +211,7 @@ class PilTee:
 
     def command(self, k, y, ref):
         a, b = self.pil.step(y, ref), self.sil.step(y, ref)
-        self.mismatches += not all(x.tobytes() == z.tobytes() for x, z in (
-            (a.rpm_unclipped, b.rpm_unclipped), (a.torque_nm, b.torque_nm), (a.duty, b.duty)))
+        self.mismatches += not same_step(a, b, ("rpm_unclipped", "torque_nm", "duty"))
         self.ticks += 1
         return a.rpm_unclipped.astype(float), a.torque_nm.astype(float)
 

@@ -18,7 +18,7 @@ from quad3dof.embedded import rig_logs, sil
 from quad3dof.embedded.reference import Float32Chain
 from quad3dof.identification import compare, rig_chain, workflow
 
-from support import needs_pil
+from support import needs_pil, same_step
 
 MANIFEST = Path(__file__).resolve().parent.parent.parent / "shared" / "rig-data" / "manifest.toml"
 RIG_FILE = Path(__file__).resolve().parent.parent / "models" / "rig.toml"
@@ -66,8 +66,7 @@ class Tee:
 
     def command(self, k, y, ref):
         a, b = self.cmd.step(y, ref), self.ref.step(y, ref)
-        self.mismatches += not all(x.tobytes() == z.tobytes() for x, z in (
-            (a.rpm, b.rpm), (a.rpm_unclipped, b.rpm_unclipped), (a.torque_nm, b.torque_nm), (a.duty, b.duty)))
+        self.mismatches += not same_step(a, b)
         sent = self.cmd.sent(k, a)
         py, _ = self.rig.command(k, y, ref)
         self.worst_rpm = max(self.worst_rpm, float(np.abs(py - sent[0]).max()))
@@ -180,8 +179,7 @@ def test_pil_rerun_equals_sil():
 
         def command(self, k, y, ref):
             a, b = self.cmd.step(y, ref), sils[0].step(y, ref)
-            counts["mismatches"] += not all(x.tobytes() == z.tobytes() for x, z in (
-                (a.rpm, b.rpm), (a.rpm_unclipped, b.rpm_unclipped), (a.torque_nm, b.torque_nm), (a.duty, b.duty)))
+            counts["mismatches"] += not same_step(a, b)
             counts["ticks"] += 1
             return self.cmd.sent(k, a)
 
