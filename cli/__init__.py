@@ -20,7 +20,6 @@ from pathlib import Path
 from quad3dof import __version__, scenarios
 from quad3dof.cli.common import (EXIT_BAD_INPUT, Parser, as_option, existing_file, finite_float, integer, seed)
 from quad3dof.control import registry
-from quad3dof.identification.terms import EXTRA_GROUPS
 from quad3dof.twin import faultkinds, variants
 from quad3dof.twin.errors import InputError
 
@@ -157,62 +156,38 @@ def _log_selection(p: argparse.ArgumentParser) -> None:
 
 
 def _add_identify(sub) -> None:
-    idp = sub.add_parser("identify", help="fit the Gamma model (and extras) to logs or to the twin (TRR least "
-                         "squares), or identify the MuJoCo twin itself (--model twin)")
+    idp = sub.add_parser("identify", help="identify the twin from open-loop logs (its MJCF terms replayed by MuJoCo "
+                         "itself, from generic priors); writes a rig file",
+                         description="Identify the twin's terms (inertia, rotor curves, lag, CG, friction) from the "
+                         "open-loop logs' windows: a regression on MuJoCo's inverse dynamics over a grid of thrust "
+                         "exponents and lags, then MuJoCo replays refined by least squares (docs/identification.md).")
     _log_selection(idp)
-    idp.add_argument("--model", choices=("gamma", "twin"),
-                     help="twin: the MJCF's own terms (thrust curve, CG vector, friction), replayed by MuJoCo "
-                          "itself over the open-loop windows; gamma: the paper's Gamma model (NLS-TRR) (default: "
-                          "gamma when a Gamma option is given: --twin, --extras, --params, --horizon, --fit, "
-                          "--max-nfev; else twin)")
+    idp.add_argument("--method", choices=("twin", "gamma"), default="twin",
+                     help="twin: the MJCF's own terms on MuJoCo; gamma: the paper's reduced Gamma model by NLS-TRR, "
+                          "written as the twin it describes")
     idp.add_argument("--validate", default="*OpenLoop/3DOF/*", metavar="GLOB",
-                     help="--model twin: logs whose file matches are held out and scored only ('none': fit all)")
-    idp.add_argument("--report", metavar="FILE.html",
-                     help="--model twin: also write an HTML report (fit per family, terms, every window's replay)")
+                     help="logs whose file matches are held out and scored only ('none': fit them all)")
     idp.add_argument("--starts", type=integer("--starts", 1), default=3,
-                     help="--model twin: least-squares starts (the prior, then seeded perturbations of it)")
-    idp.add_argument("--bootstrap", type=integer("--bootstrap", 0), default=0, metavar="N",
-                     help="--model twin: N run-level bootstrap resamples of the training windows, each refitted "
-                          "from the optimum; 5-95 %% intervals per term (default 0: none)")
-    idp.add_argument("--seed", type=seed, help="--model twin: seed of the starts and the bootstrap draws (default 0)")
-    idp.add_argument("--jobs", type=integer("--jobs", 1), default=1,
-                     help="--model twin: processes for the starts' screening and the bootstrap resamples (the "
-                          "same result for any value)")
-    _scheduler_option(idp, "starts' screening and the bootstrap resamples (--model twin)")
-    idp.add_argument("--extras", help=f"comma list of extra terms from {', '.join(EXTRA_GROUPS)} (default: none)")
-    idp.add_argument("--params", type=existing_file("--params", "a parameter TOML"),
-                     help="initial values (a FIT.toml or a [values] table; default: the model's)")
-    idp.add_argument("--twin", action="store_true", help="fit the twin's own Table 9 runs instead of logs")
-    idp.add_argument("--horizon", type=finite_float("--horizon", 0.0, high=3600.0),
-                     help="fit the S-second-ahead prediction from the measured state (multiple shooting) [s] "
-                          "(default: whole-window replays)")
-    idp.add_argument("--fit", help="comma list of the parameters to fit (default: every one the logs inform); the "
-                     "others stay at their start values")
-    idp.add_argument("--max-nfev", type=integer("--max-nfev", 1),
-                     help="Gamma model: residual evaluations per fit stage before it counts as unconverged "
-                          "(default 200)")
-    idp.add_argument("--variant", choices=variants.NAMES, help="with --twin: the variant that makes the runs "
-                     "(default ideal); otherwise the initial model (default nominal)")
-    idp.add_argument("--out", help="write the result TOML here (default: print only)")
-    idp.add_argument("--json", action="store_true", help="print the report as JSON")
+                     help="grid points of the regression that start the MuJoCo fit (the handbook values are one more)")
+    idp.add_argument("--report", metavar="FILE.html",
+                     help="also write an HTML report (fit per family, terms, every window's replay)")
+    idp.add_argument("--out", help="write the rig file (TOML) here (default: print only)")
+    idp.add_argument("--json", action="store_true", help="print the rig file's content as JSON")
     idp.set_defaults(command_module="identify", command="identify",
-                     fields={"horizon_s": "--horizon", "extras": "--extras", "fit": "--fit", "max_nfev": "--max-nfev",
-                             "twin": "--twin", "bootstrap": "--bootstrap", "resamples": "--bootstrap"})
-    cp = sub.add_parser("compare", help="replay logs on the identified model and score the match")
+                     fields={"method": "--method", "starts": "--starts", "train": "LOG or --manifest"})
+    cp = sub.add_parser("compare", help="replay logs on the identified twin and score the match",
+                        description="Replay open-loop logs' windows and re-run closed-loop logs (from motors-on, "
+                        "through the rig's own chain) on the twin of a rig file.")
     _log_selection(cp)
-    cp.add_argument("--params", required=True, type=_named_or_file("--params", ("paper", "authors"), "a FIT.toml"),
-                    help="a FIT.toml from quad3dof identify, or paper (Table 10) or authors (their A/B/C constants)")
-    cp.add_argument("--model", choices=("gamma", "twin"), default="gamma",
-                    help="the Gamma model or the MuJoCo twin calibrated from the parameters")
-    cp.add_argument("--horizon", type=finite_float("--horizon", 0.0, high=3600.0),
-                    help="also score the prediction restarted from the log's state every S seconds [s]")
-    cp.add_argument("--out", help="output folder for compare.json and compare.rrd (default: print only)")
+    cp.add_argument("--params", type=existing_file("--params", "a rig file from quad3dof identify"),
+                    metavar="RIG.toml", help="the identified rig (default: the shipped models/rig.toml)")
+    cp.add_argument("--out", help="output folder for compare.json, compare.rrd and png/ (default: print only)")
     cp.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
     cp.add_argument("--json", action="store_true", help="print the result as JSON")
     cp.add_argument("--impl", choices=("python", "sil", "pil"), default="python",
                     help="the closed-loop logs' chain: the Python rig chain, or that chain exported as C compiled for "
                          "this machine (sil) or for the ATmega2560 on simavr at 16 MHz (pil)")
-    cp.set_defaults(command_module="identify", command="compare", fields={"horizon_s": "--horizon"})
+    cp.set_defaults(command_module="identify", command="compare", fields={})
     cv = sub.add_parser("convert", help="write a described .mat log in the CSV rig-log schema")
     cv.add_argument("log", nargs="?", type=existing_file("LOG", "a .mat log"), help="the .mat file")
     cv.add_argument("--describe", type=existing_file("--describe", "a manifest TOML"),

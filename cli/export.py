@@ -7,7 +7,7 @@ from pathlib import Path
 from quad3dof.cli.common import EXIT_OK
 from quad3dof.control import designs
 from quad3dof.embedded import chain as chainlib, package
-from quad3dof.identification import params
+from quad3dof.identification import rigfile
 from quad3dof.tuning import tune
 from quad3dof.twin import calibration, model
 from quad3dof.twin.errors import InputError
@@ -30,7 +30,7 @@ def design_for(args, controller: str | None = None):
             cal = calibration.load(args.params)
             source.append(f"identified rig {args.params} (its terms and mixer constants)")
         else:
-            gammas = params.design_model_file(args.params)
+            gammas = rigfile.design_model(args.params)
             source.append(f"design model: the Gamma fit {args.params}")
     rig = model.build(args.variant, path=args.model_path, parameters=cal)
     d = designs.design(controller, rig, args.rate, preset=preset, gammas=gammas, weights=weights)

@@ -51,3 +51,32 @@ class Progress:
             self.stream.write("\n")
             self.stream.flush()
             self._open = False
+
+
+class StageProgress:
+    """Callable progress(stage, evaluations, best_cost) for an identification: a line on stderr at
+    each new stage and at least every `every_s` seconds, on a terminal or not.
+
+    Args:
+        what: the command ("identify").
+        stream: where to write (stderr).
+        every_s: the longest silence [s].
+    """
+
+    def __init__(self, what: str, stream: TextIO | None = None, every_s: float = LINE_EVERY_S) -> None:
+        self.what = what
+        self.stream = stream if stream is not None else sys.stderr
+        self.every_s = every_s
+        self._t0 = time.monotonic()
+        self._last = -float("inf")
+        self._stage = ""
+
+    def __call__(self, stage: str, evaluations: int, best_cost: float) -> None:
+        now = time.monotonic()
+        if stage == self._stage and now - self._last < self.every_s:
+            return
+        self._stage, self._last = stage, now
+        cost = f", best cost {best_cost:.5g}" if best_cost == best_cost else ""
+        self.stream.write(f"quad3dof: {self.what}: {stage}, {evaluations} evaluations{cost} "
+                          f"({now - self._t0:.0f} s)\n")
+        self.stream.flush()

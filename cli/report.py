@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quad3dof.identification import scores, twin_fit  # noqa: E402
+from quad3dof.identification import fit, replay, rigfile, scores  # noqa: E402
 from quad3dof.identification.windows import Window  # noqa: E402
 from quad3dof.twin import outputs  # noqa: E402
 from quad3dof.twin.variants import AXES  # noqa: E402
@@ -27,29 +27,31 @@ from quad3dof.twin.variants import AXES  # noqa: E402
 AXIS_COLOURS = {"roll": "#d62728", "pitch": "#2ca02c", "yaw": "#1f77b4"}
 STYLE = """body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;margin:1em 0}
 td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td.l{text-align:left}
-.grid{display:flex;flex-wrap:wrap;gap:8px}.grid figure{margin:0;width:380px}figcaption{font-size:12px}"""
+.grid{display:flex;flex-wrap:wrap;gap:10px}.grid figure{margin:0;width:560px}figcaption{font-size:13px}"""
 
 
 def _png(fig) -> str:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, metadata={"Software": None})
+    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
-def _window_plot(w: Window, predicted: np.ndarray, fit: dict[str, float]) -> str:
-    fig, ax = plt.subplots(figsize=(4.8, 2.6))
+def _window_plot(w: Window, predicted: np.ndarray, fit_percent: dict[str, float]) -> str:
+    """One panel per free axis, each on its own scale: the log black, the twin in the axis's colour."""
+    free = [j for j, a in enumerate(AXES) if a in w.log.free]
+    fig, axes = plt.subplots(len(free), 1, figsize=(5.6, 1.2 + 1.5 * len(free)), sharex=True, squeeze=False)
     t = w.log.t_s[w.start:w.stop] - w.log.t_s[w.start]
-    for j, axis in enumerate(AXES):
-        if axis in w.log.free:
-            c = AXIS_COLOURS[axis]
-            ax.plot(t, np.degrees(w.log.attitude[w.start:w.stop, j]), color="black", lw=2.2,
-                    label=f"{axis} log")
-            ax.plot(t, np.degrees(predicted[:, j]), color=c, lw=1.4, label=f"{axis} twin ({fit[axis]:.0f} %)")
-    ax.set_xlabel("time from the window start [s]")
-    ax.set_ylabel("angle [deg]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    for ax, j in zip(axes[:, 0], free):
+        axis = AXES[j]
+        ax.plot(t, np.degrees(w.log.attitude[w.start:w.stop, j]), color="black", lw=2.2, label="log")
+        ax.plot(t, np.degrees(predicted[:, j]), color=AXIS_COLOURS[axis], lw=1.6,
+                label=f"twin ({fit_percent.get(axis, math.nan):.0f} %)")
+        ax.set_ylabel(f"{axis} [deg]", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=9, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+        ax.tick_params(labelsize=9)
+    axes[-1, 0].set_xlabel("time from the window's start [s]", fontsize=10)
     fig.tight_layout()
     return _png(fig)
 
@@ -61,26 +63,25 @@ def _family_table(title: str, fams: dict[str, dict[str, float]]) -> str:
             + f"</tr>{rows}</table>")
 
 
-def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], title: str) -> None:
-    """Write the report of a twin identification (atomically)."""
-    pred_t = twin_fit.simulate(result.train, [result.parameters], result.timestep_s)[0]
-    pred_v = twin_fit.simulate(result.validate, [result.parameters], result.timestep_s)[0] if result.validate else []
-    boot = result.bootstrap
-
-    def _span(name: str) -> str:
-        span = boot.interval(name) if boot is not None else None
-        return f"[{span[0]:.4g}, {span[1]:.4g}]" if span else ""
-
-    terms = "".join(f"<tr><td class='l'>{e.name}</td><td>{e.value:.6g}</td>"
-                    f"<td>{'held at prior' if e.held else f'+-{e.ci95:.3g}'}</td><td>{_span(e.name)}</td>"
-                    f"<td class='l'>{e.unit}</td><td class='l'>{html.escape(e.reason)}</td></tr>"
-                    for e in result.terms)
+def write(path, result: fit.Identification, skipped: Sequence[tuple[str, str]], title: str) -> None:
+    """Write the report of an identification (atomically)."""
+    pred_t = replay.simulate(result.train, [result.parameters], result.timestep_s)[0]
+    pred_v = replay.simulate(result.validate, [result.parameters], result.timestep_s)[0] if result.validate else []
+    share = "prior share" if result.method == "twin" else "prior share (no prior: NLS)"
+    terms = "".join(f"<tr><td class='l'>{e.name}</td><td>{e.value:.6g}</td><td>[{e.low:.4g}, {e.high:.4g}]</td>"
+                    f"<td class='l'>{e.unit}</td><td>{e.prior_share:.2f}</td>"
+                    f"<td class='l'>{html.escape(e.reason)}</td></tr>" for e in result.estimates)
+    g = rigfile.gamma_of(result).as_dict()
+    gamma_row = "".join(f"<td>{v:.5g}</td>" for v in g.values())
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
              f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>",
-             f"<p>{len(result.train)} training and {len(result.validate)} validation windows; "
-             f"{result.nfev} evaluations in {result.elapsed_s:.1f} s; weighted cost {result.cost:.5g}; physics step "
-             f"{result.timestep_s * 1000:g} ms. NRMSE fit = 100 (1 - |y - y_hat| / |y - mean(y)|) per free axis."
-             "</p>",
+             f"<p>Method {result.method}: {len(result.train)} training and {len(result.validate)} validation windows; "
+             f"{result.nfev} evaluations in {result.elapsed_s:.1f} s ("
+             + ", ".join(f"{k} {v:.1f} s" for k, v in result.stage_s.items())
+             + f"); weighted cost {result.cost:.5g}; physics step {result.timestep_s * 1000:g} ms. NRMSE fit = "
+             "100 (1 - |y - y_hat| / |y - mean(y)|) per free axis, each window replayed whole from its start.</p>",
+             "<p>Starts: " + "; ".join(f"{html.escape(st.origin)}: cost {st.cost0:.4g} -> {st.cost:.4g}"
+                                       for st in result.starts) + "</p>",
              _family_table("Training fit per family (mean NRMSE fit)", scores.family_means(result.train,
                                                                                                result.scores_train))]
     if result.validate:
@@ -91,11 +92,10 @@ def write(path, result: twin_fit.TwinFit, skipped: Sequence[tuple[str, str]], ti
                  f"{html.escape(scores.moving_score(result.scores_train).text())}"
                  + (f"; validation, {html.escape(scores.moving_score(result.scores_validate).text())}"
                     if result.validate else "") + ".</p>")
-    boot_head = (f"bootstrap 5-95 % ({boot.resamples} resamples, seed {boot.seed})" if boot is not None
-                 else "bootstrap 5-95 % (not run: --bootstrap N)")
-    parts.append("<h3>Identified terms</h3><table><tr><th>term</th><th>value</th><th>95 % (Gauss-Newton)</th>"
-                 f"<th>{boot_head}</th><th>unit</th><th>not identifiable on its own because (held: held at its "
-                 f"prior)</th></tr>{terms}</table>")
+    parts.append("<h3>Identified terms</h3><table><tr><th>term</th><th>value</th><th>95 % interval</th><th>unit</th>"
+                 f"<th>{share}</th><th>held by its prior because</th></tr>{terms}</table>")
+    parts.append("<h3>Gamma of the identified twin (its reduced model; gains --gammas FILE)</h3><table><tr>"
+                 + "".join(f"<th>{k}</th>" for k in g) + f"</tr><tr>{gamma_row}</tr></table>")
     for label, ws, preds, scored in (("Training windows", result.train, pred_t, result.scores_train),
                                      ("Validation windows", result.validate, pred_v, result.scores_validate)):
         if not ws:

@@ -11,7 +11,7 @@ from quad3dof.cli import plots, recording
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, LONG_RUN_S, check_out, versions, versions_md
 from quad3dof.cli.interrupt import StopRequest
 from quad3dof.cli.progress import Progress
-from quad3dof.identification import params
+from quad3dof.identification import rigfile
 from quad3dof.scenarios import comparison, executors, loader, replay as replay_lib, runner
 from quad3dof.tuning import tune
 from quad3dof.twin import calibration, logio, outputs
@@ -134,7 +134,7 @@ def run(args) -> int:
         controller, weights = tune.load_gains(args.gains)
         if args.controller and args.controller != controller:
             raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
-    gammas = args.gammas if args.gammas in ("model", "paper") else params.design_model_file(args.gammas)
+    gammas = args.gammas if args.gammas in ("model", "paper") else rigfile.design_model(args.gammas)
     rig_file = calibration.load(args.params) if args.params else None
     if rig_file is not None and (args.variant or sc.variant) not in ("nominal", "handbook", "roll", "pitch", "yaw",
                                                                      "roll-pitch"):

@@ -2,8 +2,8 @@
 log and the model on one time axis, for the recording (`recording.write_compare`) and the
 PNGs (`plots.compare_png`) alike.
 
-Open-loop logs are shown over the window the model replayed (time from the window's start),
-closed-loop logs over the whole re-run (time from the log's first row).
+Open-loop logs are shown over the window the twin replayed (time from the window's start),
+closed-loop logs over the re-run (time from motors-on, where it starts).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class CompareTrace:
         source: the log's source (file and manifest).
         kind: "open loop" (the log's rotor commands replayed) or "closed loop" (the rig's
             controller chain re-run on the twin).
-        model: the model's name in the series ("twin" or "gamma").
+        model: the model's name in the series ("twin").
         free: the free axes of the log.
         t_s: time from the span's start (n,) [s].
         start_s: the span's start in the log's own time [s].
@@ -126,24 +126,23 @@ def _locked_zero(attitude: np.ndarray, free: tuple[str, ...]) -> np.ndarray:
     return out
 
 
-def traces(replayed: Sequence, preds: Sequence, model: str, open_scores: Sequence = (), runs: Sequence = (),
+def traces(windows: Sequence, preds: Sequence, open_scores: Sequence = (), runs: Sequence = (),
            closed_scores: Sequence = ()) -> list[CompareTrace]:
     """Every compared log as a trace: the open-loop replays first, then the closed-loop re-runs.
 
     Args:
-        replayed: the open-loop logs, their window set to the replayed rows.
-        preds: the model's angles per replayed log (window rows, >= 3 columns) [rad].
-        model: the open-loop model's name ("twin" or "gamma").
-        open_scores: the replays' `LogScore`s, in the order of replayed.
-        runs: the closed-loop re-runs (`identification.compare.ClosedLoopRun`).
+        windows: the open-loop windows replayed (`identification.windows.Window`).
+        preds: the twin's angles over each window (rows, >= 3 columns) [rad].
+        open_scores: the replays' `LogScore`s, in the order of windows.
+        runs: the closed-loop re-runs (`identification.compare.ClosedLoopRun`), from motors-on.
         closed_scores: their `ClosedLoopScore`s, in the order of runs.
     """
     rows = []
-    for k, (lg, pr) in enumerate(zip(replayed, preds)):
-        a, b = lg.window
+    for k, (w, pr) in enumerate(zip(windows, preds)):
+        lg, a, b = w.log, w.start, w.stop
         sc = open_scores[k] if k < len(open_scores) else None
         t = lg.t_s[a:b]
-        rows.append(dict(title=_title(lg.source), source=lg.source, kind="open loop", model=model, free=lg.free,
+        rows.append(dict(title=_title(lg.source), source=lg.source, kind="open loop", model="twin", free=lg.free,
                          t_s=t - t[0], start_s=float(t[0]), log_rad=_locked_zero(lg.attitude[a:b], lg.free),
                          model_rad=_locked_zero(np.asarray(pr), lg.free),
                          log_rotor_rpm=None if lg.omega_rpm is None else lg.omega_rpm[a:b],
@@ -151,19 +150,18 @@ def traces(replayed: Sequence, preds: Sequence, model: str, open_scores: Sequenc
                          motors_on_s=lg.motors_on_s - t[0] if lg.motors_on_s > t[0] else None,
                          fit_percent=dict(sc.fit_percent) if sc else {}, rmse_deg=dict(sc.rmse_deg) if sc else {}))
     for k, run in enumerate(runs):
-        lg, traj = run.log, run.trajectory
-        n = min(len(traj.t_s), len(lg.t_s))
+        lg, traj, a = run.log, run.trajectory, run.first_row
+        n = min(len(traj.t_s), len(lg.t_s) - a)
         if n == 0:  # diverged on its first tick: its score says so, there is nothing to draw
             continue
         sc = closed_scores[k] if k < len(closed_scores) else None
-        t = lg.t_s[:n]
+        t = lg.t_s[a:a + n]
         rows.append(dict(title=_title(lg.source), source=lg.source, kind="closed loop", model="twin", free=lg.free,
-                         t_s=t - t[0], start_s=float(t[0]), log_rad=_locked_zero(lg.attitude[:n], lg.free),
+                         t_s=t - t[0], start_s=float(t[0]), log_rad=_locked_zero(lg.attitude[a:a + n], lg.free),
                          model_rad=_locked_zero(traj.state[:n], lg.free),
-                         log_rotor_rpm=None if lg.omega_rpm is None else lg.omega_rpm[:n],
+                         log_rotor_rpm=None if lg.omega_rpm is None else lg.omega_rpm[a:a + n],
                          model_rotor_rpm=np.asarray(traj.omega_cmd_rpm[:n], dtype=float),
-                         motors_on_s=lg.motors_on_s - t[0] if lg.motors_on_s > t[0] else None,
-                         fit_percent=dict(sc.score.fit_percent) if sc else {},
+                         motors_on_s=0.0, fit_percent=dict(sc.score.fit_percent) if sc else {},
                          rmse_deg=dict(sc.score.rmse_deg) if sc else {}, status=sc.status if sc else ""))
     names = _unique([_stem(r["source"]) for r in rows])
     return [CompareTrace(name=nm, **r) for nm, r in zip(names, rows)]

@@ -1,473 +1,501 @@
-"""Joint nonlinear least squares over logs (paper eq. 19), trust-region reflective.
+"""The identification of the twin: its terms (`identification.terms`) from open-loop windows.
 
-The residual stacks, for every log and free axis over its fit window, the angle error
-[rad] and the rate error weighted by RATE_WEIGHT_S [s].  The Jacobian comes from forward
-differences evaluated as one batch of simulations.  The result reports each parameter
-with a 95 % interval from the Jacobian, the correlations, whether it sits on a bound, and
-whether the logs identify it; an unconverged fit raises FitError.
+Three stages, none of which needs a start value from anywhere but the MJCF:
+
+1. regression (`identification.regression`): the equation error on MuJoCo's inverse dynamics,
+   a linear least-squares problem per (thrust exponent, motor lag) on a grid, with the generic
+   prior as extra rows: global in the two nonlinear terms, convex in the rest;
+2. screening: the best grid points that differ in exponent or lag (and the handbook values
+   themselves) each start the output-error fit for a few evaluations, on MuJoCo;
+3. refinement: the best screened start goes on to convergence.
+
+The output error is the twin's own open-loop replay (`identification.replay`, MuJoCo through
+`mujoco.rollout`) of each window in segments of the horizon (`windows.segments`) against the
+logged angles, weighted per window and axis by 1 / (REL_ERROR max(std(y), 5 deg)) and by
+sqrt(dt / CORRELATION_S) per row (errors correlate over about CORRELATION_S, so that many rows
+count as one), plus the prior's residuals (`terms.Prior.residuals`).  The result is the
+posterior mode; a term the windows do not inform stays near its prior and says so
+(`Estimate.prior_share`).  `scipy.optimize.least_squares(method="trf")` minimises it in the
+terms' fitted coordinates (log for positive terms), the Jacobian by forward differences
+evaluated as one batched rollout.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from quad3dof.identification import model as im
-from quad3dof.identification.logs import Log
+from quad3dof.identification import regression, replay, scores, terms as T, windows as W
+from quad3dof.identification.scores import LogScore
+from quad3dof.identification.windows import Window
+from quad3dof.twin.calibration import RigParameters
+from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import Gamma
-from quad3dof.twin.model import AXES
-from quad3dof.twin.units import rpm_to_rad_s
 
-RATE_WEIGHT_S = 0.1  # rate residuals [rad/s] are worth 0.1 s of angle [rad]
+#: the physics step of the fit's replays (and of the identified twin) [s]
+TIMESTEP_S = 0.005
+#: the weighted error scale: 5 % of a window's spread per axis
+REL_ERROR = 0.05
+#: rows within this much time count as one measurement of the replay error [s]
+CORRELATION_S = 0.1
+#: a replay that diverged counts as this many error scales per row
+DIVERGED = 10.0
+#: the stage names, in order
+STAGES = ("regression", "screening", "refinement", "scores")
 
-# which Gamma entries a set of free axes can inform (Table 9's scenarios)
-INFORMED = {
-    "roll": ("G3",), "pitch": ("G8",), "yaw": ("G11",),
-    ("roll", "pitch"): ("G1", "G5", "G7", "G9"),
-    ("roll", "pitch", "yaw"): ("G2", "G4", "G6", "G10"),
-}
-EXTRA_AXES = {"k_roll": "roll", "k_pitch": "pitch", "c_roll": "roll", "c_pitch": "pitch", "c_yaw": "yaw",
-              "f_roll": "roll", "f_pitch": "pitch", "f_yaw": "yaw", "tau_motor": None}
-
-
-INPUT_GAIN = {"roll": "G3", "pitch": "G8", "yaw": "G11"}
-INIT_ROWS = 15  # rows of a single-axis log used for the initial input-gain estimate
-
-
-def initial_input_gains(logs: list[Log], c: im.Constants) -> dict[str, float]:
-    """Initial G3, G8, G11 from single-axis logs: the early angular acceleration (a quadratic
-    fit over the first INIT_ROWS rows of the window) over the torque of the commands.
-
-    A start near the data keeps the first replays from running into gimbal lock, where the
-    residual is flat and the optimizer cannot move.
-    """
-    est: dict[str, list[float]] = {}
-    for lg in logs:
-        if len(lg.free) != 1 or lg.omega_rpm is None:
-            continue
-        axis = lg.free[0]
-        j = AXES.index(axis)
-        a, b = lg.window
-        n = min(INIT_ROWS, b - a)
-        if n < 5:
-            continue
-        t = lg.t_s[a:a + n] - lg.t_s[a]
-        acc = 2.0 * np.polyfit(t, lg.attitude[a:a + n, j], 2)[0]
-        w2 = rpm_to_rad_s(lg.omega_rpm[a]) ** 2
-        torque = {"roll": c.b * c.d_cg * (w2[1] - w2[3]), "pitch": c.b * c.d_cg * (w2[0] - w2[2]),
-                  "yaw": c.d * (w2[0] - w2[1] + w2[2] - w2[3])}[axis]
-        if abs(torque) > 0 and acc / torque > 0:
-            est.setdefault(INPUT_GAIN[axis], []).append(acc / torque)
-    return {k: float(np.median(v)) for k, v in est.items()}
-
-
-class FitError(RuntimeError):
-    """The fit did not converge, or nothing is identifiable."""
-
-
-MIN_WINDOW_ROWS = 10
-
-
-def unusable_reason(log: Log) -> str | None:
-    """Why a log cannot be fitted (None when it can)."""
-    if log.omega_rpm is None:
-        return "no rotor commands"
-    n = log.window[1] - log.window[0]
-    if n < MIN_WINDOW_ROWS:
-        return (f"its fit window holds {n} rows of free motion, fewer than {MIN_WINDOW_ROWS} (it rests on or "
-                "bounces off a stop)")
-    return None
-
-
-def usable(logs: list[Log]) -> list[Log]:
-    """Logs whose fit window holds free motion (at least MIN_WINDOW_ROWS rows between the stops)."""
-    ok = [lg for lg in logs if lg.window[1] - lg.window[0] >= MIN_WINDOW_ROWS]
-    if not ok:
-        raise FitError("no log has free motion to fit (every window is shorter than "
-                       f"{MIN_WINDOW_ROWS} rows: resting on or bouncing off a stop)")
-    return ok
-
-
-def parameters_for(logs: list[Log], extras: tuple[str, ...]) -> tuple[str, ...]:
-    """The parameters the logs can inform: Gamma entries by free axes, extras of free axes."""
-    names: list[str] = []
-    free_sets = {lg.free for lg in logs}
-    # a set's order follows the string hashes, which change from run to run: sort fully, or
-    # the parameter order (and with it the optimizer's rounding) differs between runs
-    for fs in sorted(free_sets, key=lambda fs: (len(fs), [AXES.index(a) for a in fs])):
-        for a in fs:
-            names += INFORMED[a]
-        if {"roll", "pitch"} <= set(fs):
-            names += INFORMED[("roll", "pitch")]
-        if len(fs) == 3:
-            names += INFORMED[("roll", "pitch", "yaw")]
-    freed = set().union(*free_sets)
-    for group in extras:
-        for n in im.EXTRA_GROUPS[group]:
-            if EXTRA_AXES[n] is None or EXTRA_AXES[n] in freed:
-                names.append(n)
-    seen = []
-    for n in names:
-        if n not in seen:
-            seen.append(n)
-    return tuple(seen)
-
-
-def bounds_for(name: str, x0: float) -> tuple[float, float]:
-    """Search bounds: inverse inertias within x0/20..x0*20, small coefficients +-(10|x0| + 1)."""
-    if name in ("G3", "G8", "G11"):
-        return x0 / 20.0, x0 * 20.0
-    if name == "tau_motor":
-        return 0.0, 0.5
-    if name.startswith(("c_", "f_")):
-        return 0.0, 50.0
-    if name.startswith("k_"):
-        return -50.0, 50.0
-    span = 10.0 * abs(x0) + 1.0
-    return x0 - span, x0 + span
+Progress = Callable[[str, int, float], None]
 
 
 @dataclasses.dataclass(frozen=True)
-class Parameter:
-    """One fitted parameter."""
-
-    name: str
-    value: float
-    ci95: float
-    unit: str
-    at_bound: bool
-    identifiable: bool
-    initial: float
-    reason: str = ""  # why it is not identifiable on its own ("" when it is)
-
-
-@dataclasses.dataclass(frozen=True)
-class FitResult:
-    """Attributes:
-        parameters: the fitted ones.
-        fixed: every other model value (the Gamma not informed, extras off, b, d, d_cg).
-        correlation: (P, P) correlation matrix of the estimates.
-        per_log: for each log, per free axis: NRMSE fit [%] and RMSE [deg] of the angle.
-        cost: final 0.5 * sum(residual^2).
-        nfev: residual evaluations; njev: Jacobian evaluations.
-        message: the optimizer's message.
-        b_fixed: the thrust factor held fixed [N s^2/rad^2] and where it came from.
-    """
-
-    parameters: tuple[Parameter, ...]
-    fixed: dict
-    correlation: np.ndarray
-    per_log: list[LogScore]
-    cost: float
-    nfev: int
-    njev: int
-    message: str
-    b_fixed: tuple[float, str]
-    skipped: tuple[tuple[str, str], ...] = ()  # (log, why) of the logs left out
-
-    def values(self) -> dict[str, float]:
-        """Every model value, fitted ones included."""
-        out = dict(self.fixed)
-        out.update({p.name: p.value for p in self.parameters})
-        return out
-
-
-def _residuals(batch: im.Batch, traj: np.ndarray) -> np.ndarray:
-    """(B, M) residuals for trajectories (B, L, N, 6)."""
-    parts = []
-    for i, lg in enumerate(batch.logs):
-        a, b = lg.window
-        n = b - a
-        for j, axis in enumerate(AXES):
-            if axis not in lg.free:
-                continue
-            parts.append(traj[:, i, 1:n, j] - lg.attitude[a + 1:b, j])
-            parts.append(RATE_WEIGHT_S * (traj[:, i, 1:n, 3 + j] - lg.rates[a + 1:b, j]))
-    return np.concatenate(parts, axis=1)
-
-
-@dataclasses.dataclass(frozen=True)
-class Targets:
-    """`_residuals` as one gather: for a batch, the flat (L, N, 6) indices of the simulated
-    values the residual compares, the measured values and the weights (1 for angles,
-    RATE_WEIGHT_S for rates), in `_residuals`' order; the same numbers, without a Python
-    loop over logs and axes per evaluation."""
-
-    index: np.ndarray
-    measured: np.ndarray
-    weight: np.ndarray
-    log_of: np.ndarray  # the log of each residual
-
-    @classmethod
-    def of(cls, batch: im.Batch) -> Targets:
-        nmax = batch.omega_rad_s.shape[1]
-        index, measured, weight, log_of = [], [], [], []
-        for i, lg in enumerate(batch.logs):
-            a, b = lg.window
-            rows = np.arange(1, b - a)
-            for j, axis in enumerate(AXES):
-                if axis not in lg.free:
-                    continue
-                for col, data, w in ((j, lg.attitude[a + 1:b, j], 1.0), (3 + j, lg.rates[a + 1:b, j], RATE_WEIGHT_S)):
-                    index.append((i * nmax + rows) * 6 + col)
-                    measured.append(data)
-                    weight.append(np.full(len(rows), w))
-                    log_of.append(np.full(len(rows), i))
-        return cls(np.concatenate(index), np.concatenate(measured), np.concatenate(weight), np.concatenate(log_of))
-
-    def residuals(self, traj: np.ndarray) -> np.ndarray:
-        """(B, M) residuals for trajectories (B, L, N, 6), NaN replaced by 10 (as the fit does)."""
-        res = (traj.reshape(len(traj), -1)[:, self.index] - self.measured) * self.weight
-        return np.nan_to_num(res, nan=10.0, copy=False)
-
-
-def nrmse_fit(measured: np.ndarray, model: np.ndarray) -> float:
-    """The "compare" fit of system identification: 100 (1 - |y - y_hat| / |y - mean(y)|) [%]."""
-    den = np.linalg.norm(measured - measured.mean())
-    return float(100.0 * (1.0 - np.linalg.norm(measured - model) / den)) if den > 0 else float("nan")
-
-
-@dataclasses.dataclass(frozen=True)
-class LogScore:
-    """How a model's angles match a log over a row range, per free axis.
+class Options:
+    """How to fit.
 
     Attributes:
-        path: the log.
-        window_s: first and last time of the range [s].
-        fit_percent: NRMSE fit, 100 (1 - |y - y_hat| / |y - mean(y)|) [%].
-        rmse_deg: RMSE of the angle [deg].
-        peak_deg: largest |error| of the angle [deg].
-        travel_deg: how far the logged angle moves over the range, max - min [deg].
+        timestep_s: MuJoCo's step in the replays [s].
+        horizon_s: the replay horizon: the first this much of each window is fitted (None: whole) [s].
+        starts: how many grid points of the regression start the output-error fit (the handbook
+            values are one more).
+        screen_nfev: evaluations each start gets before the best goes on.
+        max_nfev: evaluations of the refinement.
+        nthread: MuJoCo rollout threads.
+        fd_step: forward-difference step in each term's fitted coordinate, times its prior sd.
+        tol: least_squares' xtol and ftol.
     """
 
-    path: str
-    window_s: tuple[float, float]
-    fit_percent: dict[str, float]
-    rmse_deg: dict[str, float]
-    peak_deg: dict[str, float]
-    travel_deg: dict[str, float] = dataclasses.field(default_factory=dict)
+    timestep_s: float = TIMESTEP_S
+    horizon_s: float | None = W.HORIZON_S
+    starts: int = 3
+    screen_nfev: int = 4
+    max_nfev: int = 40
+    nthread: int = 2
+    fd_step: float = 0.02
+    tol: float = 1e-5
+
+    def __post_init__(self) -> None:
+        if not 0 < self.timestep_s <= 0.01:
+            raise InputError("timestep_s", "a physics step in (0, 0.01] s", self.timestep_s)
+        if self.horizon_s is not None and not self.horizon_s > 0:
+            raise InputError("horizon_s", "a horizon > 0 s (or none)", self.horizon_s)
+        for name in ("starts", "max_nfev", "nthread"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(name, "an integer >= 1", v)
+        if isinstance(self.screen_nfev, bool) or not isinstance(self.screen_nfev, int) or self.screen_nfev < 0:
+            raise InputError("screen_nfev", "an integer >= 0", self.screen_nfev)
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """One term of the identified twin.
+
+    Attributes:
+        name, unit: the term; value: its posterior mode [unit].
+        low, high: its 95 % interval [unit] (Gauss-Newton, in the fitted coordinate).
+        prior_share: posterior sd over prior sd (fitted coordinate): near 1 the windows did not
+            inform the term and its prior holds it; near 0 the data pin it.
+        correlated_with: the term it correlates with most, and the correlation.
+    """
+
+    name: str
+    unit: str
+    value: float
+    low: float
+    high: float
+    prior_share: float
+    correlated_with: tuple[str, float]
+
+    #: above this prior share a term is reported as held by its prior
+    PRIOR_HELD = 0.7
+
+    @property
+    def held_by_prior(self) -> bool:
+        return self.prior_share > self.PRIOR_HELD
+
+    @property
+    def reason(self) -> str:
+        """Why the term is not set by the data ("" when it is)."""
+        if self.held_by_prior:
+            return (f"the windows hardly inform it: its interval is {100 * self.prior_share:.0f} % of the prior's, "
+                    f"so the prior holds it")
+        return ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Start:
+    """One start of the output-error fit.
+
+    Attributes:
+        origin: where it came from ("regression n=2.4 tau=0.03 s", "handbook").
+        cost0: its cost before fitting; cost: after screening (or refinement for the best).
+        x: its term values after screening [TERMS order].
+    """
+
+    origin: str
+    cost0: float
+    cost: float
+    x: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Identification:
+    """An identified twin: the one result of `identify`.
+
+    Attributes:
+        parameters: the identified MJCF terms (with the anchor and the stops).
+        method: how it was found ("twin": this module; "gamma": the paper's reduced model).
+        timestep_s: the physics step it was fitted at [s] (the twin runs at it).
+        estimates: every term (TERMS order).
+        train, validate: the windows fitted and the windows only scored.
+        scores_train, scores_validate: their whole-window replays' scores.
+        cost: the final weighted cost (data and prior); nfev: residual evaluations in all.
+        starts: the output-error starts, in the order screened; regression: the grid stage.
+        stage_s: wall time of each stage [s].
+        gamma: the reduced model fitted (method "gamma"; None: compute it from the twin, `gamma.of_rig`).
+        reduced_scores: that reduced model's own replays of the training windows (method "gamma").
+    """
+
+    parameters: RigParameters
+    method: str
+    timestep_s: float
+    estimates: tuple[Estimate, ...]
+    train: tuple[Window, ...]
+    validate: tuple[Window, ...]
+    scores_train: tuple[LogScore, ...]
+    scores_validate: tuple[LogScore, ...]
+    cost: float
+    nfev: int
+    starts: tuple[Start, ...]
+    regression: regression.Regression | None
+    stage_s: dict[str, float]
+    gamma: Gamma | None = None
+    reduced_scores: tuple[LogScore, ...] = ()
+
+    @property
+    def elapsed_s(self) -> float:
+        return float(sum(self.stage_s.values()))
+
+    def estimate(self, name: str) -> Estimate:
+        for e in self.estimates:
+            if e.name == name:
+                return e
+        raise InputError("term", f"one of {', '.join(T.NAMES)}", name)
+
+
+def weights(w: Window) -> np.ndarray:
+    """(3,) residual weight per row of a window's axis (0 on a locked axis; see the module docstring)."""
+    y = w.log.attitude[w.start:w.stop]
+    floor = math.radians(W.WEIGHT_FLOOR_DEG)
+    per_row = math.sqrt(w.log.sample_time_s / CORRELATION_S)
+    return np.where(w.free_mask, per_row / (REL_ERROR * np.maximum(y.std(axis=0), floor)), 0.0)
+
+
+def start_rate_sd(w: Window) -> float:
+    """The uncertainty of a replay's start rates [rad/s]: the rates' noise (their scatter about a
+    local quadratic) through the start's 5-row quadratic (x 0.7), with the gyro bias's 0.05 deg/s."""
+    lg = w.log
+    n = min(len(lg.t_s) - (1 - len(lg.t_s) % 2), 9)
+    if n < 5:
+        return math.radians(0.5)
+    from scipy.signal import savgol_filter
+
+    rates = lg.rates[:, w.free_mask] if w.free_mask.any() else lg.rates
+    noise = float(np.std(rates - savgol_filter(rates, n, 2, axis=0, mode="interp")))
+    return math.hypot(0.7 * noise, math.radians(START_BIAS_DPS))
+
+
+#: the gyro bias left after synchronisation, in a start rate's uncertainty [deg/s]
+START_BIAS_DPS = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """The output-error problem: segments of the training windows, their weights, the prior, and
+    the segments' start rates as nuisance parameters (one per segment and free axis, prior: the
+    measured start with `start_rate_sd`).  The vector is (terms' fitted coordinates, start offsets)."""
+
+    segments: tuple[Window, ...]
+    weights: tuple[np.ndarray, ...]
+    prior: T.Prior
+    options: Options
+    nuisance: tuple[tuple[int, int], ...]
+    nuisance_sd: tuple[float, ...]
 
     @classmethod
-    def of(cls, log: Log, rows: slice | np.ndarray, predicted: np.ndarray) -> LogScore:
-        """The score of predicted angles (n, >= 3) [rad] against the log's rows (a slice or mask)."""
-        y_all = log.attitude[rows]
-        t = log.t_s[rows]
-        fit, rmse, peak, travel = {}, {}, {}, {}
-        for j, axis in enumerate(AXES):
-            if axis in log.free and len(y_all):
-                y, e = y_all[:, j], y_all[:, j] - predicted[:, j]
-                fit[axis] = nrmse_fit(y, predicted[:, j])
-                rmse[axis] = float(np.degrees(np.sqrt(np.mean(e**2))))
-                peak[axis] = float(np.degrees(np.max(np.abs(e))))
-                travel[axis] = float(np.degrees(np.ptp(y)))
-        window = (float(t[0]), float(t[-1])) if len(t) else (math.nan, math.nan)
-        return cls(log.source, window, fit, rmse, peak, travel)
+    def of(cls, train: Sequence[Window], prior: T.Prior, options: Options) -> Problem:
+        segs, wts = [], []
+        for w in train:
+            wt = weights(w)
+            for sg in W.segments(w, options.horizon_s):
+                segs.append(sg)
+                wts.append(wt)
+        nuis = tuple((k, j) for k, sg in enumerate(segs) for j in range(3) if sg.free_mask[j])
+        sd = tuple(start_rate_sd(segs[k]) for k, _ in nuis)
+        return cls(tuple(segs), tuple(wts), prior, options, nuis, sd)
+
+    @property
+    def size(self) -> int:
+        return len(T.TERMS) + len(self.nuisance)
+
+    def start(self, z: np.ndarray) -> np.ndarray:
+        """The full vector at terms z and the measured starts."""
+        return np.concatenate([z, np.zeros(len(self.nuisance))])
+
+    def offsets(self, v: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(self.segments), 3))
+        for (k, j), u in zip(self.nuisance, v[len(T.TERMS):]):
+            out[k, j] = u
+        return out
+
+    def candidates(self, vs: Sequence[np.ndarray]) -> list[RigParameters | None]:
+        out: list[RigParameters | None] = []
+        for v in vs:
+            try:
+                p = T.from_vector(T.from_z(v[:len(T.TERMS)]), self.prior.base)
+                p.apply_check()
+                out.append(p)
+            except InputError:  # not a physical rig: counted as a miss
+                out.append(None)
+        return out
+
+    def data_slices(self) -> list[slice]:
+        """Each segment's rows in the data residual."""
+        out, at = [], 0
+        for s, wt in zip(self.segments, self.weights):
+            n = (s.rows - 1) * int(np.count_nonzero(wt > 0))
+            out.append(slice(at, at + n))
+            at += n
+        return out
+
+    def residuals(self, vs: Sequence[np.ndarray]) -> list[np.ndarray]:
+        cands = self.candidates(vs)
+        ok = [k for k, p in enumerate(cands) if p is not None]
+        sims = replay.simulate(self.segments, [cands[k] for k in ok], self.options.timestep_s, self.options.nthread,
+                               [self.offsets(vs[k]) for k in ok]) if ok else []
+        by = dict(zip(ok, sims))
+        out = []
+        for c, v in enumerate(vs):
+            sim = by.get(c)
+            parts = []
+            for k, (s, wt) in enumerate(zip(self.segments, self.weights)):
+                y = s.log.attitude[s.start:s.stop]
+                q = sim[k] if sim is not None else np.full_like(y, np.nan)
+                for j in range(3):
+                    if wt[j] > 0:
+                        parts.append(wt[j] * (q[1:, j] - y[1:, j]))
+            r = np.concatenate(parts)
+            r = np.where(np.isfinite(r), r, DIVERGED)
+            out.append(np.concatenate([r, self.prior.residuals(v[:len(T.TERMS)]),
+                                       v[len(T.TERMS):] / np.asarray(self.nuisance_sd)]))
+        return out
+
+    def cost(self, v: np.ndarray) -> float:
+        r = self.residuals([v])[0]
+        return 0.5 * float(r @ r)
+
+    def effective_measurements(self) -> float:
+        """How many independent measurements the data residuals hold: each free axis's replayed time
+        over CORRELATION_S."""
+        return float(sum((sg.rows - 1) * sg.log.sample_time_s / CORRELATION_S * int(np.count_nonzero(wt > 0))
+                         for sg, wt in zip(self.segments, self.weights)))
+
+    def error_scale(self, v: np.ndarray) -> float:
+        """The data's error scale at v relative to the error model (>= 1): sqrt(2 data cost / effective
+        measurements)."""
+        r = self.residuals([v])[0][:self.data_slices()[-1].stop]
+        return max(1.0, math.sqrt(float(r @ r) / max(self.effective_measurements(), 1.0)))
+
+    def scaled(self, factor: float) -> Problem:
+        """The problem with the error model's scale times factor (the data residuals over it)."""
+        return dataclasses.replace(self, weights=tuple(wt / factor for wt in self.weights))
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = T.bounds_z()
+        sd = 10.0 * np.asarray(self.nuisance_sd)
+        return np.concatenate([lo, -sd]), np.concatenate([hi, sd])
+
+    def scale(self) -> np.ndarray:
+        return np.concatenate([self.prior.sd, self.nuisance_sd])
+
+    def jacobian(self, v: np.ndarray, r0: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """The forward-difference Jacobian at v, and the residual evaluations it took: one rollout of
+        every term's step and one per axis stepping every segment's start offset on that axis at
+        once (a segment's residuals depend on its own start only)."""
+        n = len(T.TERMS)
+        lo, hi = self.bounds()
+        steps = self.options.fd_step * self.scale()
+        h = np.where(v + steps <= hi, steps, -steps)
+        axis_h = np.array([h[n + i] if i < len(self.nuisance) else 1.0 for i in range(len(self.nuisance))])
+        per_axis = [math.radians(0.05)] * 3
+        vs = [v] + [v + np.eye(len(v))[k] * h[k] for k in range(n)]
+        for j in range(3):
+            u = v.copy()
+            for i, (_, jj) in enumerate(self.nuisance):
+                if jj == j:
+                    u[n + i] += per_axis[j]
+            vs.append(u)
+        rs = self.residuals(vs)
+        base = rs[0] if r0 is None else r0
+        jac = np.zeros((len(base), len(v)))
+        for k in range(n):
+            jac[:, k] = (rs[k + 1] - rs[0]) / h[k]
+        slices = self.data_slices()
+        n_data = slices[-1].stop if slices else 0
+        for i, (seg, j) in enumerate(self.nuisance):
+            col = np.zeros(len(base))
+            sl = slices[seg]
+            col[sl] = (rs[n + 1 + j][sl] - rs[0][sl]) / per_axis[j]
+            col[n_data + len(self.prior.residuals(v[:n])) + i] = 1.0 / self.nuisance_sd[i]
+            jac[:, n + i] = col
+        del axis_h
+        return jac, len(vs)
+
+    def solve(self, v0: np.ndarray, max_nfev: int, counter: list[int],
+              progress: Callable[[int, float], None] | None = None):
+        lo, hi = self.bounds()
+        best = [math.inf]
+
+        def fun(v):
+            counter[0] += 1
+            r = self.residuals([v])[0]
+            best[0] = min(best[0], 0.5 * float(r @ r))
+            if progress is not None:
+                progress(counter[0], best[0])
+            return r
+
+        def jac(v):
+            j, n = self.jacobian(v)
+            counter[0] += n
+            if progress is not None:
+                progress(counter[0], best[0])
+            return j
+
+        v0 = np.clip(v0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+        return least_squares(fun, v0, jac=jac, bounds=(lo, hi), x_scale=self.scale(), method="trf",
+                             max_nfev=max_nfev, xtol=self.options.tol, ftol=self.options.tol)
 
 
-def per_log_fit(batch: im.Batch, traj: np.ndarray) -> list[LogScore]:
-    """The score of one trajectory (L, N, 6) over each log's window."""
-    return [LogScore.of(lg, slice(*lg.window), traj[i, :lg.window[1] - lg.window[0]])
-            for i, lg in enumerate(batch.logs)]
-
-
-def split(logs: list[Log], horizon_s: float | None) -> list[Log]:
-    """Each log's window cut into pieces of horizon_s, each started from the measured state
-    (multiple shooting: an open-loop unstable rig cannot be fitted over long replays)."""
-    if horizon_s is None:
-        return logs
-    out = []
-    for lg in logs:
-        a, b = lg.window
-        n = max(MIN_WINDOW_ROWS, int(round(horizon_s / lg.sample_time_s)))
-        for s in range(a, b, n):
-            e = min(b, s + n)
-            if e - s >= max(3, n // 2):
-                out.append(dataclasses.replace(lg, window=(s, e)))
+def _distinct_starts(reg: regression.Regression, k: int) -> list[regression.GridPoint]:
+    """The k best grid points, no two within 0.25 in exponent, 0.02 s in lag and of the same drag
+    exponent's kind (tied to the thrust's, or 2)."""
+    out: list[regression.GridPoint] = []
+    for g in reg.points:
+        if all(abs(g.exponent - o.exponent) >= 0.25 or abs(g.lag_s - o.lag_s) > 0.02
+               or (g.drag_exponent == g.exponent) != (o.drag_exponent == o.exponent) for o in out):
+            out.append(g)
+        if len(out) == k:
+            break
     return out
 
 
-def identify(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (), constants: im.Constants = im.Constants(),
-             names: tuple[str, ...] | None = None, initial: dict[str, float] | None = None,
-             b_source: str = "paper Table 1", max_nfev: int = 200, horizon_s: float | None = None) -> FitResult:
-    """Fit in stages: the single-axis logs first (their input gains, pendulum and friction),
-    then every log from there (a far-off start makes multi-axis replays diverge).
+def estimates(z: np.ndarray, jac: np.ndarray, residuals: np.ndarray, prior: T.Prior, n_data: int
+              ) -> tuple[Estimate, ...]:
+    """The terms' posterior modes, 95 % intervals and prior shares at a solution.
 
-    With horizon_s, the residual is the horizon_s-ahead prediction error from the measured
-    state (the windows split by `split`); per-log fits are still reported over the whole
-    window.  Other arguments as `identify_once`.
-    """
-    skipped = tuple((lg.source, why) for lg in logs if (why := unusable_reason(lg)) is not None)
-    logs = [lg for lg in logs if unusable_reason(lg) is None]
-    if skipped and not logs:
-        raise FitError("no log can be fitted: " + "; ".join(f"{p}: {w}" for p, w in skipped))
-    if skipped:
-        return dataclasses.replace(identify(logs, gamma0, extras, constants, names, initial, b_source, max_nfev,
-                                            horizon_s), skipped=skipped)
-    if horizon_s is not None:
-        whole = logs
-        res = identify(split(logs, horizon_s), gamma0, extras, constants, names, initial, b_source, max_nfev)
-        batch = im.Batch.pack(whole)
-        vals = res.values()
-        params = {k: np.array([v]) for k, v in vals.items() if k not in ("b", "d", "d_cg")}
-        best = im.simulate(batch, params, constants, window_only=True)[0]
-        return dataclasses.replace(res, per_log=per_log_fit(batch, best))
-    single = [lg for lg in logs if len(lg.free) == 1]
-    if names is None and single and len(single) < len(logs):
-        first = identify_once(single, gamma0, extras, constants, None, initial, b_source, max_nfev)
-        vals = first.values()
-        gamma1 = im.gamma_of(vals)
-        init = {k: v for k, v in vals.items() if k not in gamma1.as_dict() and k not in ("b", "d", "d_cg")}
-        return identify_once(logs, gamma1, extras, constants, None, init, b_source, max_nfev)
-    return identify_once(logs, gamma0, extras, constants, names, initial, b_source, max_nfev)
+    The covariance is (J^T J)^-1 of the whole residual (data and prior) in the fitted coordinates,
+    scaled by the data's reduced chi-square when the data misfit exceeds the error model."""
+    jtj = jac.T @ jac
+    cov = np.linalg.pinv(jtj, rcond=1e-12)
+    data = residuals[:n_data]
+    dof = max(1, n_data - len(z))
+    scale = max(1.0, float(data @ data) / dof)
+    cov = cov * scale
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.nan_to_num(cov / np.outer(sd, sd))
+    out = []
+    z = np.asarray(z)[:len(T.TERMS)]
+    x = T.from_z(z)
+    for k, t in enumerate(T.TERMS):
+        lo_z, hi_z = z[k] - 1.96 * sd[k], z[k] + 1.96 * sd[k]
+        low, high = float(t.from_z(lo_z)), float(t.from_z(hi_z))
+        if not t.log:
+            low, high = max(low, t.low) if t.low == 0.0 else low, high
+        others = [i for i in range(len(T.TERMS)) if i != k]
+        j = others[int(np.argmax(np.abs(corr[k][others])))]
+        out.append(Estimate(t.name, t.unit, float(x[k]), low, high, float(sd[k] / t.prior_sd),
+                            (T.TERMS[j].name, float(corr[k][j]))))
+    return tuple(out)
 
 
-def identify_once(logs: list[Log], gamma0: Gamma, extras: tuple[str, ...] = (),
-                  constants: im.Constants = im.Constants(), names: tuple[str, ...] | None = None,
-                  initial: dict[str, float] | None = None, b_source: str = "paper Table 1",
-                  max_nfev: int = 200) -> FitResult:
-    """Fit the Gamma model (and extras) to logs jointly with least_squares(method='trf').
+def score(windows: Sequence[Window], p: RigParameters, timestep_s: float, nthread: int = 2) -> tuple[LogScore, ...]:
+    """Each window replayed whole from its start and scored."""
+    if not windows:
+        return ()
+    pred = replay.simulate(windows, [p], timestep_s, nthread)[0]
+    return tuple(LogScore.of(w.log, slice(w.start, w.stop), q) for w, q in zip(windows, pred))
+
+
+def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.Prior | None = None,
+             options: Options = Options(), progress: Progress | None = None) -> Identification:
+    """Identify the twin's terms from the training windows, from the generic prior alone (see the
+    module docstring); score the training and validation windows whole.
 
     Args:
-        logs: logs with rotor commands and fit windows.
-        gamma0: initial Gamma (also the value of every Gamma entry not fitted).
-        extras: groups of im.EXTRA_GROUPS to switch on.
-        constants: b, d, d_cg held fixed.
-        names: parameters to fit (default: what the logs inform, `parameters_for`).
-        initial: initial values of extras (default 0, tau_motor 0.02 s).
-        b_source: where the fixed b comes from (reported).
-        max_nfev: iteration budget.
+        train: the windows fitted; validate: windows only scored.
+        prior: the generic prior (default: centred on the handbook MJCF's values).
+        progress: called with (stage, evaluations so far, best cost so far) as the fit goes.
 
     Raises:
-        FitError: no rotor commands, nothing to fit, or no convergence.
+        InputError: no training window (field "train").
     """
-    for lg in logs:
-        if lg.omega_rpm is None:
-            raise FitError(f"{lg.source}: the log has no rotor commands; it cannot be used for identification")
-    names = names or parameters_for(logs, extras)
-    if not names:
-        raise FitError("nothing to fit: the logs inform no parameter")
-    values = im.default_values(gamma0)
-    values.update({"tau_motor": 0.02 if "motor" in extras else 0.0})
-    for g in extras:
-        for n in im.EXTRA_GROUPS[g]:
-            if n.startswith(("c_", "f_")):
-                values[n] = 0.1
-    values.update({k: v for k, v in (initial or {}).items()
-                   if not (k in names and k.startswith(("c_", "f_", "tau")) and v == 0)})
-    if initial is None or not any(k in initial for k in INPUT_GAIN.values()):
-        for gain, v in initial_input_gains(logs, constants).items():
-            if gain in names:
-                values[gain] = v
-    batch = im.Batch.pack(logs)
-    x0 = np.array([values[n] for n in names])
-    bounds = np.array([bounds_for(n, v if v != 0 else 1.0) if n in ("G3", "G8", "G11") else bounds_for(n, v)
-                       for n, v in zip(names, x0)])
-    x0 = np.clip(x0, bounds[:, 0], bounds[:, 1])
-    scale = np.maximum(np.abs(x0), 1e-3)
+    if not train:
+        raise InputError("train", "one or more windows with free motion", "none")
+    from quad3dof.twin import model
 
-    def params(xs: np.ndarray) -> dict[str, np.ndarray]:
-        out = {k: np.full(len(xs), v) for k, v in values.items()}
-        for j, n in enumerate(names):
-            out[n] = xs[:, j]
-        return out
+    prior = prior or T.Prior.handbook(RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0]))
+    report = progress or (lambda stage, n, c: None)
+    stage_s: dict[str, float] = {}
+    t0 = time.perf_counter()
+    report("regression", 0, math.nan)
+    reg = regression.regress(train, prior, options.timestep_s, progress=lambda n: report("regression", n, math.nan))
+    stage_s["regression"] = time.perf_counter() - t0
 
-    targets = Targets.of(batch)
-
-    # which logs each parameter's perturbation can move: the others' Jacobian entries are 0
-    # without simulating them (their perturbed replay is the unperturbed one, bit for bit)
-    acts = np.array([[im.acts_on(n, lg.free) for lg in batch.logs] for n in names])
-    still = ~acts[:, targets.log_of]
-
-    def residuals(xs: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
-        return targets.residuals(im.simulate(batch, params(xs), constants, window_only=True, active=active))
-
-    tau_at = names.index("tau_motor") if "tau_motor" in names else None
-    last: dict[str, np.ndarray] = {}
-
-    def fun(x):
-        f = residuals(x[None])[0]
-        last["x"], last["f"] = x.copy(), f
-        return f
-
-    def jac(x):
-        h = 1e-6 * scale
-        xs = np.vstack([x[None], x[None] + np.diag(h)])
-        xs[1:] = np.minimum(xs[1:], bounds[:, 1])
-        steps = xs[1:].diagonal() - x
-        flip = steps == 0
-        if np.any(flip):  # at the upper bound: step down instead
-            xs[1:][flip, np.flatnonzero(flip)] = x[flip] - h[flip]
-            steps = xs[1:].diagonal() - x
-        # the optimizer asks for the Jacobian where it last evaluated the residual: reuse it
-        # (the same numbers, unless the batch's perturbed motor lag switches the lag on for x)
-        same_lag = tau_at is None or (x[tau_at] > 0) == bool(np.any(xs[:, tau_at] > 0))
-        if same_lag and "x" in last and np.array_equal(last["x"], x):
-            base, moved = last["f"], residuals(xs[1:], acts)
+    t0 = time.perf_counter()
+    problem = Problem.of(train, prior, options)
+    counter = [0]
+    seeds = [(f"regression n={g.exponent:g} n_d={g.drag_exponent:g} tau={g.lag_s:g} s", T.to_z(np.asarray(g.x)))
+             for g in _distinct_starts(reg, options.starts)]
+    seeds.append(("handbook", prior.z))
+    starts: list[Start] = []
+    screened = []
+    nt = len(T.TERMS)
+    for origin, z0 in seeds:
+        v0 = problem.start(z0)
+        c0 = problem.cost(v0)
+        counter[0] += 1
+        if options.screen_nfev:
+            sol = problem.solve(v0, options.screen_nfev, counter, lambda n, c: report("screening", n, c))
+            v, c = sol.x, float(sol.cost)
         else:
-            res = residuals(xs, np.vstack([np.ones((1, len(batch.logs)), dtype=bool), acts]))
-            base, moved = res[0], res[1:]
-        moved = np.where(still, base, moved)
-        return ((moved - base) / steps[:, None]).T
+            v, c = v0, c0
+        starts.append(Start(origin, c0, c, tuple(float(a) for a in T.from_z(v[:nt]))))
+        screened.append((c, v))
+        report("screening", counter[0], min(s.cost for s in starts))
+    stage_s["screening"] = time.perf_counter() - t0
 
-    sol = least_squares(fun, x0, jac=jac, bounds=(bounds[:, 0], bounds[:, 1]), method="trf", x_scale=scale,
-                        max_nfev=max_nfev)
-    if sol.status <= 0 or not np.all(np.isfinite(sol.x)):
-        raise FitError(f"the fit did not converge after {sol.nfev} evaluations: {sol.message}")
-    j = sol.jac
-    m, p = j.shape
-    dof = max(1, m - p)
-    sigma2 = 2.0 * sol.cost / dof
-    jtj = j.T @ j
-    try:
-        cov = sigma2 * np.linalg.pinv(jtj, rcond=1e-12)
-    except np.linalg.LinAlgError:
-        cov = np.full((p, p), np.inf)
-    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    corr = np.nan_to_num(corr)
-    s = np.linalg.svd(j * scale, compute_uv=False)
-    rank_ok = s[-1] > 1e-8 * s[0] if len(s) else False
-    params_out = []
-    for k, n in enumerate(names):
-        tol = 1e-6 * (bounds[k, 1] - bounds[k, 0])
-        at_bound = bool(sol.x[k] - bounds[k, 0] < tol or bounds[k, 1] - sol.x[k] < tol)
-        ci = 1.96 * sd[k]
-        others = np.abs(np.delete(corr[k], k)) if p > 1 else np.zeros(0)
-        reasons = []
-        if not rank_ok:
-            reasons.append("the Jacobian is rank deficient (some combination of parameters does not change the fit)")
-        if at_bound:
-            reasons.append(f"it sits on a bound [{bounds[k, 0]:.6g}, {bounds[k, 1]:.6g}]")
-        if not (np.isfinite(ci) and ci < 0.5 * max(abs(sol.x[k]), 1e-12)):
-            reasons.append(f"its 95 % interval +-{ci:.3g} is wider than half its value")
-        if others.size and others.max() >= 0.99:
-            j_other = [n2 for k2, n2 in enumerate(names) if k2 != k][int(np.argmax(others))]
-            reasons.append(f"it correlates at {others.max():.3f} with {j_other}")
-        params_out.append(Parameter(n, float(sol.x[k]), float(ci), im.UNITS[n], at_bound, not reasons, float(x0[k]),
-                                    "; ".join(reasons)))
-    best = im.simulate(batch, params(sol.x[None]), constants, window_only=True)[0]
-    fixed = {k: float(v) for k, v in values.items() if k not in names}
-    fixed.update(b=constants.b, d=constants.d, d_cg=constants.d_cg)
-    return FitResult(parameters=tuple(params_out), fixed=fixed, correlation=corr, per_log=per_log_fit(batch, best),
-                     cost=float(sol.cost), nfev=int(sol.nfev), njev=int(sol.njev or 0), message=str(sol.message),
-                     b_fixed=(constants.b, b_source))
+    t0 = time.perf_counter()
+    best = int(np.argmin([c for c, _ in screened]))
+    # empirical Bayes: the error model's scale set to the misfit the best start reached (a rig the
+    # model class misses by 30 % must not outweigh the prior as if it were missed by 5 %)
+    problem = problem.scaled(problem.error_scale(screened[best][1]))
+    sol = problem.solve(screened[best][1], options.max_nfev, counter, lambda n, c: report("refinement", n, c))
+    starts[best] = dataclasses.replace(starts[best], cost=float(sol.cost),
+                                       x=tuple(float(a) for a in T.from_z(sol.x[:nt])))
+    stage_s["refinement"] = time.perf_counter() - t0
 
-
-def to_document(result: FitResult, logs: list[Log], extras: tuple[str, ...],
-                skipped: Sequence[tuple[str, str]] = ()) -> dict:
-    """The result file as a TOML document: the fit, every model value, the fitted parameters
-    with intervals, units and why any is not identifiable, the fit per log and the logs left out."""
-    return {"fit": {"method": "scipy.optimize.least_squares, trf", "cost": result.cost, "nfev": result.nfev,
-                    "message": result.message, "b_fixed": result.b_fixed[0], "b_source": result.b_fixed[1],
-                    "extras": list(extras), "logs": [lg.source for lg in logs]},
-            "values": result.values(),
-            "parameters": {p.name: {"value": p.value, "ci95": p.ci95, "unit": p.unit, "at_bound": p.at_bound,
-                                    "identifiable": p.identifiable, "reason": p.reason, "initial": p.initial}
-                           for p in result.parameters},
-            "per_log": [dataclasses.asdict(e) for e in result.per_log],
-            "skipped": [{"path": path, "reason": why} for path, why in skipped]}
+    t0 = time.perf_counter()
+    report("scores", counter[0], float(sol.cost))
+    n_data = problem.data_slices()[-1].stop
+    est = estimates(sol.x, sol.jac, sol.fun, prior, n_data)
+    p = T.from_vector(T.from_z(sol.x[:nt]), prior.base)
+    result = Identification(p, "twin", options.timestep_s, est, tuple(train), tuple(validate),
+                            score(train, p, options.timestep_s, options.nthread),
+                            score(validate, p, options.timestep_s, options.nthread), float(sol.cost), counter[0],
+                            tuple(starts), reg, stage_s)
+    stage_s["scores"] = time.perf_counter() - t0
+    return result

@@ -6,9 +6,9 @@ wrap periods, row spacing, motors-on time): no file needs code of its own.  Unit
 signs are converted once, here.  What the real logs need (rig-data README) is done here
 too: leading invalid rows dropped, rates folded at +-180 deg/s unfolded with the angle
 derivative as a guide, gyro bias estimated over the static second before the motors
-start and removed, yaw unwrapped, the row spacing the description gives (not the file's),
-and the window between leaving one mechanical stop and reaching the other found, so that
-fits leave the stops out.  Bad input is InputError naming the file, field or row.
+start (a CSV log: from the angle increments) and removed, yaw unwrapped, the row spacing the
+description gives (not the file's).  Which rows a replay uses is `identification.windows`'
+rule.  Bad input is InputError naming the file, field or row.
 """
 
 from __future__ import annotations
@@ -30,10 +30,7 @@ ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 RATE_UNITS = {"deg/s": math.pi / 180.0, "rad/s": 1.0}
 OMEGA_UNITS = {"rad/s": RPM_PER_RAD_S, "rpm": 1.0}  # -> rpm
 RATE_QUANTITIES = ("euler_rates", "body_rates")
-ONSET_DEG = 0.5  # motion onset: the first change of a free angle by this much [deg]
-CONTACT_DEG = 1.0  # a stop is reached within this much of the angle's extreme [deg]
 STATIC_DEG = 0.3  # an axis whose angle spans less than this over the second before motors-on is at rest [deg]
-MIN_MOTION_DEG = 3.0  # a window whose free angles move less than this holds no free motion [deg]
 #: the keys of the layout tables (a misspelt key is refused, not ignored)
 LAYOUT_KEYS = {"angles": {"var", "columns", "axes", "unit", "sign"},
                "rates": {"var", "columns", "axes", "unit", "sign", "quantity", "wrap_period"},
@@ -116,47 +113,6 @@ def unfold_rates(rates: np.ndarray, angles: np.ndarray, dt: float, period: float
     best = np.take_along_axis(cands, choice[None], axis=0)[0]
     out[near] = best[near]
     return out
-
-
-def fit_window(t_s: np.ndarray, attitude: np.ndarray, free: tuple[str, ...], motors_on_s: float) -> tuple[int, int]:
-    """Rows from motion onset (after the motors start) to the first contact with a stop.
-
-    Onset: the first row after motors-on where a free angle has moved ONSET_DEG from its
-    value at motors-on.  Contact: the first row after onset where a free roll or pitch angle
-    comes within CONTACT_DEG of its extreme after onset in the direction it moved (the
-    opposite stop, where the open-loop runs end).  Yaw has no stops.
-    """
-    idx = [AXES.index(a) for a in free]
-    on = int(np.searchsorted(t_s, motors_on_s))
-    on = min(on, len(t_s) - 1)
-    moved = np.abs(np.degrees(attitude[on:, idx] - attitude[on, idx])) > ONSET_DEG
-    rows = np.flatnonzero(moved.any(axis=1))
-    start = on + (int(rows[0]) - 1 if rows.size else 0)
-    start = max(on, start)
-    stop = len(t_s)
-    for i in idx:
-        if AXES[i] == "yaw":
-            continue
-        seg = np.degrees(attitude[start:, i])
-        if len(seg) < 3:
-            continue
-        direction = np.sign(seg[-1] - seg[0]) or 1.0
-        extreme = seg.max() if direction > 0 else seg.min()
-        hit = np.flatnonzero(np.abs(seg - extreme) < CONTACT_DEG)
-        if hit.size and abs(extreme - seg[0]) > 2 * CONTACT_DEG:
-            stop = min(stop, start + int(hit[0]))
-        # or the first reversal: after moving, the angle turns back by more than CONTACT_DEG
-        # (an impact, or the pendulum falling back before a stop)
-        run = np.maximum.accumulate(direction * (seg - seg[0]))
-        back = np.flatnonzero(run - direction * (seg - seg[0]) > CONTACT_DEG)
-        if back.size:
-            k = int(back[0])
-            peak = int(np.argmax(direction * seg[:k + 1]))
-            stop = min(stop, start + max(peak, 2))
-    stop = max(stop, start + 1)
-    if np.ptp(np.degrees(attitude[start:stop][:, idx]), axis=0).max() < MIN_MOTION_DEG:
-        return start, start + 1  # it never left the stop: nothing to fit
-    return start, stop
 
 
 def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log:
@@ -278,7 +234,7 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         raise InputError(f"{src}: angles.unit / rates.unit", f"a {AXES[i]} angle derivative and rate that agree "
                          f"within a factor of {logio.UNIT_RATIO_LIMIT:g}", f"a derivative {k:.3g} times the rate "
                          f"(angles.unit = {ang_t.get('unit')!r}, rates.unit = {rate_t.get('unit')!r}: is one wrong?)")
-    window = fit_window(t, ang, free_t, motors_on_t)
+    window = (0, len(t))  # the whole log; a manifest's window_s narrows it (identification.windows)
     ref = None
     return Log(source=src, t_s=t, attitude=ang, rates=rate, rate_kind=quantity, omega_rpm=omega, free=free_t,
                motors_on_s=motors_on_t, window=window, rate_bias=bias, ref=ref, description=dict(entry))
@@ -286,12 +242,35 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
 
 def read_csv(path: Path | str, free: tuple[str, ...] = AXES, window_s: tuple[float, float] | None = None) -> Log:
     """A CSV rig log (conventions.md schema: body rates, commanded rpm); all axes free by
-    default, yaw unwrapped."""
+    default, yaw unwrapped, the gyro bias estimated from the angle increments
+    (`bias_from_increments`: a CSV log has no static second before its motors start) and removed."""
     raw = logio.read_csv(path)
     att = raw.attitude.copy()
     att[:, 2] = np.unwrap(att[:, 2])
     window = raw.window if window_s is None else _window_rows(raw.t_s, window_s, str(path))
-    return dataclasses.replace(raw, attitude=att, free=free, window=window)
+    bias = bias_from_increments(raw.t_s, att, raw.rates, raw.rate_kind)
+    return dataclasses.replace(raw, attitude=att, free=free, window=window, rates=raw.rates - bias, rate_bias=bias)
+
+
+def bias_from_increments(t_s: np.ndarray, attitude: np.ndarray, rates: np.ndarray, kind: str) -> np.ndarray:
+    """The constant gyro bias b (3,) [rad/s, in the rates' own axes] with which the integrated
+    rates reproduce the log's angle increments: the integral of the Euler rates of (rates - b)
+    over the log equals attitude[-1] - attitude[0] (rig README: integrated, the rates reproduce
+    the increments).  Over a 2 s log at the AHRS's noise this pins b to about 0.05 deg/s."""
+    if len(t_s) < 3:
+        return np.zeros(3)
+    if kind == "euler_rates":
+        m = np.broadcast_to(np.eye(3), (len(t_s), 3, 3))
+        euler = rates
+    else:  # the Euler rates are linear in the body rates: euler = m @ pqr
+        m = np.stack([kinematics.euler_rates_rows(attitude, np.tile(e, (len(t_s), 1))) for e in np.eye(3)], axis=2)
+        euler = kinematics.euler_rates_rows(attitude, rates)
+    lhs = np.trapezoid(m, t_s, axis=0)
+    rhs = np.trapezoid(euler, t_s, axis=0) - (attitude[-1] - attitude[0])
+    try:
+        return np.linalg.solve(lhs, rhs)
+    except np.linalg.LinAlgError:
+        return np.zeros(3)
 
 
 def _window_rows(t_s: np.ndarray, window_s, src: str) -> tuple[int, int]:

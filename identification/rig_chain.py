@@ -56,9 +56,14 @@ import numpy as np
 
 from quad3dof.control import authors
 from quad3dof.control.adrc import AdrcBlock
-from quad3dof.identification.params import AUTHORS_CONSTANTS
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import RAD_S_PER_RPM, RPM_PER_RAD_S
+
+#: The authors' identified constants used by every controller of theirs (rig-data README table):
+#: the chain divides its accelerations by A3, B3, C2
+AUTHORS_CONSTANTS = {"A1": 6.52173, "A2": -1.56517, "A3": 5.18692e-5, "A4": 2.49994e-3, "A5": -0.259646,
+                     "A6": 1.37409, "B1": 4.36027, "B2": 1.57069, "B3": 6.9083e-5, "B4": -2.74842e-3,
+                     "B5": 0.595980, "B6": 4.42876, "C1": 0.0856557, "C2": 1.26916e-6, "C3": 0.178563}
 
 SUPPORTED = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "pid-dobc")
 STATE = ("e", "e_dot", "int_e", "int_e_dot")

@@ -1,5 +1,5 @@
-"""Summaries of per-window fit scores (`identification.fit.LogScore`): per family and axis, and
-the reference fit's moving-axes rule.
+"""How a replay matches a log: per window (`LogScore`, the NRMSE fit and RMSE per free axis),
+per family and axis, and by the reference fit's moving-axes rule.
 
 shared/rig-data/reference-fit.md scores a free axis by its NRMSE fit, 100 (1 - |y - y_hat| /
 |y - mean(y)|), and notes that axes moving less than about 10 deg in a window are better judged
@@ -15,13 +15,57 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from quad3dof.identification.fit import LogScore
 from quad3dof.identification.windows import Window
+from quad3dof.twin.logio import Log
+from quad3dof.twin.variants import AXES
 from quad3dof.twin.errors import InputError
 
 #: an axis whose logged angle moves at least this far in its window is scored by its NRMSE fit, the
 #: others by RMSE [deg] (reference-fit.md: "axes that move less than about 10 deg")
 MOVING_DEG = 10.0
+
+
+def nrmse_fit(measured: np.ndarray, model: np.ndarray) -> float:
+    """The "compare" fit of system identification: 100 (1 - |y - y_hat| / |y - mean(y)|) [%]."""
+    den = np.linalg.norm(measured - measured.mean())
+    return float(100.0 * (1.0 - np.linalg.norm(measured - model) / den)) if den > 0 else float("nan")
+
+
+@dataclasses.dataclass(frozen=True)
+class LogScore:
+    """How a model's angles match a log over a row range, per free axis.
+
+    Attributes:
+        path: the log.
+        window_s: first and last time of the range [s].
+        fit_percent: NRMSE fit, 100 (1 - |y - y_hat| / |y - mean(y)|) [%].
+        rmse_deg: RMSE of the angle [deg].
+        peak_deg: largest |error| of the angle [deg].
+        travel_deg: how far the logged angle moves over the range, max - min [deg].
+    """
+
+    path: str
+    window_s: tuple[float, float]
+    fit_percent: dict[str, float]
+    rmse_deg: dict[str, float]
+    peak_deg: dict[str, float]
+    travel_deg: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    @classmethod
+    def of(cls, log: Log, rows: slice | np.ndarray, predicted: np.ndarray) -> LogScore:
+        """The score of predicted angles (n, >= 3) [rad] against the log's rows (a slice or mask)."""
+        y_all = log.attitude[rows]
+        t = log.t_s[rows]
+        fit, rmse, peak, travel = {}, {}, {}, {}
+        for j, axis in enumerate(AXES):
+            if axis in log.free and len(y_all):
+                y, e = y_all[:, j], y_all[:, j] - predicted[:, j]
+                fit[axis] = nrmse_fit(y, predicted[:, j])
+                rmse[axis] = float(np.degrees(np.sqrt(np.mean(e**2))))
+                peak[axis] = float(np.degrees(np.max(np.abs(e))))
+                travel[axis] = float(np.degrees(np.ptp(y)))
+        window = (float(t[0]), float(t[-1])) if len(t) else (math.nan, math.nan)
+        return cls(log.source, window, fit, rmse, peak, travel)
 
 
 def family_means(windows: Sequence[Window], scores: Sequence[LogScore]) -> dict[str, dict[str, float]]:

@@ -1,19 +1,20 @@
-"""Fit windows of open-loop rig logs, by the rule of shared/rig-data/reference-fit.md.
+"""The one window rule: which rows of a log the twin replays, for fitting and scoring alike.
 
-A window starts at motion onset: the last quiescent row (every free Euler rate's centred
-3-row mean below QUIET_DPS) before the first excursion of more than EXCURSION_DEG from the
-attitude at motors-on.  It ends one row before the first of: a free roll or pitch angle
-within STOP_MARGIN_DEG of a stop (a stop the axis starts in is disarmed until the angle has
-left it by REARM_DEG), an impact (a free rate changes by more than IMPACT_DPS within two
-rows, or reverses sign from above REVERSAL_DPS; the window ends three rows earlier), a
-stall (STALL_ROWS rows with every 5-row mean rate below STALL_DPS), a collapse of the
-dominant rate below COLLAPSE_FRACTION of its running peak for 3 rows (once the peak passed
-COLLAPSE_PEAK_DPS, a guard the reference does not state: a window does not end on the noise of
-its first rows), the log's end, or
-MAX_WINDOW_S; fits use windows truncated to FIT_WINDOW_S (they generalize better).
+After shared/rig-data/reference-fit.md.  A window starts at motion onset: the last quiescent
+row (every free Euler rate's centred 3-row mean below QUIET_DPS) before the first excursion of
+more than EXCURSION_DEG from the attitude at motors-on (the first row when the log moves at
+once).  It ends one row before the first of: a free roll or pitch angle within STOP_MARGIN_DEG
+of a stop (a stop the axis starts in is disarmed until the angle has left it by REARM_DEG), an
+impact (a free rate changes by more than IMPACT_DPS within two rows, or reverses sign from
+above REVERSAL_DPS; the window ends three rows earlier), the log's end, or MAX_WINDOW_S.
 
-Moving a start by one row moves a short window's score by up to 16 points (two rows: 28, on
-the 3-DoF runs), so this rule is fixed here and used by the fit and the scores alike.
+The reference's rule also ends a window at a stall or at a collapse of the dominant rate; those
+end a replayable stretch wherever the excitation reverses on purpose (a doublet), so they are
+not part of this rule (on the shared runs they never end a window within the fit's horizon).
+
+The fit replays each window's first second (`head`: the reference found 1 s windows generalise
+better than whole ones); scores replay whole windows from their start.  Moving a start by one row moves a
+short window's score by up to 16 points, so the rule is fixed here and used everywhere.
 """
 
 from __future__ import annotations
@@ -34,12 +35,11 @@ STOP_MARGIN_DEG = 2.0
 REARM_DEG = 3.0
 IMPACT_DPS = 60.0
 REVERSAL_DPS = 30.0
-STALL_ROWS = 10
-STALL_DPS = 2.0
-COLLAPSE_FRACTION = 0.3
-COLLAPSE_PEAK_DPS = 10.0
 MAX_WINDOW_S = 5.0
-FIT_WINDOW_S = 1.0
+#: the fit's replay horizon: segments of a window at most this long [s]
+HORIZON_S = 1.0
+#: the fit replays this much of each window, from its start [s]
+FIT_SPAN_S = 2.0
 MIN_ROWS = 5
 #: weight floor of a (window, axis): residuals are divided by sqrt(n) max(std(y), this) [deg]
 WEIGHT_FLOOR_DEG = 5.0
@@ -53,7 +53,7 @@ class Window:
         log: the log.
         start: first row (the replay's initial state).
         stop: one past the last row.
-        ended_by: what ended it ("stop roll", "impact pitch", "stall", "collapse", "1 s", ...).
+        ended_by: what ended it ("stop roll", "impact pitch", "the end", "5 s", "segment", ...).
         family: the experiment family (pitch, roll, yaw, roll-pitch, 3dof, other).
     """
 
@@ -79,18 +79,33 @@ class Window:
 
     @property
     def euler_rates0(self) -> np.ndarray:
-        """Bias-corrected Euler rates at the start, the mean of the rows around it (3,) [rad/s],
-        zero on locked axes."""
-        lg = self.log
-        rates = lg.rates if lg.rate_kind == "euler_rates" else kinematics.euler_rates_rows(lg.attitude, lg.rates)
-        mean = rates[max(self.start - 1, 0):self.start + 2].mean(axis=0)
-        return np.where(self.free_mask, mean, 0.0)
+        """Bias-corrected Euler rates at the start (3,) [rad/s], zero on locked axes: a quadratic
+        fitted to the START_ROWS rows nearest the start (centred on it where the log allows),
+        evaluated at the start row, so that neither noise nor the rig's acceleration biases it."""
+        return np.where(self.free_mask, start_rates(self.log, self.start), 0.0)
 
     def weights(self) -> np.ndarray:
         """(3,) residual weight per axis, 1 / (sqrt(n) max(std(y), WEIGHT_FLOOR_DEG)), 0 when locked."""
         y = self.log.attitude[self.start:self.stop]
         floor = math.radians(WEIGHT_FLOOR_DEG)
         return np.where(self.free_mask, 1.0 / (math.sqrt(self.rows) * np.maximum(y.std(axis=0), floor)), 0.0)
+
+
+#: rows of the local quadratic that gives a replay's start rates
+START_ROWS = 5
+
+
+def start_rates(log: Log, row: int) -> np.ndarray:
+    """The Euler rates at a row (3,) [rad/s] from a quadratic fitted to the START_ROWS rows nearest
+    to it (Savitzky-Golay: unbiased for a constant acceleration, noise reduced about 1.4x)."""
+    rates = log.rates if log.rate_kind == "euler_rates" else kinematics.euler_rates_rows(log.attitude, log.rates)
+    n = len(rates)
+    k = min(START_ROWS, n)
+    a = int(min(max(row - k // 2, 0), n - k))
+    x = np.arange(a, a + k) - row
+    basis = np.vander(x, min(3, k), increasing=True)
+    coef, *_ = np.linalg.lstsq(basis, rates[a:a + k], rcond=None)
+    return coef[0]
 
 
 def family(log: Log) -> str:
@@ -112,11 +127,16 @@ def _mean(x: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.convolve(x[:, j], k, mode="same") for j in range(x.shape[1])])
 
 
-def select(log: Log, max_s: float | None = FIT_WINDOW_S) -> Window | None:
-    """The log's window by the rule above, or None when it never moves (or too little)."""
+def select(log: Log) -> Window | None:
+    """The log's window by the rule above, or None when it never moves (or too little).  A log whose
+    manifest entry names its window (`window_s`, its `Log.window` narrower than the log) gets that
+    window: the user's override of the rule."""
+    if tuple(log.window) != (0, len(log.t_s)):
+        a, b = log.window
+        return Window(log, a, b, "the manifest's window_s", family(log)) if b - a >= MIN_ROWS else None
     t, att, rate = log.t_s, np.degrees(log.attitude), np.degrees(log.rates)
     idx = [AXES.index(a) for a in log.free]
-    on = int(np.searchsorted(t, log.motors_on_s))
+    on = int(np.searchsorted(t, log.motors_on_s - 1e-9))
     if on >= len(t) - MIN_ROWS:
         return None
     exc = np.abs(att[on:, idx] - att[on, idx]).max(axis=1) > EXCURSION_DEG
@@ -126,7 +146,9 @@ def select(log: Log, max_s: float | None = FIT_WINDOW_S) -> Window | None:
     m3 = np.abs(_mean(rate[:, idx], 3)).max(axis=1)
     quiet = np.flatnonzero(m3[on:k] < QUIET_DPS)
     a = on + (int(quiet[-1]) if quiet.size else 0)
-    stop, why = min(len(t), a + int(round(MAX_WINDOW_S / log.sample_time_s))), f"{MAX_WINDOW_S:g} s or the end"
+    stop, why = len(t), "the end"
+    if a + int(round(MAX_WINDOW_S / log.sample_time_s)) < stop:
+        stop, why = a + int(round(MAX_WINDOW_S / log.sample_time_s)), f"{MAX_WINDOW_S:g} s"
     for i in idx:  # the stops
         if AXES[i] not in STOPS_DEG:
             continue
@@ -146,25 +168,20 @@ def select(log: Log, max_s: float | None = FIT_WINDOW_S) -> Window | None:
                                                         and abs(r_[r - 1]) > REVERSAL_DPS):
                 stop, why = max(a + 2, r - 3), f"impact {AXES[i]}"
                 break
-    low = (np.abs(_mean(rate[:, idx], 5)) < STALL_DPS).all(axis=1)  # a stall
-    count = 0
-    for r in range(a + 5, stop):
-        count = count + 1 if low[r] else 0
-        if count >= STALL_ROWS:
-            stop, why = r - STALL_ROWS + 1, "stall"
-            break
-    seg = np.abs(rate[a:stop][:, idx])  # a collapse of the dominant rate
-    if len(seg):
-        dom = int(np.argmax(seg.max(axis=0)))
-        peak, below = 0.0, 0
-        for r in range(len(seg)):
-            peak = max(peak, float(seg[r, dom]))
-            below = below + 1 if (peak > COLLAPSE_PEAK_DPS and seg[r, dom] < COLLAPSE_FRACTION * peak) else 0
-            if below >= 3:
-                stop, why = a + r - 2, "collapse"
-                break
-    if max_s is not None and a + int(round(max_s / log.sample_time_s)) < stop:
-        stop, why = a + int(round(max_s / log.sample_time_s)), f"{max_s:g} s"
     if stop - a < MIN_ROWS:
         return None
     return Window(log, a, stop, why, family(log))
+
+
+def segments(w: Window, horizon_s: float | None = HORIZON_S, span_s: float = FIT_SPAN_S) -> list[Window]:
+    """What the fit replays of a window: its first span_s cut into consecutive segments of at most
+    horizon_s (None: the whole first span_s as one), each replayed from the measured state at its
+    first row; a last piece shorter than MIN_ROWS joins the one before."""
+    end = min(w.stop, w.start + max(MIN_ROWS, int(round(span_s / w.log.sample_time_s))))
+    n = end - w.start if horizon_s is None else max(MIN_ROWS, int(round(horizon_s / w.log.sample_time_s)))
+    cuts = list(range(w.start, end, n))
+    if len(cuts) > 1 and end - cuts[-1] < MIN_ROWS:
+        cuts.pop()
+    ends = cuts[1:] + [end]
+    return [dataclasses.replace(w, start=a, stop=b + (1 if b < end else 0),
+                                ended_by="segment" if b < w.stop else w.ended_by) for a, b in zip(cuts, ends)]

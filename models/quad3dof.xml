@@ -33,12 +33,17 @@
          sends ctrl = (W / W0)^n.  Table 1's b Omega^2: n = 2, gainprm = b W0^2 = 2.817 N.
          W0 = 300 rad/s is the reference speed of the rig's identification -->
     <numeric name="thrust_exponent" data="2"/>             <!-- n [-] -->
+    <!-- yaw drag torque on the commanded speed: drag_i = gainprm_i (W / W0)^n_d, the loop sends
+         ctrl = (W / W0)^n_d to the drag actuators.  Table 1's d Omega^2: n_d = 2, gainprm =
+         d W0^2 = 0.288 N m -->
+    <numeric name="drag_exponent" data="2"/>               <!-- n_d [-] -->
     <numeric name="thrust_ref_speed_rad_s" data="300"/>    <!-- W0 [rad/s] -->
     <!-- rig-data/README.md: the Simulink chain saturates commands to [1300, 6000] rpm -->
     <numeric name="omega_range_rpm" data="1300 6000"/>    <!-- [rpm] -->
-    <!-- first-order motor lag: an assumption (no rotor speed is measured on the rig);
-         identification should replace it.  Thrust actuators use it as dynprm and the
-         rotor spin servos use kv = I_rotor / tau. -->
+    <!-- first-order motor lag of the rotor speed: an assumption (no rotor speed is measured
+         on the rig); identification replaces it.  The rotor spin servos use kv = I_rotor / tau,
+         so each spin joint's speed lags its command; thrust and drag follow from that speed
+         (twin/rotors.py sets their controls every physics step). -->
     <numeric name="motor_tau_s" data="0.02"/>             <!-- [s] -->
     <!-- visual geometry only (twin/meshes.py) -->
     <numeric name="rotor_radius_m" data="0.1016"/>        <!-- 8 inch propeller [m] -->
@@ -59,12 +64,16 @@
       <joint type="hinge" axis="0 0 1" damping="0" armature="0" limited="false"/>
     </default>
     <default class="thrust">
-      <!-- ctrl = (Omega_cmd / W0)^n [-]; act = its first-order lag; thrust = gainprm act [N]
-           (gainprm: the thrust at W0).  The gear carries the thrust along -z_B and the drag
-           reaction torque (arm [m] per N of thrust, d/b for Table 1) about z_B; the sign of
-           the torque gear follows the spin direction (conventions.md). -->
-      <general dyntype="filterexact" dynprm="0.02" gaintype="fixed" gainprm="2.817"
-               biastype="none" ctrllimited="false"/>
+      <!-- ctrl = (Omega / W0)^n [-] of the rotor's (lagged) speed Omega; thrust = gainprm ctrl
+           [N] along -z_B (gainprm: the thrust at W0, b W0^2 = 2.817 N for Table 1) -->
+      <general dyntype="none" gaintype="fixed" gainprm="2.817" biastype="none" ctrllimited="false"/>
+    </default>
+    <default class="drag">
+      <!-- ctrl = (Omega / W0)^n_d [-] of the rotor's speed; the drag reaction torque about z_B
+           = gainprm ctrl [N m] (gainprm: the drag torque at W0, d W0^2 = 0.288 N m for Table 1);
+           the gear's sign follows the spin direction (conventions.md: the reaction of a CCW
+           rotor is +z_B) -->
+      <general dyntype="none" gaintype="fixed" gainprm="0.288" biastype="none" ctrllimited="false"/>
     </default>
     <default class="spin">
       <!-- ctrl = Omega_cmd [rad/s] in the rotor joint's sign; kv = I_rotor / motor_tau_s -->
@@ -139,12 +148,16 @@
   </worldbody>
 
   <actuator>
-    <!-- gear: force along -z_B (thrust up), torque about z_B = +d/b (CCW rotors 1, 3)
-         or -d/b (CW rotors 2, 4): d/b = 3.2e-6 / 3.13e-5 = 0.10223642 m -->
-    <general name="thrust1" class="thrust" site="rotor1" gear="0 0 -1 0 0 0.10223642"/>
-    <general name="thrust2" class="thrust" site="rotor2" gear="0 0 -1 0 0 -0.10223642"/>
-    <general name="thrust3" class="thrust" site="rotor3" gear="0 0 -1 0 0 0.10223642"/>
-    <general name="thrust4" class="thrust" site="rotor4" gear="0 0 -1 0 0 -0.10223642"/>
+    <!-- thrust: a force along -z_B (up) at each rotor -->
+    <general name="thrust1" class="thrust" site="rotor1" gear="0 0 -1 0 0 0"/>
+    <general name="thrust2" class="thrust" site="rotor2" gear="0 0 -1 0 0 0"/>
+    <general name="thrust3" class="thrust" site="rotor3" gear="0 0 -1 0 0 0"/>
+    <general name="thrust4" class="thrust" site="rotor4" gear="0 0 -1 0 0 0"/>
+    <!-- drag: a torque about z_B, + for the CCW rotors 1, 3, - for the CW rotors 2, 4 -->
+    <general name="drag1" class="drag" site="rotor1" gear="0 0 0 0 0 1"/>
+    <general name="drag2" class="drag" site="rotor2" gear="0 0 0 0 0 -1"/>
+    <general name="drag3" class="drag" site="rotor3" gear="0 0 0 0 0 1"/>
+    <general name="drag4" class="drag" site="rotor4" gear="0 0 0 0 0 -1"/>
     <velocity name="spin1" class="spin" joint="rotor1"/>
     <velocity name="spin2" class="spin" joint="rotor2"/>
     <velocity name="spin3" class="spin" joint="rotor3"/>

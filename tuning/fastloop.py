@@ -7,7 +7,7 @@ corrected Gamma model instead of MuJoCo.  The plant, all read from the variant's
 - the rotors as MuJoCo's thrust actuators: ctrl = (W / W0)^n of each commanded speed W, its
   first-order motor lag on ctrl (the actuator's act; the force of a physics step uses the act
   before that step's update, as MuJoCo's), thrust_i = k_i act_i with each rotor's own k_i, and
-  a yaw torque of drag_arm_i (signed by the spin) per N of thrust; the spin lagged on Omega for
+  a yaw drag torque drag_i (W_i / W0)^n_d (signed by the spin) through the same lag; the spin lagged on Omega for
   the gyroscopic terms and the reaction torque of the spin-up, I_r dOmega_r/dt about z_B
   (MuJoCo's spin servos push back on the body; the paper's model lacks it, and at the first
   tick of a regulation it is as large as the drag torques);
@@ -67,9 +67,9 @@ class FastPlant:
     gravity: np.ndarray  # (5,) the frame's m g c (3), the pitch ring's m g (c_x, c_z) (2) [N m]
     friction: np.ndarray  # (3,) Coulomb [N m]
     damping: np.ndarray  # (3,) viscous, on the joint (Euler) rates [N m s/rad]; 0 on a locked axis
-    rotor: np.ndarray  # d_cg, I_r, tau, lo_rpm, hi_rpm, hover_rpm, W0 [rad/s], n
+    rotor: np.ndarray  # d_cg, I_r, tau, lo_rpm, hi_rpm, hover_rpm, W0 [rad/s], n, n_d
     thrust: np.ndarray  # (4,) each rotor's thrust at W0 [N]
-    drag_arm: np.ndarray  # (4,) each rotor's yaw torque per N of thrust, signed by its spin [m]
+    drag: np.ndarray  # (4,) each rotor's yaw drag torque at W0, signed by its spin [N m]
     mixer: np.ndarray  # (4, 3)
     x0: np.ndarray  # (6,) phi theta psi p q r
     ref: np.ndarray  # (n, 3)
@@ -102,8 +102,8 @@ class FastPlant:
         return cls(gamma=np.array([getattr(g, k) for k in GAMMA_NAMES]),
                    gravity=np.array([*gm.frame_nm, *gm.pitch_ring_nm]), friction=fr, damping=damping,
                    rotor=np.array([r.d_cg, r.inertia, r.tau_s, r.omega_min_rpm, r.omega_max_rpm, r.omega_mean_rpm,
-                                   r.ref_speed_rad_s, r.thrust_exponent]),
-                   thrust=np.array(r.thrust_at_ref_n, dtype=float), drag_arm=np.array(r.drag_arm_m, dtype=float),
+                                   r.ref_speed_rad_s, r.thrust_exponent, r.drag_exponent]),
+                   thrust=np.array(r.thrust_at_ref_n, dtype=float), drag=np.array(r.drag_at_ref_nm, dtype=float),
                    mixer=Mixer(r).matrix.copy(), x0=np.concatenate([np.radians(plan.attitude0_deg),
                                                                     np.radians(plan.rates0_dps)]) * np.tile(mask, 2),
                    ref=plan.setpoint.evaluate_rad(t), noise=plan.ahrs.noise(n, np.random.default_rng(plan.seed)),
@@ -138,7 +138,7 @@ def gravity_torque(gravity, sp, cp, st, ct):
 
 
 @numba.njit(cache=True, fastmath=FASTMATH)
-def _run(gamma, gravity, friction, damping, rotor, thrust, drag_arm, mixer, x0, ref, noise, rotor_dist, dt, nstep,
+def _run(gamma, gravity, friction, damping, rotor, thrust, drag, mixer, x0, ref, noise, rotor_dist, dt, nstep,
          period, gains, to_torque, penalty, free, limits, rec):
     g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11 = gamma
     fr0, fr1, fr2 = free
@@ -147,13 +147,15 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag_arm, mixer, x0, 
     full_rpm, pitch_limit = limits
     cmd = np.empty(4)
     ctl = np.empty(4)  # the thrust actuators' ctrl, (W / W0)^n
-    dcg, ir, tau, lo, hi, hover, w0, expo = rotor
+    ctd = np.empty(4)  # the drag actuators' ctrl, (W / W0)^n_d
+    dcg, ir, tau, lo, hi, hover, w0, expo, expo_d = rotor
     k1, k2, k3, k4 = thrust
-    a1, a2, a3, a4 = drag_arm
+    a1, a2, a3, a4 = drag
     to_rad = RAD_S_PER_RPM
     phi, th, psi, p, q, r = x0
     om = np.full(4, hover * to_rad)  # spin [rad/s] (gyroscopic terms)
-    act = np.full(4, (hover * to_rad / w0) ** expo)  # the actuators' act: ctrl through the motor lag
+    act = np.full(4, (hover * to_rad / w0) ** expo)  # the thrust actuators' act: ctrl through the motor lag
+    actd = np.full(4, (hover * to_rad / w0) ** expo_d)  # the drag actuators' act
     o_r_prev = 0.0  # Omega_r at equal rotor speeds
     z = np.zeros(3)
     n = ref.shape[0]
@@ -163,6 +165,7 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag_arm, mixer, x0, 
     alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
     hover2 = (hover * to_rad) ** 2
     square = expo == 2.0  # b Omega^2 rotors
+    square_d = expo_d == 2.0
     for k in range(n):
         t = k * period
         # measurement
@@ -206,6 +209,7 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag_arm, mixer, x0, 
             cmd[i] = rpm * to_rad
             c_w = cmd[i] / w0
             ctl[i] = c_w * c_w if square else c_w ** expo  # (a square: 9 % of the run time in pow)
+            ctd[i] = c_w * c_w if square_d else c_w ** expo_d
         sat += min(1.0, depth / full_rpm)  # as twin.metrics.saturation_depth_s
         if rec.shape[0]:  # trajectory()
             rec[k, 0], rec[k, 1], rec[k, 2], rec[k, 3], rec[k, 4], rec[k, 5] = phi, th, psi, p, q, r
@@ -214,13 +218,16 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag_arm, mixer, x0, 
         if tau <= 0.0:  # no lag: the actuators pass ctrl through (MuJoCo's dyntype none)
             for i in range(4):
                 act[i] = ctl[i]
+                actd[i] = ctd[i]
         for _ in range(nstep):
             # thrust from the actuators' act of this step, which then follows ctrl through the
             # lag (MuJoCo's order: the force of step j uses act_j, the integrator makes act_j+1)
             t1, t2, t3, t4 = k1 * act[0], k2 * act[1], k3 * act[2], k4 * act[3]
+            n_drag = a1 * actd[0] + a2 * actd[1] + a3 * actd[2] + a4 * actd[3]
             for i in range(4):
                 om[i] += alpha * (cmd[i] - om[i])
                 act[i] += alpha * (ctl[i] - act[i])
+                actd[i] += alpha * (ctd[i] - actd[i])
             o_r = om[0] - om[1] + om[2] - om[3]
             o_r_dot = (o_r - o_r_prev) / dt  # the rotors' spin-up pushes back on the body
             o_r_prev = o_r
@@ -238,7 +245,7 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag_arm, mixer, x0, 
             w = tt * q_phi + ict * q_psi
             L = dcg * (t2 - t4) + gl + q_phi
             M = dcg * (t1 - t3) + gm + cp * q_th + sp * w
-            N = a1 * t1 + a2 * t2 + a3 * t3 + a4 * t4 + gn + ir * o_r_dot + cp * w - sp * q_th
+            N = n_drag + gn + ir * o_r_dot + cp * w - sp * q_th
             pd = g1 * p * q - g2 * q * r + g3 * L + g4 * N + g5 * q * o_r
             qd = g6 * p * r - g7 * (p * p - r * r) + g8 * M - g9 * p * o_r
             rd = g10 * p * q - g1 * q * r + g4 * L + g11 * N
@@ -262,7 +269,7 @@ def cost(plant: FastPlant, gains: np.ndarray, to_torque: np.ndarray, penalty: fl
 
 def _call(plant: FastPlant, gains: np.ndarray, to_torque: np.ndarray, penalty: float, rec: np.ndarray) -> float:
     return float(_run(plant.gamma, plant.gravity, plant.friction, plant.damping, plant.rotor, plant.thrust,
-                      plant.drag_arm, plant.mixer, plant.x0, plant.ref, plant.noise, plant.rotor_dist, plant.dt,
+                      plant.drag, plant.mixer, plant.x0, plant.ref, plant.noise, plant.rotor_dist, plant.dt,
                       plant.nstep, plant.period, np.ascontiguousarray(gains[:, :3], dtype=float),
                       np.ascontiguousarray(to_torque, dtype=float), penalty, plant.free, plant.limits, rec))
 

@@ -5,16 +5,21 @@ Every parameter is a physical term of the model, written where the MJCF keeps it
 - actuators: the thrust of rotor i on its commanded speed W_i [rad/s] is
   k_i (W_i / W0)^n (`<general gainprm>` of `thrust<i>` holds k_i, the thrust at W0 [N]; the
   numerics `thrust_exponent` and `thrust_ref_speed_rad_s` hold n and W0; the loop sends
-  ctrl = (W / W0)^n, so that the first-order motor lag (`dynprm`, `motor_tau_s`) acts on the
-  thrust), and its yaw drag is the gear's torque arm [m] per N of thrust, one value per spin
-  direction (CCW rotors 1, 3; CW rotors 2, 4);
-- mass properties: the frame's CG as a 3-vector in the body frame (x forward, y right,
-  z down: a negative z is above the pivot), with the inertia about the pivot kept; the
-  pitch ring's CG height (its gravity term);
+  ctrl = (Omega / W0)^n of its lagged speed, `twin.rotors`; the lag `motor_tau_s` sets the spin
+  servos); rotor i's yaw drag torque is a_i k_i (W_i / W0)^n_d (`<general gainprm>` of `drag<i>`
+  holds a_i k_i, the drag torque at W0 [N m]; the numeric `drag_exponent` holds n_d), with the
+  drag arm a [m] (drag torque per N of thrust at W0) one value per spin direction (CCW rotors 1,
+  3; CW rotors 2, 4);
+- mass properties: the inertia of the frame with its rotors about the pivot (Ixx, Iyy, Izz and
+  the product Ixz; the MJCF holds the frame's inertia about its CG and each rotor disc's own),
+  the rotor's spin inertia, the frame's CG as a 3-vector in the body frame (x forward, y right,
+  z down: a negative z is above the pivot), the pitch ring's CG height (its gravity term);
 - the gimbal: Coulomb (`frictionloss`) and viscous (`damping`) friction per axis, and the
   stops (joint ranges) at the measured angles.
 
-Inertia is held at Table 1's: attitude data identify the input gain over inertia only.
+Attitude data fix torques over inertia only: scaling every inertia and every torque by one
+factor leaves every trajectory unchanged, so identification anchors one scale (the pitch
+inertia Iyy, `identification.terms`).
 """
 
 from __future__ import annotations
@@ -31,6 +36,35 @@ from quad3dof.twin.variants import AXES
 
 #: rotors turning counter-clockwise seen from above (conventions.md): 1 and 3
 CCW_ROTORS = (0, 2)
+#: the frame's mass in the MJCF (body "quad", Table 1) [kg]: `apply_check` tests without a spec
+FRAME_MASS_KG = 1.074
+#: MuJoCo's own test of a body's principal inertia (A + B >= C), with a margin [-]
+TRIANGLE_MARGIN = 1e-9
+
+
+def pivot_tensor(inertia: tuple[float, float, float, float]) -> np.ndarray:
+    """The (3, 3) tensor of (Ixx, Iyy, Izz, Ixz) [kg m^2] in body axes (its xz entry is -Ixz)."""
+    ixx, iyy, izz, ixz = inertia
+    return np.array([[ixx, 0.0, -ixz], [0.0, iyy, 0.0], [-ixz, 0.0, izz]])
+
+
+def physical_inertia(tensor: np.ndarray) -> bool:
+    """A rigid body's inertia tensor: positive definite, and its principal moments satisfy the
+    triangle inequality A + B >= C (what MuJoCo's compiler checks)."""
+    w = np.linalg.eigvalsh(0.5 * (tensor + tensor.T))
+    return bool(w[0] > 0 and w[0] + w[1] >= w[2] * (1.0 + TRIANGLE_MARGIN))
+
+
+def _rotor_discs(spec: mujoco.MjSpec) -> np.ndarray:
+    """The four rotor discs' inertia about the pivot in body axes [kg m^2] (each disc's own,
+    diag(I/2, I/2, I), plus its tiny mass at its position)."""
+    out = np.zeros((3, 3))
+    for i in range(1, 5):
+        body = spec.body(f"rotor{i}")
+        m = float(body.mass)
+        pos = np.asarray(body.pos, dtype=float)
+        out += np.diag(np.asarray(body.inertia, dtype=float)) + m * (float(pos @ pos) * np.eye(3) - np.outer(pos, pos))
+    return out
 
 
 def _finite(name: str, values, n: int, low: float | None = None, high: float | None = None) -> tuple[float, ...]:
@@ -48,21 +82,28 @@ class RigParameters:
     """The identifiable parameters of the rig model (SI units).
 
     Attributes:
+        inertia_kgm2: the frame with its rotors about the pivot, (Ixx, Iyy, Izz, Ixz) in body axes
+            [kg m^2] (tensor entry xz = -Ixz); it must be a physical inertia (`physical_inertia`).
+        rotor_inertia_kgm2: one rotor's spin inertia I_r [kg m^2] (gyroscopic and spin-up torques).
         thrust_gain: k_i per rotor, the thrust at the reference speed W0: thrust = k_i (W_i / W0)^n
             [N], (4,).
         thrust_exponent: n [-] (2: the paper's b Omega^2).
-        yaw_drag_arm_m: yaw torque per N of thrust [m], (CCW rotors 1 and 3, CW rotors 2 and 4).
+        yaw_drag_arm_m: yaw drag torque per N of thrust at W0 [m], (CCW rotors 1 and 3, CW rotors 2 and 4).
+        drag_exponent: n_d of the drag torque on the commanded speed [-] (2: the paper's d Omega^2).
         cg_m: the frame's CG in the body frame (x forward, y right, z down) [m], (3,).
         pitch_ring_cg_z_m: the pitch ring's CG along its z axis (down) [m].
         friction_nm: Coulomb friction (roll, pitch, yaw) [N m].
         damping_nms: viscous friction (roll, pitch, yaw) [N m s/rad].
-        motor_tau_s: first-order lag of the thrust [s] (0: none).
+        motor_tau_s: first-order lag of the rotor speed [s] (0: none).
         stops_deg: (low, high) stop of roll and of pitch [deg].
     """
 
+    inertia_kgm2: tuple[float, float, float, float]
+    rotor_inertia_kgm2: float
     thrust_gain: tuple[float, float, float, float]
     thrust_exponent: float
     yaw_drag_arm_m: tuple[float, float]
+    drag_exponent: float
     cg_m: tuple[float, float, float]
     pitch_ring_cg_z_m: float
     friction_nm: tuple[float, float, float]
@@ -71,6 +112,12 @@ class RigParameters:
     stops_deg: tuple[tuple[float, float], tuple[float, float]]
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "inertia_kgm2", _finite("inertia_kgm2", self.inertia_kgm2, 4, -10.0, 10.0))
+        if not physical_inertia(pivot_tensor(self.inertia_kgm2)):
+            raise InputError("inertia_kgm2", "a rigid body's inertia (Ixx, Iyy, Izz, Ixz): positive definite, "
+                             "each principal moment at most the sum of the other two", self.inertia_kgm2)
+        if not (math.isfinite(self.rotor_inertia_kgm2) and 0 < self.rotor_inertia_kgm2 < 0.01):
+            raise InputError("rotor_inertia_kgm2", "a spin inertia in (0, 0.01) kg m^2", self.rotor_inertia_kgm2)
         object.__setattr__(self, "thrust_gain", _finite("thrust_gain", self.thrust_gain, 4, 0.0))
         if not self.thrust_exponent > 0 or not math.isfinite(self.thrust_exponent):
             raise InputError("thrust_exponent", "a finite exponent > 0", self.thrust_exponent)
@@ -80,6 +127,8 @@ class RigParameters:
         if not all(a > 0 for a in self.yaw_drag_arm_m):
             raise InputError("yaw_drag_arm_m", "2 arms > 0 [m] (every rotor's drag reacts on the frame)",
                              self.yaw_drag_arm_m)
+        if not (math.isfinite(self.drag_exponent) and 0 < self.drag_exponent <= 6):
+            raise InputError("drag_exponent", "a finite exponent in (0, 6]", self.drag_exponent)
         object.__setattr__(self, "cg_m", _finite("cg_m", self.cg_m, 3, -0.2, 0.2))
         if not (math.isfinite(self.pitch_ring_cg_z_m) and abs(self.pitch_ring_cg_z_m) <= 1.0):
             raise InputError("pitch_ring_cg_z_m", "a height within +-1 m", self.pitch_ring_cg_z_m)
@@ -98,9 +147,8 @@ class RigParameters:
         gains: list[float] = []
         arms: tuple[list[float], list[float]] = ([], [])
         for i in range(4):
-            act = spec.actuator(f"thrust{i + 1}")
-            gains.append(float(act.gainprm[0]))
-            arms[0 if i in CCW_ROTORS else 1].append(abs(float(act.gear[5])))
+            gains.append(float(spec.actuator(f"thrust{i + 1}").gainprm[0]))
+            arms[0 if i in CCW_ROTORS else 1].append(float(spec.actuator(f"drag{i + 1}").gainprm[0]) / gains[-1])
         quad = spec.body("quad")
         roll, pitch, yaw = (spec.joint(a) for a in AXES)
         cx, cy, cz = (float(v) for v in quad.ipos)
@@ -108,30 +156,57 @@ class RigParameters:
         def stop(j) -> tuple[float, float]:
             return math.degrees(float(j.range[0])), math.degrees(float(j.range[1]))
 
-        return cls(thrust_gain=(gains[0], gains[1], gains[2], gains[3]),
+        c = np.array([cx, cy, cz])
+        full = np.asarray(quad.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz about the CG
+        tensor = np.array([[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]])
+        pivot = tensor + float(quad.mass) * (float(c @ c) * np.eye(3) - np.outer(c, c)) + _rotor_discs(spec)
+        return cls(inertia_kgm2=(float(pivot[0, 0]), float(pivot[1, 1]), float(pivot[2, 2]), float(-pivot[0, 2])),
+                   rotor_inertia_kgm2=float(spec.body("rotor1").inertia[2]),
+                   thrust_gain=(gains[0], gains[1], gains[2], gains[3]),
                    thrust_exponent=float(spec.numeric("thrust_exponent").data[0]),
-                   yaw_drag_arm_m=(float(np.mean(arms[0])), float(np.mean(arms[1]))), cg_m=(cx, cy, cz),
+                   yaw_drag_arm_m=(float(np.mean(arms[0])), float(np.mean(arms[1]))),
+                   drag_exponent=float(spec.numeric("drag_exponent").data[0]), cg_m=(cx, cy, cz),
                    pitch_ring_cg_z_m=float(spec.body("pitch_ring").ipos[2]),
                    friction_nm=(float(roll.frictionloss), float(pitch.frictionloss), float(yaw.frictionloss)),
                    damping_nms=(float(roll.damping[0]), float(pitch.damping[0]), float(yaw.damping[0])),
                    motor_tau_s=float(spec.numeric("motor_tau_s").data[0]), stops_deg=(stop(roll), stop(pitch)))
 
+    def apply_check(self) -> None:
+        """Raise InputError when `apply` would (the frame left with no physical inertia about its
+        CG), without a spec: the MJCF's frame mass, rotor positions and their tiny mass."""
+        discs = np.diag([2.0, 2.0, 4.0]) * self.rotor_inertia_kgm2
+        c = np.asarray(self.cg_m, dtype=float)
+        tensor = pivot_tensor(self.inertia_kgm2) - discs - FRAME_MASS_KG * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        if not physical_inertia(tensor):
+            raise InputError("inertia_kgm2", f"an inertia that leaves the frame a physical one about its CG "
+                             f"{tuple(round(v, 4) for v in self.cg_m)} m", self.inertia_kgm2)
+
     def apply(self, spec: mujoco.MjSpec) -> None:
-        """Write the parameters into a spec (in place); the frame's inertia about the pivot is
-        kept when its CG moves (parallel axes)."""
+        """Write the parameters into a spec (in place): the rotor discs' inertia, then the
+        frame's inertia about its CG such that the frame with its rotors has `inertia_kgm2` about
+        the pivot (parallel axes).
+
+        Raises:
+            InputError: the inertia left for the frame about its CG is not a physical one (field
+                "inertia_kgm2": a CG too far from the pivot for that inertia).
+        """
         spec.numeric("thrust_exponent").data = [self.thrust_exponent]
+        spec.numeric("drag_exponent").data = [self.drag_exponent]
+        ir = self.rotor_inertia_kgm2
+        for i in range(1, 5):
+            spec.body(f"rotor{i}").inertia = [0.5 * ir, 0.5 * ir, ir]
         for i in range(4):
-            act = spec.actuator(f"thrust{i + 1}")
-            act.gainprm[0] = self.thrust_gain[i]
-            act.gear[5] = math.copysign(self.yaw_drag_arm_m[0 if i in CCW_ROTORS else 1], act.gear[5])
+            spec.actuator(f"thrust{i + 1}").gainprm[0] = self.thrust_gain[i]
+            spec.actuator(f"drag{i + 1}").gainprm[0] = self.yaw_drag_arm_m[0 if i in CCW_ROTORS else 1] \
+                * self.thrust_gain[i]
         quad = spec.body("quad")
-        old = np.asarray(quad.ipos, dtype=float)
         new = np.asarray(self.cg_m, dtype=float)
         m = float(quad.mass)
-        full = np.asarray(quad.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz about the CG
-        tensor = np.array([[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]])
-        pivot = tensor + m * (float(old @ old) * np.eye(3) - np.outer(old, old))
-        tensor = pivot - m * (float(new @ new) * np.eye(3) - np.outer(new, new))
+        tensor = pivot_tensor(self.inertia_kgm2) - _rotor_discs(spec) - m * (float(new @ new) * np.eye(3)
+                                                                            - np.outer(new, new))
+        if not physical_inertia(tensor):
+            raise InputError("inertia_kgm2", f"an inertia that leaves the frame a physical one about its CG "
+                             f"{tuple(round(v, 4) for v in self.cg_m)} m", self.inertia_kgm2)
         quad.fullinertia = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
         quad.ipos = list(new)
         ring = spec.body("pitch_ring")
@@ -149,21 +224,16 @@ class RigParameters:
 
 
 def set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
-    """Set the first-order motor lag of thrust and spin together.
+    """Set the first-order lag of the rotor speed: the numeric and the spin servos' kv = I_r / tau
+    (`twin.rotors`).
 
-    tau_s = 0 removes the lag: thrust follows the command at once and the spin servo
-    gets the shortest time constant the integrator represents (one physics step).
+    tau_s = 0 removes the lag: the speed is the command, and the spin servo gets the shortest
+    time constant the integrator represents (one physics step).
     """
     spec.numeric("motor_tau_s").data = [tau_s]
     inertia = float(spec.body("rotor1").inertia[2])
     spin_tau = tau_s if tau_s > 0 else spec.option.timestep
     for i in range(1, 5):
-        thrust = spec.actuator(f"thrust{i}")
-        if tau_s > 0:
-            thrust.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
-            thrust.dynprm[0] = tau_s
-        else:
-            thrust.dyntype = mujoco.mjtDyn.mjDYN_NONE
         spin = spec.actuator(f"spin{i}")
         kv = inertia / spin_tau
         spin.gainprm[0] = kv
@@ -186,10 +256,10 @@ class Calibration:
     source: str
 
     def apply(self, spec: mujoco.MjSpec) -> None:
-        """The physics step, the parameters, and the mixer's b and d set to the thrust curve's
-        slope at the mixer's hover speed (`omega_mean_rpm`), so that the controllers' model of the
-        rotors is the identified one: b = (n / 2) k W_h^(n - 2) / W0^n with k the rotors' mean
-        thrust at W0, d = b times the mean yaw drag arm.  The mixer of eq. (5-8) has one b for
+        """The physics step, the parameters, and the mixer's b and d set to the thrust and drag
+        curves' slopes at the mixer's hover speed (`omega_mean_rpm`), so that the controllers' model
+        of the rotors is the identified one: b = (n / 2) k W_h^(n - 2) / W0^n with k the rotors' mean
+        thrust at W0, d = (n_d / 2) q W_h^(n_d - 2) / W0^n_d with q their mean drag torque at W0.  The mixer of eq. (5-8) has one b for
         every rotor: with the fitted rotors 1.36x apart, a roll torque command gives 0.90x and a
         pitch one 1.10x its torque on this rig, and a yaw command leaks into roll and pitch."""
         spec.option.timestep = self.timestep_s  # first: the spin servos' gain follows the step
@@ -199,11 +269,14 @@ class Calibration:
         w_h = float(spec.numeric("omega_mean_rpm").data[0]) * math.pi / 30.0
         k = float(np.mean(p.thrust_gain))
         b = 0.5 * p.thrust_exponent * k * w_h ** (p.thrust_exponent - 2.0) / w0 ** p.thrust_exponent
+        q = float(np.mean(p.thrust_gain) * np.mean(p.yaw_drag_arm_m))
+        d = 0.5 * p.drag_exponent * q * w_h ** (p.drag_exponent - 2.0) / w0 ** p.drag_exponent
         spec.numeric("thrust_factor_b").data = [b]
-        spec.numeric("drag_factor_d").data = [b * float(np.mean(p.yaw_drag_arm_m))]
+        spec.numeric("drag_factor_d").data = [d]
 
 
-RIG_KEYS = {"thrust_gain", "thrust_exponent", "yaw_drag_arm_m", "cg_m", "pitch_ring_cg_z_m", "friction_nm",
+RIG_KEYS = {"inertia_kgm2", "rotor_inertia_kgm2", "thrust_gain", "thrust_exponent", "yaw_drag_arm_m",
+            "drag_exponent", "cg_m", "pitch_ring_cg_z_m", "friction_nm",
             "damping_nms", "motor_tau_s", "stops_deg"}
 
 

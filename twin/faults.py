@@ -387,6 +387,8 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
                 g0 = float(model.actuator_gainprm[act, 0])
                 info["gain"] = (g0, g0 * (1 - s))
                 edits.append((k0, k1, "gain", act, 1 - s))
+                # the propeller's drag torque goes with its thrust (one aerodynamic loss)
+                edits.append((k0, k1, "gain", rig.drag_act[f.rotor - 1], 1 - s))
             elif f.kind == "friction-change":
                 dofs = []
                 for a in f.axes():

@@ -120,17 +120,20 @@ def linearized(rig: Rig, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     finally:
         model.opt.disableflags = flags
     dt = model.opt.timestep
-    # d ctrl_i / du: the thrust actuators' ctrl is (W / W0)^n, so d ctrl / d W^2 =
-    # (n / 2) W^(n - 2) / W0^n at hover, and W^2 = Om^2 + mixer.matrix u
+    # d ctrl_i / du: the thrust actuators' ctrl is (W / W0)^n (the drag's (W / W0)^n_d), so d ctrl /
+    # d W^2 = (n / 2) W^(n - 2) / W0^n at hover, and W^2 = Om^2 + mixer.matrix u
     r = rig.rotors
     w_h = mixer.hover_rpm / RPM_PER_RAD_S
-    dthrust_du = 0.5 * r.thrust_exponent * w_h ** (r.thrust_exponent - 2.0) / r.ref_speed_rad_s ** r.thrust_exponent \
-        * mixer.matrix
+
+    def dctrl_du(n: float) -> np.ndarray:  # d (W / W0)^n / du through W^2 = Om^2 + mixer.matrix u
+        return 0.5 * n * w_h ** (n - 2.0) / r.ref_speed_rad_s ** n * mixer.matrix
+
+    acts = (rig.thrust_act, rig.drag_act)
     if model.na:
-        cols = [2 * model.nv + model.actuator_actadr[a] for a in rig.thrust_act]
-        dv_dthrust = ad[:, cols]
+        per = [ad[:, [2 * model.nv + model.actuator_actadr[a] for a in group]] for group in acts]
     else:
-        dv_dthrust = bd[:, list(rig.thrust_act)]
+        per = [bd[:, list(group)] for group in acts]
+    dv_du = per[0] @ dctrl_du(r.thrust_exponent) + per[1] @ dctrl_du(r.drag_exponent)
     a = np.zeros((6, 6))
     b = np.zeros((6, 3))
     nv = model.nv
@@ -138,7 +141,7 @@ def linearized(rig: Rig, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
         if dof_i < 0:
             continue
         vrow = nv + dof_i
-        b[RATE_ROWS[i]] = (dv_dthrust[vrow] @ dthrust_du) / dt
+        b[RATE_ROWS[i]] = dv_du[vrow] / dt
         a[ANGLE_ROWS[i], RATE_ROWS[i]] = 1.0
         for j, dof_j in enumerate(rig.dof_adr):
             if dof_j < 0:

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from quad3dof.twin.ahrs import AhrsConfig
+from quad3dof.twin import rotors
 from quad3dof.twin import faults as faultlib
 from quad3dof.twin.errors import DivergenceError, InputError
 from quad3dof.twin.faults import Fault, FaultEffect
@@ -256,9 +257,6 @@ def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
                              f"[{math.degrees(lim[0]):.1f}, {math.degrees(lim[1]):.1f}] deg", plan.attitude0_deg[i])
     omega0 = np.full(4, hover_rpm) if plan.omega0_rpm is None else np.asarray(plan.omega0_rpm, dtype=float)
     _apply_rotors(rig, data, omega0 / RPM_PER_RAD_S)
-    if rig.model.na:
-        for i, a in enumerate(rig.thrust_act):
-            data.act[rig.model.actuator_actadr[a]] = rig.rotors.ctrl(omega0[i] / RPM_PER_RAD_S)
     for i, adr in enumerate(rig.rotor_dof_adr):
         data.qvel[adr] = omega0[i] / RPM_PER_RAD_S
     mujoco.mj_forward(rig.model, data)
@@ -266,12 +264,14 @@ def initial_data(rig: Rig, plan: RunPlan, hover_rpm: float) -> mujoco.MjData:
 
 
 def _apply_rotors(rig: Rig, data: mujoco.MjData, omega_rad_s: np.ndarray) -> None:
-    """Set thrust ((Omega / W0)^n, the actuators' thrust curve) and spin (Omega) controls; the
-    loop inlines the same."""
+    """Set thrust ((Omega / W0)^n, the thrust curve), drag ((Omega / W0)^n_d) and spin (Omega)
+    controls for rotors at steady speed Omega; the loop inlines the same per physics step
+    (`twin.rotors`)."""
     ctrl = data.ctrl
     for i in range(4):
         w = omega_rad_s[i]
         ctrl[rig.thrust_act[i]] = rig.rotors.ctrl(w)
+        ctrl[rig.drag_act[i]] = rig.rotors.drag_ctrl(w)
         ctrl[rig.spin_act[i]] = w
 
 
@@ -326,9 +326,14 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
     rotor_dof, quad, pitch_limit = np.asarray(rig.rotor_dof_adr), rig.quad_body, math.radians(PITCH_LIMIT_DEG)
     rotor_qvel = _contiguous_view(data.qvel, rig.rotor_dof_adr)  # rotor speeds [rad/s], or None
-    ctrl, thrust_act, spin_act = data.ctrl, rig.thrust_act, rig.spin_act
-    # the thrust curve's ctrl (W / W0)^n, W [rad/s] from the command [rpm]: (W_rpm * rpm_to_w0)^n
+    ctrl, thrust_act, drag_act, spin_act = data.ctrl, rig.thrust_act, rig.drag_act, rig.spin_act
+    # the curves' ctrl (Omega / W0)^n and ^n_d of the rotor speed, which follows the command (W
+    # [rpm]) through the lag (twin.rotors): Omega <- W + (Omega - W) keep each physics step, in
+    # units of W0 (rpm * rpm_to_w0)
     rpm_to_w0, thrust_n = 1.0 / (RPM_PER_RAD_S * rig.rotors.ref_speed_rad_s), rig.rotors.thrust_exponent
+    drag_n = rig.rotors.drag_exponent
+    keep = rotors.keep_factor(rig.rotors.tau_s, rig.timestep_s)
+    speed = [v * rpm_to_w0 for v in held]  # the rotors' speed [W0]
     warn_count = data.warning.number  # a view: every mjtWarning, not only BADQACC
     live = None if observer is None else LiveRows(
         rig, plan, t, state, measured, ref, omega_cmd, omega_act, torque_cmd, torque_dist, rotor_dist, saturated,
@@ -388,11 +393,23 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
             held = clipped
         omega_cmd[k] = held
         for i in range(4):
-            ctrl[thrust_act[i]] = (held[i] * rpm_to_w0) ** thrust_n
             ctrl[spin_act[i]] = held[i] / RPM_PER_RAD_S
         if has_torque_dist:
             data.xfrc_applied[quad, 3:] = data.xmat[quad].reshape(3, 3) @ torque_dist[k]
-        mujoco.mj_step(model, data, nstep)
+        target = [v * rpm_to_w0 for v in held]
+        if keep == 0.0:  # no lag: the speed is the command for the whole tick
+            for i in range(4):
+                ctrl[thrust_act[i]] = target[i] ** thrust_n
+                ctrl[drag_act[i]] = target[i] ** drag_n
+            speed = target
+            mujoco.mj_step(model, data, nstep)
+        else:
+            for _ in range(nstep):  # each step's thrust and drag from the speed at its start
+                for i in range(4):
+                    ctrl[thrust_act[i]] = speed[i] ** thrust_n
+                    ctrl[drag_act[i]] = speed[i] ** drag_n
+                mujoco.mj_step(model, data)
+                speed = [w + (v - w) * keep for v, w in zip(speed, target)]
         if np.count_nonzero(warn_count):  # cheaper than warn_count.any()
             reason, quantity = _warning(model, data.warning)
             raise fail(k + 1, reason, quantity=quantity)

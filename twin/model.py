@@ -42,8 +42,8 @@ class RotorConstants:
     """Rotor and mixer constants, all read from the compiled model.
 
     b and d are the controllers' model of the rotors (the mixer of eq. 5-8); the physics is
-    the actuators' thrust curve: thrust_i = thrust_at_ref_n[i] (W_i / ref_speed_rad_s)^n on
-    the commanded speed W_i, and a yaw drag torque of drag_arm_m[i] per N of thrust.
+    the actuators' curves on the commanded speed W_i: thrust_i = thrust_at_ref_n[i] (W_i /
+    ref_speed_rad_s)^n and yaw drag torque_i = drag_at_ref_nm[i] (W_i / ref_speed_rad_s)^n_d.
 
     Attributes:
         b: thrust factor of the mixer [N s^2/rad^2].
@@ -58,7 +58,8 @@ class RotorConstants:
         thrust_exponent: n of the thrust curve [-].
         ref_speed_rad_s: W0 of the thrust curve [rad/s].
         thrust_at_ref_n: each rotor's thrust at W0 [N], (4,).
-        drag_arm_m: each rotor's yaw torque per N of thrust, signed by its spin [m], (4,).
+        drag_at_ref_nm: each rotor's yaw drag torque at W0, signed by its spin (+ for CCW) [N m], (4,).
+        drag_exponent: n_d of the drag curve [-].
     """
 
     b: float
@@ -73,11 +74,21 @@ class RotorConstants:
     thrust_exponent: float
     ref_speed_rad_s: float
     thrust_at_ref_n: tuple[float, float, float, float]
-    drag_arm_m: tuple[float, float, float, float]
+    drag_at_ref_nm: tuple[float, float, float, float]
+    drag_exponent: float
 
     def ctrl(self, omega_rad_s: float) -> float:
         """The thrust actuators' ctrl for a commanded speed: (W / W0)^n [-]."""
         return (omega_rad_s / self.ref_speed_rad_s) ** self.thrust_exponent
+
+    def drag_ctrl(self, omega_rad_s: float) -> float:
+        """The drag actuators' ctrl for a commanded speed: (W / W0)^n_d [-]."""
+        return (omega_rad_s / self.ref_speed_rad_s) ** self.drag_exponent
+
+    @property
+    def drag_arm_m(self) -> tuple[float, float, float, float]:
+        """Each rotor's drag torque per N of thrust at W0, signed by its spin [m]."""
+        return per_rotor([q / k for q, k in zip(self.drag_at_ref_nm, self.thrust_at_ref_n)])
 
     def thrust_n(self, omega_rad_s) -> np.ndarray:
         """Steady thrust of each rotor (4,) [N] at commanded speeds (4,) [rad/s]."""
@@ -92,14 +103,14 @@ class RotorConstants:
             raise ValueError("RotorConstants: need 0 <= omega_min_rpm < omega_max_rpm")
         if self.tau_s < 0:
             raise ValueError(f"RotorConstants.tau_s must be >= 0, got {self.tau_s}")
-        for name in ("thrust_exponent", "ref_speed_rad_s"):
+        for name in ("thrust_exponent", "drag_exponent", "ref_speed_rad_s"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"RotorConstants.{name} must be a finite number > 0, got {getattr(self, name)}")
         if len(self.thrust_at_ref_n) != 4 or not all(v > 0 for v in self.thrust_at_ref_n):
             raise ValueError(f"RotorConstants.thrust_at_ref_n must be 4 thrusts > 0, got {self.thrust_at_ref_n}")
-        if len(self.drag_arm_m) != 4 or any(a * s <= 0 for a, s in zip(self.drag_arm_m, self.spin)):
-            raise ValueError(f"RotorConstants.drag_arm_m must follow the spin directions {self.spin}, "
-                             f"got {self.drag_arm_m}")
+        if len(self.drag_at_ref_nm) != 4 or any(a * s <= 0 for a, s in zip(self.drag_at_ref_nm, self.spin)):
+            raise ValueError(f"RotorConstants.drag_at_ref_nm must follow the spin directions {self.spin}, "
+                             f"got {self.drag_at_ref_nm}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,6 +125,7 @@ class Rig:
         dof_adr: dof address of each gimbal joint (roll, pitch, yaw), -1 when locked.
         rotor_dof_adr: dof address of each rotor spin joint, shape (4,).
         thrust_act: actuator ids of the thrust actuators, shape (4,).
+        drag_act: actuator ids of the drag actuators, shape (4,).
         spin_act: actuator ids of the spin servos, shape (4,).
         quad_body: body id of the quadrotor frame.
         rotors: rotor and mixer constants.
@@ -127,6 +139,7 @@ class Rig:
     dof_adr: tuple[int, int, int]
     rotor_dof_adr: tuple[int, int, int, int]
     thrust_act: tuple[int, int, int, int]
+    drag_act: tuple[int, int, int, int]
     spin_act: tuple[int, int, int, int]
     quad_body: int
     rotors: RotorConstants
@@ -224,7 +237,7 @@ class Perturbation:
         for joint in spec.joints:
             if joint.name in AXES:
                 joint.frictionloss = joint.frictionloss * self.friction_scale
-        if self.motor_tau_s is not None and spec.actuator("thrust1").dyntype != mujoco.mjtDyn.mjDYN_NONE:
+        if self.motor_tau_s is not None and float(spec.numeric("motor_tau_s").data[0]) > 0:
             set_motor_tau(spec, self.motor_tau_s)
 
 
@@ -406,7 +419,7 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
     tau_s = float(_numeric(model, "motor_tau_s")[0])
     quad = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "quad")
 
-    rotor_dof, thrust_act, spin_act, spins, arms = [], [], [], [], []
+    rotor_dof, thrust_act, drag_act, spin_act, spins, arms = [], [], [], [], [], []
     for i in range(1, N_ROTORS + 1):
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"rotor{i}")
         bid = model.jnt_bodyid[jid]
@@ -418,26 +431,33 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
         spins.append(1 if axis_quad[2] < 0 else -1)
         arms.append(float(np.hypot(*model.body_pos[bid][:2])))
         ta = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"thrust{i}")
+        da = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"drag{i}")
         sa = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"spin{i}")
+        if da < 0:
+            raise InputError("model actuators", f"a drag actuator drag{i} (the rotor's yaw drag torque)", "missing")
         thrust_act.append(ta)
+        drag_act.append(da)
         spin_act.append(sa)
         gear = model.actuator_gear[ta]
+        if not np.allclose(gear, [0, 0, -1, 0, 0, 0]):
+            raise InputError(f"model actuator thrust{i} gear", "0 0 -1 0 0 0 (a force along -z_B)",
+                             " ".join(f"{g:.8g}" for g in gear))
         # the drag torque must follow the spin: CCW (spin up) -> reaction about +z_B
-        if not np.allclose(gear[:3], [0, 0, -1]) or not gear[5] * spins[-1] > 0:
-            raise InputError(f"model actuator thrust{i} gear",
-                             f"0 0 -1 0 0 ARM with ARM of the sign {spins[-1]:+d} (the rotor's spin; Table 1: "
-                             f"{spins[-1] * d / b:.8g} = d/b)", " ".join(f"{g:.8g}" for g in gear))
-        if not model.actuator_gainprm[ta, 0] > 0:
-            raise InputError(f"model actuator thrust{i} gainprm", "the thrust at the reference speed > 0 [N]",
-                             float(model.actuator_gainprm[ta, 0]))
+        gear = model.actuator_gear[da]
+        if not np.allclose(gear, [0, 0, 0, 0, 0, spins[-1]]):
+            raise InputError(f"model actuator drag{i} gear", f"0 0 0 0 0 {spins[-1]:+d} (the rotor's spin)",
+                             " ".join(f"{g:.8g}" for g in gear))
+        for a, what, unit in ((ta, "thrust", "N"), (da, "drag torque", "N m")):
+            if not model.actuator_gainprm[a, 0] > 0:
+                raise InputError(f"model actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} gainprm",
+                                 f"the {what} at the reference speed > 0 [{unit}]", float(model.actuator_gainprm[a, 0]))
     if max(arms) - min(arms) > 1e-9:
         raise InputError("model rotor bodies", "all four rotors at the same arm length", arms)
-    for ta in thrust_act:
-        lagged = model.actuator_dyntype[ta] == mujoco.mjtDyn.mjDYN_FILTEREXACT
-        if (tau_s > 0) != lagged or (lagged and not math.isclose(model.actuator_dynprm[ta, 0], tau_s, rel_tol=1e-9)):
-            raise InputError(f"model actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ta)} dynprm",
-                             f"a filterexact lag equal to numeric motor_tau_s = {tau_s} s",
-                             float(model.actuator_dynprm[ta, 0]))
+    for ta in thrust_act + drag_act:  # the lag is the rotor speed's (twin.rotors), not the actuators'
+        if model.actuator_dyntype[ta] != mujoco.mjtDyn.mjDYN_NONE:
+            raise InputError(f"model actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ta)} dyntype",
+                             "none (thrust and drag follow the rotor's lagged speed, twin/rotors.py)",
+                             int(model.actuator_dyntype[ta]))
     rotor1 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "rotor1")
     inertia = float(model.body_inertia[model.jnt_bodyid[rotor1]][2])
     rotors = RotorConstants(
@@ -447,7 +467,9 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
         thrust_exponent=float(_numeric(model, "thrust_exponent")[0]),
         ref_speed_rad_s=float(_numeric(model, "thrust_ref_speed_rad_s")[0]),
         thrust_at_ref_n=per_rotor([float(model.actuator_gainprm[a, 0]) for a in thrust_act]),
-        drag_arm_m=per_rotor([float(model.actuator_gear[a, 5]) for a in thrust_act]))
+        drag_at_ref_nm=per_rotor([float(model.actuator_gainprm[a, 0] * model.actuator_gear[a, 5]) for a in drag_act]),
+        drag_exponent=float(_numeric(model, "drag_exponent")[0]))
     return Rig(model=model, variant=variant, free=free, qpos_adr=per_axis(qpos_adr), dof_adr=per_axis(dof_adr),
-               rotor_dof_adr=per_rotor(rotor_dof), thrust_act=per_rotor(thrust_act), spin_act=per_rotor(spin_act),
+               rotor_dof_adr=per_rotor(rotor_dof), thrust_act=per_rotor(thrust_act), drag_act=per_rotor(drag_act),
+               spin_act=per_rotor(spin_act),
                quad_body=quad, rotors=rotors, limits_rad=tuple(limits))

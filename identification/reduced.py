@@ -1,6 +1,6 @@
-"""The identification model: the corrected Gamma model plus the rig's extras, simulated
-for many parameter sets and logs at once (RK4; compiled in `fastsim`, the numpy version
-`simulate_reference` kept as its reference).
+"""The paper's reduced model: the corrected Gamma model (eq. 1-4) plus the rig's extras,
+simulated for many parameter sets and logs at once (RK4; compiled in `fastsim`, the numpy
+version `simulate_reference` kept as its reference).  `identification.gamma` fits it.
 
 State per log: (phi, theta, psi, p, q, r) and, with a motor lag, the four rotor speeds.
 Inputs: the logged rotor commands, held over each row.  Torques follow from
@@ -23,11 +23,20 @@ import numpy as np
 
 from quad3dof.identification import fastsim
 from quad3dof.identification.logs import Log
-from quad3dof.identification.terms import EXTRA_GROUPS, UNITS  # noqa: F401 (re-exported)
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import rpm_to_rad_s
 
+EXTRA_GROUPS = {
+    "cg": ("k_roll", "k_pitch"),
+    "viscous": ("c_roll", "c_pitch", "c_yaw"),
+    "coulomb": ("f_roll", "f_pitch", "f_yaw"),
+    "motor": ("tau_motor",),
+}
+UNITS = {**{n: "1/(kg m^2)" for n in ("G3", "G4", "G8", "G11")},
+         **{n: "-" for n in ("G1", "G2", "G5", "G6", "G7", "G9", "G10")},
+         "k_roll": "rad/s^2", "k_pitch": "rad/s^2", "c_roll": "1/s", "c_pitch": "1/s", "c_yaw": "1/s",
+         "f_roll": "rad/s^2", "f_pitch": "rad/s^2", "f_yaw": "rad/s^2", "tau_motor": "s"}
 COULOMB_SMOOTH = 0.05  # [rad/s]
 PITCH_CLAMP = 1.45  # [rad], 83 deg
 RATE_CLAMP = 50.0  # [rad/s]

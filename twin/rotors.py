@@ -1,0 +1,44 @@
+"""The rotor model: each rotor's speed follows its command through a first-order lag (the ESC and
+the motor), and its thrust and yaw drag follow from that speed.
+
+MuJoCo integrates the speed itself: each rotor's spin joint is driven by a velocity servo with
+kv = I_rotor / tau, which implicitfast integrates as Omega_{k+1} = (Omega_k + (h / tau) W) /
+(1 + h / tau) over a step h at the command W.  The thrust and drag actuators have no dynamics of
+their own (MuJoCo cannot raise a lagged state to a power): their controls are (Omega / W0)^n and
+(Omega / W0)^n_d of the speed at the start of each physics step, so thrust k (Omega / W0)^n lags
+as a motor does (on its speed), not as a first-order filter on the thrust.  This module is that
+rule, once, for the closed loop (`twin.loop`) and the replays of identification
+(`identification.replay`); with tau = 0 the speed is the command.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def keep_factor(tau_s: float, timestep_s: float) -> float:
+    """The share of the speed's distance to its command kept over one step: 1 / (1 + h / tau)
+    (MuJoCo's implicit velocity servo), 0 without a lag."""
+    return 1.0 / (1.0 + timestep_s / tau_s) if tau_s > 0 else 0.0
+
+
+def speeds(start_rad_s: np.ndarray, commands_rad_s: np.ndarray, tau_s: float, timestep_s: float) -> np.ndarray:
+    """The rotor speeds at the start of each step (nstep, 4) [rad/s], from the speeds at the first
+    step's start (4,) and the command held over each step (nstep, 4)."""
+    keep = keep_factor(tau_s, timestep_s)
+    out = np.empty_like(commands_rad_s, dtype=float)
+    if keep == 0.0:
+        out[:] = commands_rad_s
+        return out
+    sp = np.asarray(start_rad_s, dtype=float).copy()
+    for k in range(len(commands_rad_s)):
+        out[k] = sp
+        sp = commands_rad_s[k] + (sp - commands_rad_s[k]) * keep
+    return out
+
+
+def after(start_rad_s: np.ndarray, command_rad_s: np.ndarray, steps: int, tau_s: float,
+          timestep_s: float) -> np.ndarray:
+    """The speeds (4,) after `steps` steps at one held command (4,) [rad/s]."""
+    keep = keep_factor(tau_s, timestep_s) ** steps
+    return np.asarray(command_rad_s, dtype=float) + (np.asarray(start_rad_s, dtype=float) - command_rad_s) * keep
