@@ -167,8 +167,9 @@ def _add_identify(sub) -> None:
                           "written as the twin it describes")
     idp.add_argument("--validate", default="*OpenLoop/3DOF/*", metavar="GLOB",
                      help="logs whose file matches are held out and scored only ('none': fit them all)")
-    idp.add_argument("--starts", type=integer("--starts", 1), default=3,
-                     help="grid points of the regression that start the MuJoCo fit (the handbook values are one more)")
+    idp.add_argument("--starts", type=integer("--starts", 1), default=4,
+                     help="points of the regression that start the MuJoCo fit: its best, then the best of each band "
+                          "of thrust exponents")
     idp.add_argument("--report", metavar="FILE.html",
                      help="also write an HTML report (fit per family, terms, every window's replay)")
     idp.add_argument("--out", help="write the rig file (TOML) here (default: print only)")

@@ -20,7 +20,7 @@ import numba
 
 #: parameter columns of the packed (B, NPARAM) array
 PARAM_NAMES = tuple(f"G{i}" for i in range(1, 12)) + (
-    "k_roll", "k_pitch", "c_roll", "c_pitch", "c_yaw", "f_roll", "f_pitch", "f_yaw", "tau_motor")
+    "k_roll", "k_pitch", "c_roll", "c_pitch", "c_yaw", "f_roll", "f_pitch", "f_yaw", "tau_motor", "o_roll", "o_pitch")
 TAU = PARAM_NAMES.index("tau_motor")
 
 
@@ -38,8 +38,8 @@ def _deriv(g, p, q, r, sp, cp, st, ct, tt, tl, tm, tn, o_r, f0, f1, f2, smooth):
     pd = g[0] * p * q - g[1] * q * r + g[2] * tl + g[3] * tn + g[4] * q * o_r
     qd = g[5] * p * r - g[6] * (p * p - r * r) + g[7] * tm - g[8] * p * o_r
     rd = g[9] * p * q - g[0] * q * r + g[3] * tl + g[10] * tn
-    pd = pd + g[11] * sp * ct - g[13] * p - _coulomb(g[16], p, smooth)
-    qd = qd + g[12] * st - g[14] * q - _coulomb(g[17], q, smooth)
+    pd = pd + g[11] * sp * ct + g[20] * cp * ct - g[13] * p - _coulomb(g[16], p, smooth)
+    qd = qd + g[12] * st + g[21] * cp * ct - g[14] * q - _coulomb(g[17], q, smooth)
     rd = rd - g[15] * r - _coulomb(g[18], r, smooth)
     pd = pd * f0
     qd = qd * f1

@@ -5,8 +5,8 @@ Three stages, none of which needs a start value from anywhere but the MJCF:
 1. regression (`identification.regression`): the equation error on MuJoCo's inverse dynamics,
    a linear least-squares problem per (thrust exponent, motor lag) on a grid, with the generic
    prior as extra rows: global in the two nonlinear terms, convex in the rest;
-2. screening: the best grid points that differ in exponent or lag (and the handbook values
-   themselves) each start the output-error fit for a few evaluations, on MuJoCo;
+2. screening: the regression's best point and the best of each thrust-exponent band
+   (`starting_points`) each start the output-error fit for a few evaluations, on MuJoCo;
 3. refinement: the best screened start goes on to convergence.
 
 The output error is the twin's own open-loop replay (`identification.replay`, MuJoCo through
@@ -58,8 +58,7 @@ class Options:
     Attributes:
         timestep_s: MuJoCo's step in the replays [s].
         horizon_s: the replay horizon: the first this much of each window is fitted (None: whole) [s].
-        starts: how many grid points of the regression start the output-error fit (the handbook
-            values are one more).
+        starts: how many points of the regression start the output-error fit (`starting_points`).
         screen_nfev: evaluations each start gets before the best goes on.
         max_nfev: evaluations of the refinement.
         nthread: MuJoCo rollout threads.
@@ -69,7 +68,7 @@ class Options:
 
     timestep_s: float = TIMESTEP_S
     horizon_s: float | None = W.HORIZON_S
-    starts: int = 3
+    starts: int = 4
     screen_nfev: int = 4
     max_nfev: int = 40
     nthread: int = 2
@@ -194,36 +193,15 @@ def weights(w: Window) -> np.ndarray:
     return np.where(w.free_mask, per_row / (REL_ERROR * np.maximum(y.std(axis=0), floor)), 0.0)
 
 
-def start_rate_sd(w: Window) -> float:
-    """The uncertainty of a replay's start rates [rad/s]: the rates' noise (their scatter about a
-    local quadratic) through the start's 5-row quadratic (x 0.7), with the gyro bias's 0.05 deg/s."""
-    lg = w.log
-    n = min(len(lg.t_s) - (1 - len(lg.t_s) % 2), 9)
-    if n < 5:
-        return math.radians(0.5)
-    from scipy.signal import savgol_filter
-
-    rates = lg.rates[:, w.free_mask] if w.free_mask.any() else lg.rates
-    noise = float(np.std(rates - savgol_filter(rates, n, 2, axis=0, mode="interp")))
-    return math.hypot(0.7 * noise, math.radians(START_BIAS_DPS))
-
-
-#: the gyro bias left after synchronisation, in a start rate's uncertainty [deg/s]
-START_BIAS_DPS = 0.05
-
-
 @dataclasses.dataclass(frozen=True)
 class Problem:
-    """The output-error problem: segments of the training windows, their weights, the prior, and
-    the segments' start rates as nuisance parameters (one per segment and free axis, prior: the
-    measured start with `start_rate_sd`).  The vector is (terms' fitted coordinates, start offsets)."""
+    """The output-error problem: the segments of the training windows, their weights, the prior; the
+    vector is the terms' fitted coordinates."""
 
     segments: tuple[Window, ...]
     weights: tuple[np.ndarray, ...]
     prior: T.Prior
     options: Options
-    nuisance: tuple[tuple[int, int], ...]
-    nuisance_sd: tuple[float, ...]
 
     @classmethod
     def of(cls, train: Sequence[Window], prior: T.Prior, options: Options) -> Problem:
@@ -233,52 +211,31 @@ class Problem:
             for sg in W.segments(w, options.horizon_s):
                 segs.append(sg)
                 wts.append(wt)
-        nuis = tuple((k, j) for k, sg in enumerate(segs) for j in range(3) if sg.free_mask[j])
-        sd = tuple(start_rate_sd(segs[k]) for k, _ in nuis)
-        return cls(tuple(segs), tuple(wts), prior, options, nuis, sd)
+        return cls(tuple(segs), tuple(wts), prior, options)
 
-    @property
-    def size(self) -> int:
-        return len(T.TERMS) + len(self.nuisance)
-
-    def start(self, z: np.ndarray) -> np.ndarray:
-        """The full vector at terms z and the measured starts."""
-        return np.concatenate([z, np.zeros(len(self.nuisance))])
-
-    def offsets(self, v: np.ndarray) -> np.ndarray:
-        out = np.zeros((len(self.segments), 3))
-        for (k, j), u in zip(self.nuisance, v[len(T.TERMS):]):
-            out[k, j] = u
-        return out
-
-    def candidates(self, vs: Sequence[np.ndarray]) -> list[RigParameters | None]:
+    def candidates(self, zs: Sequence[np.ndarray]) -> list[RigParameters | None]:
         out: list[RigParameters | None] = []
-        for v in vs:
+        for z in zs:
             try:
-                p = T.from_vector(T.from_z(v[:len(T.TERMS)]), self.prior.base)
+                p = T.from_vector(T.from_z(z), self.prior.base)
                 p.apply_check()
                 out.append(p)
             except InputError:  # not a physical rig: counted as a miss
                 out.append(None)
         return out
 
-    def data_slices(self) -> list[slice]:
-        """Each segment's rows in the data residual."""
-        out, at = [], 0
-        for s, wt in zip(self.segments, self.weights):
-            n = (s.rows - 1) * int(np.count_nonzero(wt > 0))
-            out.append(slice(at, at + n))
-            at += n
-        return out
+    def n_data(self) -> int:
+        """How many data residuals there are (the prior's follow)."""
+        return sum((s.rows - 1) * int(np.count_nonzero(wt > 0)) for s, wt in zip(self.segments, self.weights))
 
-    def residuals(self, vs: Sequence[np.ndarray]) -> list[np.ndarray]:
-        cands = self.candidates(vs)
+    def residuals(self, zs: Sequence[np.ndarray]) -> list[np.ndarray]:
+        cands = self.candidates(zs)
         ok = [k for k, p in enumerate(cands) if p is not None]
-        sims = replay.simulate(self.segments, [cands[k] for k in ok], self.options.timestep_s, self.options.nthread,
-                               [self.offsets(vs[k]) for k in ok]) if ok else []
+        sims = replay.simulate(self.segments, [cands[k] for k in ok], self.options.timestep_s,
+                               self.options.nthread) if ok else []
         by = dict(zip(ok, sims))
         out = []
-        for c, v in enumerate(vs):
+        for c, z in enumerate(zs):
             sim = by.get(c)
             parts = []
             for k, (s, wt) in enumerate(zip(self.segments, self.weights)):
@@ -288,13 +245,11 @@ class Problem:
                     if wt[j] > 0:
                         parts.append(wt[j] * (q[1:, j] - y[1:, j]))
             r = np.concatenate(parts)
-            r = np.where(np.isfinite(r), r, DIVERGED)
-            out.append(np.concatenate([r, self.prior.residuals(v[:len(T.TERMS)]),
-                                       v[len(T.TERMS):] / np.asarray(self.nuisance_sd)]))
+            out.append(np.concatenate([np.where(np.isfinite(r), r, DIVERGED), self.prior.residuals(z)]))
         return out
 
-    def cost(self, v: np.ndarray) -> float:
-        r = self.residuals([v])[0]
+    def cost(self, z: np.ndarray) -> float:
+        r = self.residuals([z])[0]
         return 0.5 * float(r @ r)
 
     def effective_measurements(self) -> float:
@@ -303,92 +258,64 @@ class Problem:
         return float(sum((sg.rows - 1) * sg.log.sample_time_s / CORRELATION_S * int(np.count_nonzero(wt > 0))
                          for sg, wt in zip(self.segments, self.weights)))
 
-    def error_scale(self, v: np.ndarray) -> float:
-        """The data's error scale at v relative to the error model (>= 1): sqrt(2 data cost / effective
+    def error_scale(self, z: np.ndarray) -> float:
+        """The data's error scale at z relative to the error model (>= 1): sqrt(2 data cost / effective
         measurements)."""
-        r = self.residuals([v])[0][:self.data_slices()[-1].stop]
+        r = self.residuals([z])[0][:self.n_data()]
         return max(1.0, math.sqrt(float(r @ r) / max(self.effective_measurements(), 1.0)))
 
     def scaled(self, factor: float) -> Problem:
         """The problem with the error model's scale times factor (the data residuals over it)."""
         return dataclasses.replace(self, weights=tuple(wt / factor for wt in self.weights))
 
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = T.bounds_z()
-        sd = 10.0 * np.asarray(self.nuisance_sd)
-        return np.concatenate([lo, -sd]), np.concatenate([hi, sd])
-
-    def scale(self) -> np.ndarray:
-        return np.concatenate([self.prior.sd, self.nuisance_sd])
-
-    def jacobian(self, v: np.ndarray, r0: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-        """The forward-difference Jacobian at v, and the residual evaluations it took: one rollout of
-        every term's step and one per axis stepping every segment's start offset on that axis at
-        once (a segment's residuals depend on its own start only)."""
-        n = len(T.TERMS)
-        lo, hi = self.bounds()
-        steps = self.options.fd_step * self.scale()
-        h = np.where(v + steps <= hi, steps, -steps)
-        axis_h = np.array([h[n + i] if i < len(self.nuisance) else 1.0 for i in range(len(self.nuisance))])
-        per_axis = [math.radians(0.05)] * 3
-        vs = [v] + [v + np.eye(len(v))[k] * h[k] for k in range(n)]
-        for j in range(3):
-            u = v.copy()
-            for i, (_, jj) in enumerate(self.nuisance):
-                if jj == j:
-                    u[n + i] += per_axis[j]
-            vs.append(u)
-        rs = self.residuals(vs)
-        base = rs[0] if r0 is None else r0
-        jac = np.zeros((len(base), len(v)))
-        for k in range(n):
-            jac[:, k] = (rs[k + 1] - rs[0]) / h[k]
-        slices = self.data_slices()
-        n_data = slices[-1].stop if slices else 0
-        for i, (seg, j) in enumerate(self.nuisance):
-            col = np.zeros(len(base))
-            sl = slices[seg]
-            col[sl] = (rs[n + 1 + j][sl] - rs[0][sl]) / per_axis[j]
-            col[n_data + len(self.prior.residuals(v[:n])) + i] = 1.0 / self.nuisance_sd[i]
-            jac[:, n + i] = col
-        del axis_h
-        return jac, len(vs)
-
-    def solve(self, v0: np.ndarray, max_nfev: int, counter: list[int],
+    def solve(self, z0: np.ndarray, max_nfev: int, counter: list[int],
               progress: Callable[[int, float], None] | None = None):
-        lo, hi = self.bounds()
+        """least_squares from z0, counting the residual evaluations in counter[0]; the Jacobian by
+        forward differences, every term's step in one batched rollout."""
+        lo, hi = T.bounds_z()
+        sd = self.prior.sd
+        steps = self.options.fd_step * sd
         best = [math.inf]
 
-        def fun(v):
+        def fun(z):
             counter[0] += 1
-            r = self.residuals([v])[0]
+            r = self.residuals([z])[0]
             best[0] = min(best[0], 0.5 * float(r @ r))
             if progress is not None:
                 progress(counter[0], best[0])
             return r
 
-        def jac(v):
-            j, n = self.jacobian(v)
-            counter[0] += n
+        def jac(z):
+            h = np.where(z + steps <= hi, steps, -steps)
+            zs = [z] + [z + np.eye(len(z))[k] * h[k] for k in range(len(z))]
+            rs = self.residuals(zs)
+            counter[0] += len(zs)
             if progress is not None:
                 progress(counter[0], best[0])
-            return j
+            return np.column_stack([(rs[k + 1] - rs[0]) / h[k] for k in range(len(z))])
 
-        v0 = np.clip(v0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
-        return least_squares(fun, v0, jac=jac, bounds=(lo, hi), x_scale=self.scale(), method="trf",
-                             max_nfev=max_nfev, xtol=self.options.tol, ftol=self.options.tol)
+        z0 = np.clip(z0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+        return least_squares(fun, z0, jac=jac, bounds=(lo, hi), x_scale=sd, method="trf", max_nfev=max_nfev,
+                             xtol=self.options.tol, ftol=self.options.tol)
 
 
-def _distinct_starts(reg: regression.Regression, k: int) -> list[regression.GridPoint]:
-    """The k best grid points, no two within 0.25 in exponent, 0.02 s in lag and of the same drag
-    exponent's kind (tied to the thrust's, or 2)."""
-    out: list[regression.GridPoint] = []
-    for g in reg.points:
-        if all(abs(g.exponent - o.exponent) >= 0.25 or abs(g.lag_s - o.lag_s) > 0.02
-               or (g.drag_exponent == g.exponent) != (o.drag_exponent == o.exponent) for o in out):
-            out.append(g)
-        if len(out) == k:
+#: the thrust-exponent bands the starts come from: the regression's best point, then the best point of
+#: each band it is not in (where the equation error is flat in the exponent, the starts still span it)
+EXPONENT_BANDS = ((1.4, 2.0), (2.0, 2.6), (2.6, 3.2), (3.2, 3.61))
+
+
+def starting_points(reg: regression.Regression, k: int) -> list[regression.GridPoint]:
+    """Up to k starts: the regression's best point, then the best of each exponent band not yet
+    represented, in the order of their cost."""
+    out = [reg.best]
+    for lo, hi in EXPONENT_BANDS:
+        if len(out) >= k:
             break
+        if any(lo <= g.exponent < hi for g in out):
+            continue
+        band = [g for g in reg.points if lo <= g.exponent < hi]
+        if band:
+            out.append(min(band, key=lambda g: g.cost))
     return out
 
 
@@ -408,7 +335,6 @@ def estimates(z: np.ndarray, jac: np.ndarray, residuals: np.ndarray, prior: T.Pr
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = np.nan_to_num(cov / np.outer(sd, sd))
     out = []
-    z = np.asarray(z)[:len(T.TERMS)]
     x = T.from_z(z)
     for k, t in enumerate(T.TERMS):
         lo_z, hi_z = z[k] - 1.96 * sd[k], z[k] + 1.96 * sd[k]
@@ -458,23 +384,20 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     t0 = time.perf_counter()
     problem = Problem.of(train, prior, options)
     counter = [0]
-    seeds = [(f"regression n={g.exponent:g} n_d={g.drag_exponent:g} tau={g.lag_s:g} s", T.to_z(np.asarray(g.x)))
-             for g in _distinct_starts(reg, options.starts)]
-    seeds.append(("handbook", prior.z))
+    seeds = [(f"regression n={g.exponent:.3g} n_d={g.drag_exponent:.3g} tau={g.lag_s:.3g} s", T.to_z(np.asarray(g.x)))
+             for g in starting_points(reg, options.starts)]
     starts: list[Start] = []
     screened = []
-    nt = len(T.TERMS)
     for origin, z0 in seeds:
-        v0 = problem.start(z0)
-        c0 = problem.cost(v0)
+        c0 = problem.cost(z0)
         counter[0] += 1
         if options.screen_nfev:
-            sol = problem.solve(v0, options.screen_nfev, counter, lambda n, c: report("screening", n, c))
-            v, c = sol.x, float(sol.cost)
+            sol = problem.solve(z0, options.screen_nfev, counter, lambda n, c: report("screening", n, c))
+            z, c = sol.x, float(sol.cost)
         else:
-            v, c = v0, c0
-        starts.append(Start(origin, c0, c, tuple(float(a) for a in T.from_z(v[:nt]))))
-        screened.append((c, v))
+            z, c = z0, c0
+        starts.append(Start(origin, c0, c, tuple(float(a) for a in T.from_z(z))))
+        screened.append((c, z))
         report("screening", counter[0], min(s.cost for s in starts))
     stage_s["screening"] = time.perf_counter() - t0
 
@@ -484,15 +407,13 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     # model class misses by 30 % must not outweigh the prior as if it were missed by 5 %)
     problem = problem.scaled(problem.error_scale(screened[best][1]))
     sol = problem.solve(screened[best][1], options.max_nfev, counter, lambda n, c: report("refinement", n, c))
-    starts[best] = dataclasses.replace(starts[best], cost=float(sol.cost),
-                                       x=tuple(float(a) for a in T.from_z(sol.x[:nt])))
+    starts[best] = dataclasses.replace(starts[best], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
     stage_s["refinement"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     report("scores", counter[0], float(sol.cost))
-    n_data = problem.data_slices()[-1].stop
-    est = estimates(sol.x, sol.jac, sol.fun, prior, n_data)
-    p = T.from_vector(T.from_z(sol.x[:nt]), prior.base)
+    est = estimates(sol.x, sol.jac, sol.fun, prior, problem.n_data())
+    p = T.from_vector(T.from_z(sol.x), prior.base)
     result = Identification(p, "twin", options.timestep_s, est, tuple(train), tuple(validate),
                             score(train, p, options.timestep_s, options.nthread),
                             score(validate, p, options.timestep_s, options.nthread), float(sol.cost), counter[0],

@@ -37,8 +37,12 @@ from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 CONSTANTS = reduced.Constants()
 GRAVITY = 9.81  # [m/s^2]
 #: the fitted vector: the Gamma with G4 as rho, then the extras
-NAMES = ("G1", "G2", "G3", "rho", "G5", "G6", "G7", "G8", "G9", "G10", "G11", "k_roll", "k_pitch", "c_roll",
-         "c_pitch", "c_yaw", "f_roll", "f_pitch", "f_yaw", "tau_motor")
+NAMES = ("G1", "G2", "G3", "rho", "G5", "G6", "G7", "G8", "G9", "G10", "G11", "k_roll", "k_pitch", "o_roll",
+         "o_pitch", "c_roll", "c_pitch", "c_yaw", "f_roll", "f_pitch", "f_yaw", "tau_motor")
+#: held at the start's values: the couplings and gyroscopic ratios of the inertia, which short runs hardly
+#: excite (fitted freely they run to their bounds)
+HELD = ("G1", "G2", "G5", "G6", "G7", "G9", "G10")
+FREE = tuple(n for n in NAMES if n not in HELD)
 RHO_MAX = 0.99
 
 
@@ -77,7 +81,10 @@ def start_from(p: RigParameters, gamma: Gamma) -> np.ndarray:
     ixx, iyy, izz, _ = p.inertia_kgm2
     m_g = calibration.FRAME_MASS_KG * GRAVITY
     ring_g = RING_MASS_KG * GRAVITY
+    # gravity (twin.linear.gravity_moments): roll m g (c_y cos phi - c_z sin phi) cos theta, pitch
+    # -m g (c_z sin theta + c_x cos phi cos theta), plus the pitch ring's -m_r g z_r sin theta
     extras = {"k_roll": -m_g * p.cg_m[2] / ixx, "k_pitch": -(m_g * p.cg_m[2] + ring_g * p.pitch_ring_cg_z_m) / iyy,
+              "o_roll": m_g * p.cg_m[1] / ixx, "o_pitch": -m_g * p.cg_m[0] / iyy,
               **{f"c_{a}": p.damping_nms[i] / j for i, (a, j) in enumerate(zip(("roll", "pitch", "yaw"),
                                                                                   (ixx, iyy, izz)))},
               **{f"f_{a}": p.friction_nm[i] / j for i, (a, j) in enumerate(zip(("roll", "pitch", "yaw"),
@@ -94,14 +101,15 @@ RING_MASS_KG = 0.1
 
 def _w0() -> float:
     """The MJCF's reference speed of the rotor curves, W0 [rad/s]."""
-    return float(model.load_spec().numeric("thrust_ref_speed_rad_s").data[0])
+    spec = model.load_spec()  # (held: the numeric's data lives in the spec)
+    return float(spec.numeric("thrust_ref_speed_rad_s").data[0])
 
 
 def to_rig(values: dict[str, float], base: RigParameters) -> RigParameters:
     """The twin that has the reduced model's dynamics at the anchored pitch inertia: its inertia
     the inverse of the Gamma's input rows times s = Iyy(anchor) G8 (b fixed: the rows are torque
     gains over inertia), every rotor's thrust at W0 s b W0^2 and drag arm d / b (exponents 2), the
-    CG height from the roll pendulum, the pitch ring's from the rest of pitch's, friction and
+    CG from the roll pendulum and the offsets, the pitch ring's height from the rest of pitch's, friction and
     damping from their acceleration units; clipped to a physical rig (`terms.physical`)."""
     c = CONSTANTS
     j_ry = np.linalg.inv(np.array([[values["G3"], values["G4"]], [values["G4"], values["G11"]]]))
@@ -111,10 +119,11 @@ def to_rig(values: dict[str, float], base: RigParameters) -> RigParameters:
     iyy = base.inertia_kgm2[1]
     m_g = calibration.FRAME_MASS_KG * GRAVITY
     cg_z = -values["k_roll"] * ixx / m_g
+    cg_x, cg_y = -values["o_pitch"] * iyy / m_g, values["o_roll"] * ixx / m_g
     ring_z = -(values["k_pitch"] * iyy + m_g * cg_z) / (RING_MASS_KG * GRAVITY)
     ir = max(0.5 * (abs(values["G5"]) * ixx + abs(values["G9"]) * iyy), 1e-6)
     x = np.array([ixx, izz, ixz, ir, *([s * c.b * _w0() ** 2] * 4), 2.0, c.d / c.b, c.d / c.b, 2.0,
-                  0.0, 0.0, cg_z, ring_z, values["f_roll"] * ixx, values["f_pitch"] * iyy, values["f_yaw"] * izz,
+                  cg_x, cg_y, cg_z, ring_z, values["f_roll"] * ixx, values["f_pitch"] * iyy, values["f_yaw"] * izz,
                   values["c_roll"] * ixx, values["c_pitch"] * iyy, values["c_yaw"] * izz, values["tau_motor"]])
     prior = T.Prior.handbook(base)
     return T.from_vector(T.physical(x, prior), base)
@@ -178,26 +187,33 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     stage_s["regression"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     problem = _Problem.of(train, options.horizon_s)
+    free = np.array([n in FREE for n in NAMES])
     lo, hi = np.array([_bounds(n, v)[0] for n, v in zip(NAMES, v0)]), np.array([_bounds(n, v)[1]
                                                                                for n, v in zip(NAMES, v0)])
     v0 = np.clip(v0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
     scale = np.maximum(np.abs(v0), 1e-3)
     counter = [0]
 
-    def fun(v):
+    def full(u):
+        v = v0.copy()
+        v[free] = u
+        return v
+
+    def fun(u):
         counter[0] += 1
-        r = problem.residuals([v])[0]
+        r = problem.residuals([full(u)])[0]
         report("refinement", counter[0], 0.5 * float(r @ r))
         return r
 
-    def jac(v):
-        h = np.where(v + 1e-4 * scale <= hi, 1e-4 * scale, -1e-4 * scale)
-        rs = problem.residuals([v] + [v + np.eye(len(v))[k] * h[k] for k in range(len(v))])
-        counter[0] += len(v) + 1
-        return np.column_stack([(rs[k + 1] - rs[0]) / h[k] for k in range(len(v))])
+    def jac(u):
+        h = np.where(u + 1e-4 * scale[free] <= hi[free], 1e-4 * scale[free], -1e-4 * scale[free])
+        rs = problem.residuals([full(u)] + [full(u + np.eye(len(u))[k] * h[k]) for k in range(len(u))])
+        counter[0] += len(u) + 1
+        return np.column_stack([(rs[k + 1] - rs[0]) / h[k] for k in range(len(u))])
 
-    sol = least_squares(fun, v0, jac=jac, bounds=(lo, hi), x_scale=scale, method="trf", max_nfev=200,
-                        xtol=1e-8, ftol=1e-8)
+    sol = least_squares(fun, v0[free], jac=jac, bounds=(lo[free], hi[free]), x_scale=scale[free], method="trf",
+                        max_nfev=200, xtol=1e-8, ftol=1e-8)
+    sol.x = full(sol.x)
     stage_s["refinement"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     vals = _values(sol.x)
@@ -220,18 +236,22 @@ UNITS = {**reduced.UNITS, "rho": "-"}
 
 
 def _estimates(sol) -> tuple[fit.Estimate, ...]:
-    """The reduced model's terms (G4 itself, through rho) with Gauss-Newton 95 % intervals."""
+    """The reduced model's fitted terms with Gauss-Newton 95 % intervals (the held ones with none)."""
     jac, r = sol.jac, sol.fun
-    cov = np.linalg.pinv(jac.T @ jac, rcond=1e-12) * max(1.0, float(r @ r) / max(1, len(r) - len(sol.x)))
+    cov = np.linalg.pinv(jac.T @ jac, rcond=1e-12) * max(1.0, float(r @ r) / max(1, len(r) - len(FREE)))
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = np.nan_to_num(cov / np.outer(sd, sd))
     out = []
-    for k, name in enumerate(NAMES):
-        others = [i for i in range(len(NAMES)) if i != k]
+    for name, v in zip(NAMES, sol.x):
+        if name not in FREE:
+            out.append(fit.Estimate(name, UNITS[name], float(v), float(v), float(v), math.nan, ("", 0.0)))
+            continue
+        k = FREE.index(name)
+        others = [i for i in range(len(FREE)) if i != k]
         j = others[int(np.argmax(np.abs(corr[k][others])))]
-        out.append(fit.Estimate(name, UNITS[name], float(sol.x[k]), float(sol.x[k] - 1.96 * sd[k]),
-                                float(sol.x[k] + 1.96 * sd[k]), math.nan, (NAMES[j], float(corr[k][j]))))
+        out.append(fit.Estimate(name, UNITS[name], float(v), float(v - 1.96 * sd[k]), float(v + 1.96 * sd[k]),
+                                math.nan, (FREE[j], float(corr[k][j]))))
     return tuple(out)
 
 

@@ -9,6 +9,7 @@ d_cg held fixed (attitude data fix input gains and inertia only up to a common s
 
 Extras (acceleration units, like the authors' A/B/C constants):
     pendulum  k_roll sin(phi) cos(theta), k_pitch sin(theta)   (CG above the pivot) [rad/s^2]
+    offset    o_roll, o_pitch times cos(phi) cos(theta)     (CG off the axes; the authors' A6, B6) [rad/s^2]
     viscous   -c_axis * rate                                   [1/s]
     coulomb   -f_axis * tanh(rate / 0.05 rad/s)                [rad/s^2]
     motor     first-order lag of each rotor speed, tau_motor   [s]
@@ -28,14 +29,14 @@ from quad3dof.twin.model import AXES
 from quad3dof.twin.units import rpm_to_rad_s
 
 EXTRA_GROUPS = {
-    "cg": ("k_roll", "k_pitch"),
+    "cg": ("k_roll", "k_pitch", "o_roll", "o_pitch"),
     "viscous": ("c_roll", "c_pitch", "c_yaw"),
     "coulomb": ("f_roll", "f_pitch", "f_yaw"),
     "motor": ("tau_motor",),
 }
 UNITS = {**{n: "1/(kg m^2)" for n in ("G3", "G4", "G8", "G11")},
          **{n: "-" for n in ("G1", "G2", "G5", "G6", "G7", "G9", "G10")},
-         "k_roll": "rad/s^2", "k_pitch": "rad/s^2", "c_roll": "1/s", "c_pitch": "1/s", "c_yaw": "1/s",
+         "k_roll": "rad/s^2", "k_pitch": "rad/s^2", "o_roll": "rad/s^2", "o_pitch": "rad/s^2", "c_roll": "1/s", "c_pitch": "1/s", "c_yaw": "1/s",
          "f_roll": "rad/s^2", "f_pitch": "rad/s^2", "f_yaw": "rad/s^2", "tau_motor": "s"}
 COULOMB_SMOOTH = 0.05  # [rad/s]
 PITCH_CLAMP = 1.45  # [rad], 83 deg
@@ -122,8 +123,8 @@ def _rhs(x, w, P, c: Constants, free):
     pd = P["G1"] * p * q - P["G2"] * q * r + P["G3"] * L + P["G4"] * N + P["G5"] * q * o_r
     qd = P["G6"] * p * r - P["G7"] * (p * p - r * r) + P["G8"] * M - P["G9"] * p * o_r
     rd = P["G10"] * p * q - P["G1"] * q * r + P["G4"] * L + P["G11"] * N
-    pd = pd + P["k_roll"] * sp * ct - P["c_roll"] * p - P["f_roll"] * np.tanh(p / COULOMB_SMOOTH)
-    qd = qd + P["k_pitch"] * st - P["c_pitch"] * q - P["f_pitch"] * np.tanh(q / COULOMB_SMOOTH)
+    pd = pd + P["k_roll"] * sp * ct + P["o_roll"] * cp * ct - P["c_roll"] * p - P["f_roll"] * np.tanh(p / COULOMB_SMOOTH)
+    qd = qd + P["k_pitch"] * st + P["o_pitch"] * cp * ct - P["c_pitch"] * q - P["f_pitch"] * np.tanh(q / COULOMB_SMOOTH)
     rd = rd - P["c_yaw"] * r - P["f_yaw"] * np.tanh(r / COULOMB_SMOOTH)
     pd, qd, rd = pd * free[..., 0], qd * free[..., 1], rd * free[..., 2]
     s = q * sp + r * cp
@@ -178,8 +179,8 @@ def simulate_reference(batch: Batch, params: dict[str, np.ndarray], c: Constants
 #: the parameters in each axis's equation of `_rhs`.  A locked axis's equation is multiplied
 #: by 0, so a log's trajectory does not depend on the parameters of its locked axes' equations
 #: alone (its locked rates stay exactly 0 whatever they are); tau_motor is in none, it acts on all.
-EQUATION_PARAMS = {"roll": ("G1", "G2", "G3", "G4", "G5", "k_roll", "c_roll", "f_roll"),
-                   "pitch": ("G6", "G7", "G8", "G9", "k_pitch", "c_pitch", "f_pitch"),
+EQUATION_PARAMS = {"roll": ("G1", "G2", "G3", "G4", "G5", "k_roll", "o_roll", "c_roll", "f_roll"),
+                   "pitch": ("G6", "G7", "G8", "G9", "k_pitch", "o_pitch", "c_pitch", "f_pitch"),
                    "yaw": ("G10", "G1", "G4", "G11", "c_yaw", "f_yaw")}
 
 

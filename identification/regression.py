@@ -60,7 +60,8 @@ class Rows:
     Attributes:
         window: the window index of each row (n,); axis_free: (n, 3) the row's free axes.
         q, dq, ddq: Euler angles, rates and accelerations (n, 3) [rad, rad/s, rad/s^2].
-        cmd: rotor commands (n, 4) [rad/s]; before: the commands' history per window, for the lag.
+        spans: each window's (start, stop) rows in its log; dt: each window's row spacing [s].
+        deriv: each window's Savitzky-Golay derivative as a (m, m) matrix over its rows (`smooth`).
     """
 
     window: np.ndarray
@@ -68,16 +69,20 @@ class Rows:
     q: np.ndarray
     dq: np.ndarray
     ddq: np.ndarray
-    rows: tuple[tuple[int, int], ...]
+    spans: tuple[tuple[int, int], ...]
     dt: tuple[float, ...]
+    deriv: tuple[np.ndarray, ...]
 
     def filtered(self, values: np.ndarray, integral: bool = False) -> np.ndarray:
         """`smooth` applied window by window to a (n, ...) regressor (integral: values is its
-        running integral already, `smooth_integral`)."""
+        running integral already)."""
         out = np.empty_like(values)
-        for k, dt in enumerate(self.dt):
+        for k, (dt, d) in enumerate(zip(self.dt, self.deriv)):
             sel = self.window == k
-            out[sel] = smooth_integral(values[sel], dt) if integral else smooth(values[sel], dt)
+            v = values[sel]
+            if not integral:
+                v = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+            out[sel] = (d @ v.reshape(len(v), -1)).reshape(v.shape)
         return out
 
 
@@ -86,75 +91,65 @@ def _kernel_rows(dt_s: float, n_rows: int) -> int:
     return min(n, n_rows - (1 - n_rows % 2))
 
 
-def smooth(values: np.ndarray, dt_s: float) -> np.ndarray:
-    """The filter the accelerations get, applied to a regressor over a window's rows (axis 0):
-    the accelerations are the Savitzky-Golay derivative of the rates, i.e. that derivative of the
-    integral of the true acceleration, so every other term of the equation is the same
-    derivative of its own running integral (both sides then see one filter)."""
-    integral = np.concatenate([np.zeros((1,) + values.shape[1:]),
-                               np.cumsum(0.5 * (values[1:] + values[:-1]) * dt_s, axis=0)])
-    return smooth_integral(integral, dt_s)
-
-
-def smooth_integral(integral: np.ndarray, dt_s: float) -> np.ndarray:
-    """`smooth` of a regressor given its running integral over the rows (axis 0)."""
-    n = _kernel_rows(dt_s, len(integral))
+def derivative_matrix(n_rows: int, dt_s: float) -> np.ndarray:
+    """The Savitzky-Golay derivative (quadratic over SMOOTH_S, `mode="interp"` at the edges) over n
+    rows as a matrix: the filter the accelerations get.  Every other term of the equation gets the
+    same derivative of its own running integral (`Rows.filtered`), so both sides see one filter."""
+    n = _kernel_rows(dt_s, n_rows)
     if n < 3:
-        return np.gradient(integral, dt_s, axis=0)
-    return savgol_filter(integral, n, 2, deriv=1, delta=dt_s, axis=0, mode="interp")
+        return np.gradient(np.eye(n_rows), dt_s, axis=0)
+    return savgol_filter(np.eye(n_rows), n, 2, deriv=1, delta=dt_s, axis=0, mode="interp")
 
 
 def _rows(windows: Sequence[Window]) -> Rows:
-    idx, free, q, dq, ddq, spans = [], [], [], [], [], []
+    idx, free, q, dq, ddq, spans, mats = [], [], [], [], [], [], []
     for k, w in enumerate(windows):
         lg = w.log
         rates = lg.rates if lg.rate_kind == "euler_rates" else kinematics.euler_rates_rows(lg.attitude, lg.rates)
-        n = _kernel_rows(lg.sample_time_s, len(rates))
-        acc = savgol_filter(rates, n, 2, deriv=1, delta=lg.sample_time_s, axis=0, mode="interp")
         sl = slice(w.start, w.stop)
         m = w.stop - w.start
+        d = derivative_matrix(m, lg.sample_time_s)
         idx.append(np.full(m, k))
         free.append(np.tile(w.free_mask, (m, 1)))
         q.append(lg.attitude[sl])
         dq.append(np.where(w.free_mask, rates[sl], 0.0))
-        ddq.append(np.where(w.free_mask, acc[sl], 0.0))
+        ddq.append(np.where(w.free_mask, d @ rates[sl], 0.0))
         spans.append((w.start, w.stop))
+        mats.append(d)
     return Rows(np.concatenate(idx), np.vstack(free), np.vstack(q), np.vstack(dq), np.vstack(ddq), tuple(spans),
-                tuple(w.log.sample_time_s for w in windows))
+                tuple(w.log.sample_time_s for w in windows), tuple(mats))
 
 
-def _lagged(w: Window, tau: float, exponent: float, w0: float, timestep_s: float
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Over the window's rows: the running integral of each rotor's curve (Omega / W0)^exponent of
-    its lagged speed [s] (summed over each row's physics steps, as the replay applies it), the speed
-    at each row and its derivative through the rates' filter, (m, 4) each, from the command
-    history since motors-on (`twin.rotors`, `identification.replay.start_speeds`)."""
+def _speeds(w: Window, tau: float, timestep_s: float) -> tuple[np.ndarray, int, int]:
+    """Each rotor's lagged speed at the start of every physics step from motors-on to the log's end
+    (steps, 4) [rad/s] (`twin.rotors`, `identification.replay.start_speeds`), the first row and the
+    steps per row."""
     lg = w.log
     cmd = lg.omega_rpm * RAD_S_PER_RPM
     first = int(np.searchsorted(lg.t_s, lg.motors_on_s - 1e-9))
     at_rest = lg.motors_on_s > lg.t_s[0] + 1e-6
-    dt = lg.sample_time_s
-    k = replay.steps_per_row(dt, timestep_s)
-    n = len(cmd)
+    k = replay.steps_per_row(lg.sample_time_s, timestep_s)
+    if first >= len(cmd):
+        return np.zeros((0, 4)), first, k
+    held = np.repeat(cmd[first:], k, axis=0)  # each step's command
+    keep = rotors.keep_factor(tau, timestep_s)
+    s0 = np.zeros(4) if at_rest else cmd[first]
+    if keep == 0.0:
+        return held, first, k
+    nxt = lfilter([1.0 - keep], [1.0, -keep], held, axis=0, zi=(keep * s0)[None])[0]  # s[j+1] = keep s[j] + (1-keep) W[j]
+    return np.vstack([s0[None], nxt[:-1]]), first, k
+
+
+def _curve_integral(w: Window, steps: np.ndarray, first: int, k: int, exponent: float, w0: float,
+                    timestep_s: float) -> np.ndarray:
+    """Over the window's rows: the running integral of each rotor's curve (Omega / W0)^exponent of
+    its lagged speed [s], summed over each row's physics steps as the replay applies it (m, 4)."""
+    n = len(w.log.t_s)
     integral = np.zeros((n, 4))
-    speed = np.zeros((n, 4))
-    if first < n:
-        held = np.repeat(cmd[first:], k, axis=0)  # each step's command
-        keep = rotors.keep_factor(tau, timestep_s)
-        s0 = np.zeros(4) if at_rest else cmd[first]
-        if keep > 0:  # s[j + 1] = keep s[j] + (1 - keep) W[j], s[0] = s0: the speed at each step's start
-            nxt = lfilter([1.0 - keep], [1.0, -keep], held, axis=0, zi=(keep * s0)[None])[0]
-            steps = np.vstack([s0[None], nxt[:-1]])
-        else:
-            steps = held
-        curve = (steps / w0) ** exponent * timestep_s
-        per_row = curve.reshape(n - first, k, 4).sum(axis=1)
+    if len(steps):
+        per_row = ((steps / w0) ** exponent * timestep_s).reshape(n - first, k, 4).sum(axis=1)
         integral[first:] = np.concatenate([np.zeros((1, 4)), np.cumsum(per_row, axis=0)])[:-1]
-        speed[first:] = steps[::k]
-    sl = slice(w.start, w.stop)
-    # the rotors' acceleration through the rates' filter (the derivative of the lagged speed, which
-    # is its own integral): the spin-up reaction then sees the same filter as the gimbal's q''
-    return integral[sl], speed[sl], smooth_integral(speed[sl], dt)
+    return integral[w.start:w.stop]
 
 
 class _Inverse:
@@ -309,15 +304,24 @@ class _Equations:
         self.dq_f = rows.filtered(rows.dq)
         self.mask = rows.axis_free.astype(bool)
         self._spin: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._steps: dict[float, list[tuple[np.ndarray, int, int]]] = {}
+
+    def steps(self, tau: float) -> list[tuple[np.ndarray, int, int]]:
+        """`_speeds` of every window at a lag (cached: the exponents share them)."""
+        if tau not in self._steps:
+            if len(self._steps) > 64:
+                self._steps.clear()
+            self._steps[tau] = [_speeds(w, tau, self.timestep_s) for w in self.windows]
+        return self._steps[tau]
 
     def spin(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         """(the force at the prior with the rotors spinning, the rotor inertia's column) at the grid
         lag nearest tau."""
         key = min(LAG_GRID_S, key=lambda g: abs(g - tau))
         if key not in self._spin:
-            lagged = [_lagged(w, key, 2.0, self.w0, self.timestep_s) for w in self.windows]
-            speed = np.vstack([sp for _, sp, _ in lagged])
-            dspeed = np.vstack([ds for _, _, ds in lagged])
+            speed = np.vstack([st[::k][w.start - first:w.stop - first] if len(st) else np.zeros((w.rows, 4))
+                               for w, (st, first, k) in zip(self.windows, self.steps(key))])
+            dspeed = self.rows.filtered(speed, integral=True)  # the derivative through the rates' filter
             x_ir = self.x0.copy()
             x_ir[T.INDEX["rotor_inertia"]] += PERTURBATION["rotor_inertia"]
             f_spin0 = self.inv.force(self.p0, speed, dspeed)
@@ -327,7 +331,8 @@ class _Equations:
         return self._spin[key]
 
     def _rotor_block(self, cols: np.ndarray, tau: float, exponent: float) -> np.ndarray:
-        frac = np.vstack([_lagged(w, tau, exponent, self.w0, self.timestep_s)[0] for w in self.windows])
+        frac = np.vstack([_curve_integral(w, st, first, k, exponent, self.w0, self.timestep_s)
+                          for w, (st, first, k) in zip(self.windows, self.steps(tau))])
         # the rotor columns vary slowly (with the attitude): the integral of column x curve is the
         # column at the row times the curve's integral's increments, accumulated
         inc = cols * np.diff(frac, axis=0, prepend=frac[:1])[:, None, :]

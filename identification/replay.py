@@ -72,9 +72,9 @@ def start_speeds(w: Window, p: RigParameters, timestep_s: float) -> np.ndarray:
         return np.zeros(4)
     sp = np.zeros(4) if at_rest else cmd[first].copy()
     k = steps_per_row(lg.sample_time_s, timestep_s)
-    for r in range(first, w.start):  # row r's command holds until row r + 1
-        sp = rotors.after(sp, cmd[r], k, p.motor_tau_s, timestep_s)
-    return sp
+    if w.start == first:
+        return sp
+    return rotors.at_rows(sp, cmd[first:w.start], k, p.motor_tau_s, timestep_s)[w.start - first]
 
 
 def _compiled(p: RigParameters, free: tuple[str, ...], timestep_s: float) -> tuple[mujoco.MjModel, model.Rig]:
@@ -98,14 +98,9 @@ def _welded(m0: mujoco.MjModel, rig: model.Rig, attitude0: np.ndarray) -> mujoco
 
 
 def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], timestep_s: float,
-             nthread: int = 2, rate_offsets: Sequence[np.ndarray] | None = None) -> list[list[np.ndarray]]:
+             nthread: int = 2) -> list[list[np.ndarray]]:
     """The twin's angles over each window for each candidate: out[c][w] is (rows, 3) [rad] at the
-    window's rows (row 0: the measured start; locked axes at their reading).
-
-    Args:
-        rate_offsets: per candidate, (windows, 3) added to each window's start Euler rates [rad/s]
-            (the fit's estimate of the start; None: the measured start).
-    """
+    window's rows (row 0: the measured start; locked axes at their reading)."""
     out: list[list[np.ndarray]] = [[np.empty(0)] * len(windows) for _ in candidates]
     for w in windows:
         if w.log.omega_rpm is None:
@@ -130,7 +125,7 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                 m = _welded(m0, rig, w.attitude0)
                 mujoco.mj_resetData(m, d)
                 d.time = CLOCK0_S
-                rates0 = w.euler_rates0 if rate_offsets is None else w.euler_rates0 + rate_offsets[c][i]
+                rates0 = w.euler_rates0
                 for j in range(3):
                     if rig.qpos_adr[j] >= 0:
                         d.qpos[rig.qpos_adr[j]] = w.attitude0[j]

@@ -20,6 +20,7 @@ short window's score by up to 16 points, so the rule is fixed here and used ever
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -77,7 +78,7 @@ class Window:
         """The measured angles at the start (3,) [rad]."""
         return self.log.attitude[self.start]
 
-    @property
+    @functools.cached_property
     def euler_rates0(self) -> np.ndarray:
         """Bias-corrected Euler rates at the start (3,) [rad/s], zero on locked axes: a quadratic
         fitted to the START_ROWS rows nearest the start (centred on it where the log allows),

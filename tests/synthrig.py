@@ -330,18 +330,24 @@ def runs(truth: Truth, seed: int, duration_s: float = 2.0,
     drawn again (another start and pulse sequence)."""
     out = []
     for j, (name, free) in enumerate(plan):
-        for attempt in range(60):
+        for attempt in range(ATTEMPTS):
             rng = np.random.default_rng(np.random.SeedSequence([seed, j, attempt]))
             q0 = [rng.uniform(-10, 10) if "roll" in free else rng.uniform(-3, 3),
                   rng.uniform(-10, 10) if "pitch" in free else rng.uniform(-3, 3), rng.uniform(-170, 170)]
-            run = simulate(truth, free, q0, duration_s, seed * 1000 + j * 100 + attempt, name,
+            # a rig that keeps leaving the limits gets shorter runs (down to 60 % of the duration)
+            length = duration_s * max(0.6, 1.0 - 0.1 * (attempt // 20))
+            run = simulate(truth, free, q0, length, seed * 1000 + j * 100 + attempt, name,
                            hover_rpm=float(rng.uniform(2000.0, 3000.0)))
             if run is not None and _moves(run):
                 out.append(run)
                 break
         else:
-            raise RuntimeError(f"rig {seed}: no run {name} within the limits in 60 attempts")
+            raise RuntimeError(f"rig {seed}: no run {name} within the limits in {ATTEMPTS} attempts")
     return out
+
+
+#: runs drawn per planned run before a rig is given up
+ATTEMPTS = 100
 
 
 def _moves(run: Run) -> bool:

@@ -14,6 +14,7 @@ rule, once, for the closed loop (`twin.loop`) and the replays of identification
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import lfilter
 
 
 def keep_factor(tau_s: float, timestep_s: float) -> float:
@@ -25,16 +26,28 @@ def keep_factor(tau_s: float, timestep_s: float) -> float:
 def speeds(start_rad_s: np.ndarray, commands_rad_s: np.ndarray, tau_s: float, timestep_s: float) -> np.ndarray:
     """The rotor speeds at the start of each step (nstep, 4) [rad/s], from the speeds at the first
     step's start (4,) and the command held over each step (nstep, 4)."""
-    keep = keep_factor(tau_s, timestep_s)
-    out = np.empty_like(commands_rad_s, dtype=float)
+    return _recursion(start_rad_s, commands_rad_s, keep_factor(tau_s, timestep_s))
+
+
+def _recursion(start: np.ndarray, commands: np.ndarray, keep: float) -> np.ndarray:
+    """x[0] = start, x[k + 1] = keep x[k] + (1 - keep) u[k]: x at the start of each step (n, 4)."""
+    commands = np.asarray(commands, dtype=float)
     if keep == 0.0:
-        out[:] = commands_rad_s
-        return out
-    sp = np.asarray(start_rad_s, dtype=float).copy()
-    for k in range(len(commands_rad_s)):
-        out[k] = sp
-        sp = commands_rad_s[k] + (sp - commands_rad_s[k]) * keep
-    return out
+        return commands.copy()
+    start = np.asarray(start, dtype=float)
+    if len(commands) == 0:
+        return np.zeros((0,) + start.shape)
+    nxt = lfilter([1.0 - keep], [1.0, -keep], commands, axis=0, zi=(keep * start)[None])[0]
+    return np.vstack([start[None], nxt[:-1]])
+
+
+def at_rows(start_rad_s: np.ndarray, row_commands_rad_s: np.ndarray, steps_per_row: int, tau_s: float,
+            timestep_s: float) -> np.ndarray:
+    """The speeds at the start of each row (rows + 1, 4) [rad/s], each row's command held over its
+    `steps_per_row` physics steps (`speeds` sampled at the rows, without stepping through them)."""
+    keep = keep_factor(tau_s, timestep_s) ** steps_per_row
+    cmds = np.asarray(row_commands_rad_s, dtype=float)
+    return _recursion(start_rad_s, np.vstack([cmds, cmds[-1:]]) if len(cmds) else cmds, keep)
 
 
 def after(start_rad_s: np.ndarray, command_rad_s: np.ndarray, steps: int, tau_s: float,
