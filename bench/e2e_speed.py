@@ -81,6 +81,7 @@ def _replay_setup(rig, scenario: str, sim_s: float):
     w = res.trajectory.omega_cmd_rpm / RPM_PER_RAD_S
     ctrl = np.zeros((len(w), rig.model.nu))
     ctrl[:, list(rig.thrust_act)] = rig.rotors.ctrl(w)
+    ctrl[:, list(rig.drag_act)] = rig.rotors.drag_ctrl(w)
     ctrl[:, list(rig.spin_act)] = w
     return res.rig, dataclasses.replace(sc.plan, duration_s=sim_s, record_poses=False), ctrl
 

@@ -189,8 +189,9 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
             if lim is not None and a in lg.free:
                 x0[i] = min(max(x0[i], math.degrees(lim[0]) + 0.1), math.degrees(lim[1]) - 0.1)
         free = np.array([a in lg.free for a in AXES])
-        rates0 = np.where(free, np.degrees(kinematics.body_rates_rows(np.radians([x0]), np.where(
-            free, euler[k_on], 0.0)[None]))[0], 0.0)
+        # the body rates of the free joints' logged rates (a locked joint's rate is 0; its body
+        # component need not be: pitch moving at roll != 0 has a body yaw rate)
+        rates0 = np.degrees(kinematics.body_rates_rows(np.radians([x0]), np.where(free, euler[k_on], 0.0)[None]))[0]
         n = len(lg.t_s) - k_on
         plan = loop.RunPlan(duration_s=n / rate, rate_hz=rate, attitude0_deg=model.per_axis(x0),
                             rates0_dps=model.per_axis([float(v) for v in rates0]), omega0_rpm=(0.0, 0.0, 0.0, 0.0),

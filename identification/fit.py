@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from quad3dof.identification import regression, replay, scores, terms as T, windows as W
+from quad3dof.identification import regression, replay, terms as T, windows as W
 from quad3dof.identification.scores import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.twin.calibration import RigParameters
@@ -86,6 +86,10 @@ class Options:
                 raise InputError(name, "an integer >= 1", v)
         if isinstance(self.screen_nfev, bool) or not isinstance(self.screen_nfev, int) or self.screen_nfev < 0:
             raise InputError("screen_nfev", "an integer >= 0", self.screen_nfev)
+
+
+#: the default options (frozen: one shared value)
+DEFAULTS = Options()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,7 +235,7 @@ class Problem:
     def residuals(self, zs: Sequence[np.ndarray]) -> list[np.ndarray]:
         cands = self.candidates(zs)
         ok = [k for k, p in enumerate(cands) if p is not None]
-        sims = replay.simulate(self.segments, [cands[k] for k in ok], self.options.timestep_s,
+        sims = replay.simulate(self.segments, [p for p in cands if p is not None], self.options.timestep_s,
                                self.options.nthread) if ok else []
         by = dict(zip(ok, sims))
         out = []
@@ -357,7 +361,7 @@ def score(windows: Sequence[Window], p: RigParameters, timestep_s: float, nthrea
 
 
 def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.Prior | None = None,
-             options: Options = Options(), progress: Progress | None = None) -> Identification:
+             options: Options = DEFAULTS, progress: Progress | None = None) -> Identification:
     """Identify the twin's terms from the training windows, from the generic prior alone (see the
     module docstring); score the training and validation windows whole.
 

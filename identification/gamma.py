@@ -168,7 +168,7 @@ class _Problem:
 
 
 def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.Prior | None = None,
-             options: fit.Options = fit.Options(), progress: fit.Progress | None = None) -> fit.Identification:
+             options: fit.Options = fit.DEFAULTS, progress: fit.Progress | None = None) -> fit.Identification:
     """The paper's NLS-TRR identification of the reduced model (see the module docstring).
 
     Raises:

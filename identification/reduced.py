@@ -36,7 +36,8 @@ EXTRA_GROUPS = {
 }
 UNITS = {**{n: "1/(kg m^2)" for n in ("G3", "G4", "G8", "G11")},
          **{n: "-" for n in ("G1", "G2", "G5", "G6", "G7", "G9", "G10")},
-         "k_roll": "rad/s^2", "k_pitch": "rad/s^2", "o_roll": "rad/s^2", "o_pitch": "rad/s^2", "c_roll": "1/s", "c_pitch": "1/s", "c_yaw": "1/s",
+         "k_roll": "rad/s^2", "k_pitch": "rad/s^2", "o_roll": "rad/s^2", "o_pitch": "rad/s^2",
+         "c_roll": "1/s", "c_pitch": "1/s", "c_yaw": "1/s",
          "f_roll": "rad/s^2", "f_pitch": "rad/s^2", "f_yaw": "rad/s^2", "tau_motor": "s"}
 COULOMB_SMOOTH = 0.05  # [rad/s]
 PITCH_CLAMP = 1.45  # [rad], 83 deg
@@ -123,7 +124,8 @@ def _rhs(x, w, P, c: Constants, free):
     pd = P["G1"] * p * q - P["G2"] * q * r + P["G3"] * L + P["G4"] * N + P["G5"] * q * o_r
     qd = P["G6"] * p * r - P["G7"] * (p * p - r * r) + P["G8"] * M - P["G9"] * p * o_r
     rd = P["G10"] * p * q - P["G1"] * q * r + P["G4"] * L + P["G11"] * N
-    pd = pd + P["k_roll"] * sp * ct + P["o_roll"] * cp * ct - P["c_roll"] * p - P["f_roll"] * np.tanh(p / COULOMB_SMOOTH)
+    pd = pd + P["k_roll"] * sp * ct + P["o_roll"] * cp * ct - P["c_roll"] * p \
+        - P["f_roll"] * np.tanh(p / COULOMB_SMOOTH)
     qd = qd + P["k_pitch"] * st + P["o_pitch"] * cp * ct - P["c_pitch"] * q - P["f_pitch"] * np.tanh(q / COULOMB_SMOOTH)
     rd = rd - P["c_yaw"] * r - P["f_yaw"] * np.tanh(r / COULOMB_SMOOTH)
     pd, qd, rd = pd * free[..., 0], qd * free[..., 1], rd * free[..., 2]

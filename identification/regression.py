@@ -31,6 +31,7 @@ from quad3dof.identification import replay, terms as T
 from quad3dof.identification.windows import Window
 from quad3dof.twin import kinematics, model, rotors
 from quad3dof.twin.calibration import CCW_ROTORS, RigParameters
+from quad3dof.twin.errors import InputError
 from quad3dof.twin.units import RAD_S_PER_RPM
 from quad3dof.twin.variants import AXES
 
@@ -97,8 +98,8 @@ def derivative_matrix(n_rows: int, dt_s: float) -> np.ndarray:
     same derivative of its own running integral (`Rows.filtered`), so both sides see one filter."""
     n = _kernel_rows(dt_s, n_rows)
     if n < 3:
-        return np.gradient(np.eye(n_rows), dt_s, axis=0)
-    return savgol_filter(np.eye(n_rows), n, 2, deriv=1, delta=dt_s, axis=0, mode="interp")
+        return np.asarray(np.gradient(np.eye(n_rows), dt_s, axis=0))
+    return np.asarray(savgol_filter(np.eye(n_rows), n, 2, deriv=1, delta=dt_s, axis=0, mode="interp"))
 
 
 def _rows(windows: Sequence[Window]) -> Rows:
@@ -125,6 +126,8 @@ def _speeds(w: Window, tau: float, timestep_s: float) -> tuple[np.ndarray, int, 
     (steps, 4) [rad/s] (`twin.rotors`, `identification.replay.start_speeds`), the first row and the
     steps per row."""
     lg = w.log
+    if lg.omega_rpm is None:
+        raise InputError(lg.source, "rotor commands for the regression", "a log without them")
     cmd = lg.omega_rpm * RAD_S_PER_RPM
     first = int(np.searchsorted(lg.t_s, lg.motors_on_s - 1e-9))
     at_rest = lg.motors_on_s > lg.t_s[0] + 1e-6
@@ -136,7 +139,8 @@ def _speeds(w: Window, tau: float, timestep_s: float) -> tuple[np.ndarray, int, 
     s0 = np.zeros(4) if at_rest else cmd[first]
     if keep == 0.0:
         return held, first, k
-    nxt = lfilter([1.0 - keep], [1.0, -keep], held, axis=0, zi=(keep * s0)[None])[0]  # s[j+1] = keep s[j] + (1-keep) W[j]
+    # s[j+1] = keep s[j] + (1 - keep) W[j]
+    nxt = lfilter([1.0 - keep], [1.0, -keep], held, axis=0, zi=(keep * s0)[None])[0]
     return np.vstack([s0[None], nxt[:-1]]), first, k
 
 

@@ -4,12 +4,13 @@ Each candidate rig (`RigParameters`) is applied to the MjSpec and compiled once 
 axes (a locked axis is welded at its reading at the window's start); `mujoco.rollout` then
 replays every window from its measured state:
 
-- the angles at the start row and the Euler rates (the gimbal's hinge velocities) averaged
-  over the rows around it (`windows.Window.euler_rates0`);
+- the angles at the start row and the Euler rates (the gimbal's hinge velocities) of a local
+  quadratic over the rows around it (`windows.start_rates`);
 - the rotor commands of every row, held for the row's duration (the rig's zero-order hold);
 - the rotor speeds at the start, computed from the command history with the candidate's lag
-  (`twin.rotors`, the rule the closed loop uses; each step's thrust and drag from its speed): from motors-on, where the rotors start at rest, when the log has a motors-on time
-  after its first row; else from the first row at the steady state of its command (`lag_state`).
+  (`twin.rotors`, the rule the closed loop uses; each step's thrust and drag from its speed):
+  from motors-on, where the rotors start at rest, when the log has a motors-on time
+  after its first row; else from the first row at the steady state of its command (`start_speeds`).
 
 A candidate that makes MuJoCo diverge (MuJoCo resets the replay) is nan from that row on, and
 MuJoCo's warning stays off the terminal and out of MUJOCO_LOG.TXT.
@@ -65,6 +66,8 @@ def start_speeds(w: Window, p: RigParameters, timestep_s: float) -> np.ndarray:
     motors-on (see the module docstring), each row's command held over its physics steps
     (`twin.rotors`)."""
     lg = w.log
+    if lg.omega_rpm is None:
+        raise InputError(lg.source, "rotor commands to replay", "a log without them")
     cmd = lg.omega_rpm * RAD_S_PER_RPM
     first = int(np.searchsorted(lg.t_s, lg.motors_on_s - 1e-9))
     at_rest = lg.motors_on_s > lg.t_s[0] + MOTORS_ON_AFTER_S
@@ -135,7 +138,7 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                     d.qvel[rig.rotor_dof_adr[r]] = spin[r]
                 state = np.empty(mujoco.mj_stateSize(m, STATE))
                 mujoco.mj_getState(m, d, state, STATE)
-                rows = w.log.omega_rpm[w.start:w.stop] * RAD_S_PER_RPM
+                rows = np.asarray(w.log.omega_rpm)[w.start:w.stop] * RAD_S_PER_RPM  # (checked above)
                 held = np.repeat(rows[:-1] if len(rows) > 1 else rows, every[i], axis=0)
                 held = np.vstack([held, np.repeat(held[-1:], nstep - len(held), axis=0)])[:nstep]
                 u = np.zeros((nstep, m.nu))

@@ -20,6 +20,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from quad3dof.identification import fit, gamma as gamma_lib, scores, terms as T, windows
 from quad3dof.twin import calibration, tomlfile
@@ -46,7 +47,7 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
     """The identification as the rig file's TOML document (see the module docstring)."""
     g = gamma_of(result)
     a = result.parameters.inertia_kgm2[1]
-    doc = {
+    doc: dict[str, Any] = {
         "rig": {**dataclasses.asdict(result.parameters), "timestep_s": result.timestep_s},
         "gamma": g.as_dict(),
         "identification": {
@@ -56,7 +57,8 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
                       "torques over inertia only, identification/terms.py)",
             "prior": "the MJCF's handbook values (models/quad3dof.xml), the widths of identification/terms.py",
             "window_rule": "identification/windows.py: onset to the first stop, impact, the log's end or "
-                           f"{windows.MAX_WINDOW_S:g} s; each window's first {windows.HORIZON_S:g} s fitted, whole windows scored",
+                           f"{windows.MAX_WINDOW_S:g} s; each window's first {windows.HORIZON_S:g} s fitted, "
+                           "whole windows scored",
             "starts": [{"origin": s.origin, "cost0": s.cost0, "cost": s.cost} for s in result.starts],
             "train": [_window(w) for w in result.train], "validate": [_window(w) for w in result.validate]},
         "terms": {e.name: {"unit": e.unit, "value": e.value, "low": e.low, "high": e.high,

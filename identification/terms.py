@@ -106,10 +106,11 @@ def to_vector(p: RigParameters) -> np.ndarray:
     """The terms' values of a parameter set, in TERMS order [each term's unit]."""
     ixx, _, izz, ixz = p.inertia_kgm2
     return np.array([ixx, izz, ixz, p.rotor_inertia_kgm2, *p.thrust_gain, p.thrust_exponent, *p.yaw_drag_arm_m,
-                     p.drag_exponent, *p.cg_m, p.pitch_ring_cg_z_m, *p.friction_nm, *p.damping_nms, p.motor_tau_s], dtype=float)
+                     p.drag_exponent, *p.cg_m, p.pitch_ring_cg_z_m, *p.friction_nm, *p.damping_nms, p.motor_tau_s],
+                    dtype=float)
 
 
-def from_vector(x: Sequence[float], base: RigParameters) -> RigParameters:
+def from_vector(x: Sequence[float] | np.ndarray, base: RigParameters) -> RigParameters:
     """A parameter set from term values in TERMS order; the anchor and the stops from base.
 
     Raises:

@@ -87,7 +87,7 @@ class Identified:
 
 
 def identify(logs: Sequence[Log], validate_pattern: str | None = VALIDATE_DEFAULT, method: str = "twin",
-             options: fit.Options = fit.Options(), progress: fit.Progress | None = None) -> Identified:
+             options: fit.Options = fit.DEFAULTS, progress: fit.Progress | None = None) -> Identified:
     """Identify the twin from open-loop logs by the one window rule: the windows of logs whose file
     matches validate_pattern are scored only.  method "twin" fits the MJCF's terms on MuJoCo
     (`identification.fit`); "gamma" the paper's reduced model by NLS-TRR (`identification.gamma`),

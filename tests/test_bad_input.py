@@ -11,11 +11,13 @@ column, saying what was expected (and what was found), and nothing written where
 from __future__ import annotations
 
 import shutil
+import tomllib
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 import pytest
 import scipy.io
 
@@ -49,7 +51,7 @@ log10_q_yaw_angle = 1.6
 log10_q_yaw_int = 1.0
 log10_r_d = 0.3
 """
-PARAMS = "[values]\nG3 = 42.0\nG8 = 18.5\nG11 = 24.5\nb = 3.13e-5\n"
+RIGFILE = (REPO / "models" / "rig.toml").read_text()
 
 
 # --- builders: each writes a bad file into tmp_path and returns the argv -------------------
@@ -129,14 +131,33 @@ def mat_log(entry=None, mat=None, raw: bytes | None = None, command: str = "conv
     return build
 
 
-def params_file(text: str, command: str = "identify"):
+def rig_file(edit, command: str = "gains"):
+    """A rig file (the shipped models/rig.toml's [rig] and [gamma]) with one edit of its document,
+    given to `gains --gammas` or `compare --params`."""
     def build(t: Path) -> list[str]:
-        (t / "p.toml").write_text(text)
-        if command == "gains":
-            return ["gains", "--controller", "lqir", "--gammas", str(t / "p.toml")]
-        (t / "log.csv").write_text("\n".join(LOG_LINES) + "\n")
-        return ["identify", str(t / "log.csv"), "--params", str(t / "p.toml"), "--out", str(t / "out" / "fit.toml")]
+        doc = {k: v for k, v in tomllib.loads(RIGFILE).items() if k in ("rig", "gamma")}
+        edit(doc)
+        (t / "p.toml").write_text(tomli_w.dumps(doc))
+        if command == "compare":
+            (t / "log.csv").write_text("\n".join(LOG_LINES) + "\n")
+            return ["compare", str(t / "log.csv"), "--params", str(t / "p.toml"), "--out", str(t / "out")]
+        return ["gains", "--controller", "lqir", "--gammas", str(t / "p.toml")]
     return build
+
+
+def _set_key(table: str, key: str, value):
+    def edit(doc):
+        doc[table][key] = value
+    return edit
+
+
+def _drop(table: str, key: str | None = None):
+    def edit(doc):
+        if key is None:
+            del doc[table]
+        else:
+            del doc[table][key]
+    return edit
 
 
 def gains_file(edit=None, text: str | None = None, command: str = "gains", controller: str = "lqir-dg"):
@@ -151,13 +172,15 @@ def gains_file(edit=None, text: str | None = None, command: str = "gains", contr
 MJCF = (REPO / "models" / "quad3dof.xml").read_text()
 
 
-def mjcf(edit, command: str = "run"):
-    """A model variant file: the shipped MJCF with one edit, given to --model."""
+def mjcf(edit, command: str = "run", variant: str = "nominal"):
+    """A model variant file: the shipped MJCF with one edit, given to --model (the nominal variant
+    writes the identified rig's inertia over the file's: the handbook variant runs the file's own)."""
     def build(t: Path) -> list[str]:
         (t / "rig.xml").write_text(edit if isinstance(edit, str) else _sub(MJCF, *edit))
         if command == "model":
             return ["model", "--model", str(t / "rig.xml")]
-        return ["run", "regulation", "--model", str(t / "rig.xml"), "--out", str(t / "out"), "--no-record"]
+        return ["run", "regulation", "--model", str(t / "rig.xml"), "--variant", variant, "--out", str(t / "out"),
+                "--no-record"]
     return build
 
 
@@ -280,18 +303,18 @@ CLI_CASES = [
      ["--duration", "controller period"]),
     ("cli-tune-cost", cli("tune", "--controller", "lqr", "--cost", "ise", "--out", "OUT/g.toml"), ["--cost", "itse", "ise"]),
     ("cli-tune-untunable", cli("tune", "--controller", "lqir-dg-mimo", "--out", "OUT/g.toml"), ["--controller"]),
-    ("cli-identify-extras", cli("identify", "--twin", "--extras", "cg,wind", "--out", "OUT/f.toml"), ["--extras", "wind"]),
-    ("cli-identify-horizon", cli("identify", "--twin", "--horizon", "-1", "--out", "OUT/f.toml"),
-     ["--horizon", "(0, 3600]", "-1"]),
-    ("cli-identify-locked-variant", cli("identify", "--twin", "--variant", "roll", "--out", "OUT/f.toml"),
-     ["--variant", "all axes free", "roll"]),
-    ("cli-compare-horizon-huge", cli("compare", str(SAMPLE / "I_roll.csv"), "--params", "paper", "--horizon", "1e308",
-                                     "--out", "OUT"), ["--horizon", "3600"]),
-    ("cli-identify-out-is-a-folder", cli("identify", "--twin", "--out", "."), ["--out", "is a folder"]),
+    ("cli-identify-method", cli("identify", str(SAMPLE / "I_roll.csv"), "--method", "lsq", "--out", "OUT/f.toml"),
+     ["--method", "twin", "gamma"]),
+    ("cli-identify-starts", cli("identify", str(SAMPLE / "I_roll.csv"), "--starts", "0", "--out", "OUT/f.toml"),
+     ["--starts", "integer >= 1"]),
+    ("cli-identify-out-is-a-folder", cli("identify", str(SAMPLE / "I_roll.csv"), "--out", "."), ["--out", "is a folder"]),
+    ("cli-identify-nothing-to-fit", cli("identify", "--manifest", str(RIG / "manifest.toml"), "--kind", "closed-loop",
+                                        "--match", "*pitch_LQR1*", "--out", "OUT/f.toml"),
+     ["LOG or --manifest", "free motion", "compare re-runs it"]),
     ("cli-replay-free", cli("replay", str(SAMPLE / "I_roll.csv"), "--free", "rol", "--out", "OUT"), ["--free", "rol"]),
     ("cli-replay-free-locked-by-variant", cli("replay", str(SAMPLE / "I_roll.csv"), "--variant", "roll", "--free", "pitch",
                                               "--out", "OUT"), ["--free", "variant 'roll'", "pitch"]),
-    ("cli-compare-bare-mat", cli("compare", str(MAT), "--params", "paper", "--out", "OUT"), ["Scenario_I.mat", "--manifest"]),
+    ("cli-compare-bare-mat", cli("compare", str(MAT), "--out", "OUT"), ["Scenario_I.mat", "the manifest that describes it"]),
     ("cli-model-not-mjcf", cli("model", "--model", "FILE"), ["file.txt", "MJCF"]),
     ("cli-convert-missing-arguments", cli("convert", str(MAT)), ["convert", "--describe"]),
 ]
@@ -328,7 +351,7 @@ CSV_CASES = [
     ("csv-roll-beyond-180", csv_log(_set(3, "phi_deg", "370")), ["log.csv", "row 3", "phi_deg", "+-180"]),
     ("csv-pitch-beyond-90", csv_log(_set(3, "theta_deg", "95")), ["log.csv", "row 3", "theta_deg", "+-90"]),
     ("csv-compare-too-short", lambda t: (t / "log.csv").write_text("\n".join(LOG_LINES[:4]) + "\n") and
-     ["compare", str(t / "log.csv"), "--params", "paper", "--out", str(t / "out")], ["log.csv", "free motion"]),
+     ["compare", str(t / "log.csv"), "--out", str(t / "out")], ["log.csv", "free motion"]),
     ("csv-replay-uneven", csv_log(_set(10, "t_s", "0.0805"), command="replay"), ["log.csv", "t_s", "evenly spaced"]),
     ("csv-replay-rate", csv_log(_scale(("t_s",), 3.0), command="replay"), ["log.csv", "column t_s", "1000 Hz"]),
     ("csv-replay-start-beyond-stop", csv_log(_set(2, "phi_deg", "44.5"), command="replay"),
@@ -378,25 +401,17 @@ MAT_CASES = [
 ]
 
 PARAM_CASES = [
-    ("params-unknown-name", params_file(PARAMS + "G12 = 1.0\n"), ["p.toml", "values.G12", "model value"]),
-    ("params-wrong-type", params_file(PARAMS.replace("G3 = 42.0", 'G3 = "42"')), ["p.toml", "values.G3", "finite number"]),
-    ("params-nan", params_file(PARAMS.replace("G8 = 18.5", "G8 = nan")), ["p.toml", "values.G8", "finite"]),
-    ("params-negative-inertia", params_file(PARAMS.replace("G3 = 42.0", "G3 = -42.0")),
-     ["p.toml", "values.G3", "inverse inertia > 0"]),
-    ("params-zero-inertia", params_file(PARAMS.replace("G11 = 24.5", "G11 = 0.0")), ["p.toml", "values.G11", "> 0"]),
-    ("params-zero-b", params_file(PARAMS.replace("b = 3.13e-5", "b = 0.0")), ["p.toml", "values.b", "thrust factor > 0"]),
-    ("params-negative-arm", params_file(PARAMS + "d_cg = -0.2\n"), ["p.toml", "values.d_cg", "arm length > 0"]),
-    ("params-negative-motor-tau", params_file(PARAMS + "tau_motor = -0.02\n"), ["p.toml", "values.tau_motor", ">= 0"]),
-    ("params-singular-roll-yaw-inertia", params_file(PARAMS + "G4 = 32.1\n", command="gains"),
-     ["p.toml", "values.G4", "positive definite"]),
-    ("params-inverse-inertia-tiny", params_file(PARAMS.replace("G3 = 42.0", "G3 = 1e-300"), command="gains"),
-     ["p.toml", "values.G3", "0.01 to 10000"]),
-    ("params-pendulum-huge", params_file(PARAMS + "k_roll = 1e300\n", command="gains"),
-     ["p.toml", "values.k_roll", "magnitude"]),
-    ("params-values-not-a-table", params_file("values = 3\n"), ["p.toml", "values", "table"]),
-    ("params-duplicate-key", params_file(PARAMS + "G3 = 40.0\n"), ["p.toml", "line 6", "valid TOML"]),
-    ("params-gammas-negative-inertia", params_file(PARAMS.replace("G8 = 18.5", "G8 = -18.5"), command="gains"),
-     ["p.toml", "values.G8", "> 0"]),
+    ("rig-gamma-not-definite", rig_file(_set_key("gamma", "G4", 1e3)), ["p.toml", "gamma.G4", "G4^2 < G3 G11"]),
+    ("rig-gamma-missing", rig_file(_drop("gamma")), ["p.toml", "gamma", "[gamma] table"]),
+    ("rig-gamma-text", rig_file(_set_key("gamma", "G3", "42")), ["p.toml", "gamma.G3", "finite number"]),
+    ("rig-gamma-negative-inverse-inertia", rig_file(_set_key("gamma", "G8", -18.5)), ["p.toml", "gamma", "G8"]),
+    ("rig-inertia-not-a-body", rig_file(_set_key("rig", "inertia_kgm2", [0.01, 0.03, 0.1, 0.0]), command="compare"),
+     ["p.toml", "rig.inertia_kgm2", "rigid body"]),
+    ("rig-unknown-key", rig_file(_set_key("rig", "wind_nm", 1.0), command="compare"), ["p.toml", "rig.wind_nm"]),
+    ("rig-missing-drag-exponent", rig_file(_drop("rig", "drag_exponent"), command="compare"),
+     ["p.toml", "rig.drag_exponent", "missing"]),
+    ("rig-negative-lag", rig_file(_set_key("rig", "motor_tau_s", -0.02), command="compare"),
+     ["p.toml", "rig.motor_tau_s", "[0, 5] s"]),
 ]
 
 GAINS_CASES = [
@@ -421,7 +436,7 @@ GAINS_CASES = [
 ]
 
 MODEL_CASES = [
-    ("model-negative-inertia", mjcf(('fullinertia="0.027871604 ', 'fullinertia="-0.027871604 ')),
+    ("model-negative-inertia", mjcf(('fullinertia="0.027871604 ', 'fullinertia="-0.027871604 '), variant="handbook"),
      ["rig.xml", "compiles", "inertia must have positive eigenvalues"]),
     ("model-zero-mass", mjcf(('mass="1.074"', 'mass="0"'), command="model"), ["rig.xml", "compiles", "mass and inertia"]),
     ("model-zero-inertia", mjcf(('diaginertia="2e-4 3e-4 2e-4"', 'diaginertia="0 0 0"')), ["rig.xml", "compiles"]),
@@ -510,7 +525,7 @@ def test_controller_weights_refused_at_the_boundary():
 
 def test_compare_of_closed_loop_logs_only_records_without_a_traceback(tmp_path, capsys):
     """No open-loop log to replay: the recording holds none (an empty batch raised ValueError)."""
-    argv = ["compare", "--manifest", str(RIG / "manifest.toml"), "--params", "paper", "--kind", "closed-loop",
+    argv = ["compare", "--manifest", str(RIG / "manifest.toml"), "--kind", "closed-loop",
             "--match", "*PID_d_1*", "--out", str(tmp_path / "out")]
     assert main(argv) == 0
     assert (tmp_path / "out" / "compare.json").exists() and (tmp_path / "out" / "compare.rrd").exists()

@@ -13,7 +13,7 @@ import pytest
 from PIL import Image
 
 from quad3dof.cli import plots, recording, traces
-from quad3dof.identification import manifest
+from quad3dof.identification import compare, manifest
 from quad3dof.twin import variants
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import wxyz_to_xyzw
@@ -109,15 +109,17 @@ def test_closed_loop_compare_records_axes_error_rotors_and_both_rigs(closed_loop
     lg = manifest.read_all(MANIFEST, kind="closed-loop", pattern=CLOSED)[0]
     log_deg = _column(chunks[f"{root}/angles/roll_log_deg"], "Scalars:scalars")[:, 0]
     n = len(log_deg)
-    assert n == len(lg.t_s)  # the re-run completed: every row shown
-    np.testing.assert_allclose(log_deg, np.degrees(lg.attitude[:, 0]), atol=1e-9)
+    k_on = compare.motors_on_row(lg)  # the re-run starts at motors-on
+    assert k_on > 0 and n == len(lg.t_s) - k_on  # the re-run completed: every row from there shown
+    att = lg.attitude[k_on:]
+    np.testing.assert_allclose(log_deg, np.degrees(att[:, 0]), atol=1e-9)
     twin_rad = np.radians(np.stack([_column(chunks[f"{root}/angles/{a}_twin_deg"], "Scalars:scalars")[:, 0]
                                     for a in AXES], axis=1))
     m = rig().model
     rows = np.arange(0, n, 97)
     ghost = _column(chunks[f"{root}/log_rig/quad"], "Transform3D:quaternion")
     twin = _column(chunks[f"{root}/rig/quad"], "Transform3D:quaternion")
-    assert _same_rotation(ghost[rows], _mujoco_quats(m, lg.attitude[rows], "quad")) < 1e-6  # float32 in the file
+    assert _same_rotation(ghost[rows], _mujoco_quats(m, att[rows], "quad")) < 1e-6  # float32 in the file
     assert _same_rotation(twin[rows], _mujoco_quats(m, twin_rad[rows], "quad")) < 1e-6
     assert _same_rotation(ghost[rows], twin[rows]) > 1e-4  # two bodies that move apart
 

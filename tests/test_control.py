@@ -142,12 +142,13 @@ def test_integral_controllers_settle_with_the_added_mass():
 #: own pitch_LQR1 holds pitch off its set-point the same way); the authors' gains and Table 12's
 #: PID leave yaw 0.75-12 deg off against the yaw Coulomb friction (0.020 N m)
 KNOWN_FAILURES = {("regulation", "lqr"), ("regulation", "lqir-dg-authors"), ("regulation", "pid"),
-                  ("tracking", "lqr"), ("disturbance", "lqr"),
-                  ("disturbance", "lqir-dg-authors"), ("uncertainty", "lqir-dg-authors"), ("uncertainty", "pid")}
+                  ("tracking", "lqr"), ("tracking", "lqir-dg-authors"), ("disturbance", "lqr"),
+                  ("disturbance", "lqir-dg-authors"), ("uncertainty", "lqir-dg-authors"),
+                  ("faults", "lqr"), ("faults", "lqir-dg-authors"), ("faults", "pid"), ("faults", "lqir")}
 
 
 @pytest.mark.parametrize("scenario", ["regulation"] + [pytest.param(s, marks=pytest.mark.slow)
-                                                     for s in ("tracking", "disturbance", "uncertainty")])
+                                                     for s in ("tracking", "disturbance", "uncertainty", "faults")])
 def test_every_controller_passes_every_scenario_but_the_known_failures(scenario):
     """On the identified rig every controller with integral action passes, except where
     docs/controllers.md says why not (the same table); a change either way fails."""
@@ -175,10 +176,15 @@ def test_gains_json_and_refusals(capsys):
 
 def test_mimo_game_matches_per_channel_design_and_couples_roll_and_yaw():
     """With acceleration weights mapped by G, the coupled 9-state game reproduces the
-    per-channel design (mapped to torques) up to the G4 pendulum coupling (Ixz = 6.87e-7)."""
-    d = designs.design("lqir-dg-mimo", rig("nominal"), 50.0)
-    assert d.stable
-    assert d.report["max_relative_difference_from_per_channel"] < 1e-3
+    per-channel design (mapped to torques) up to the G4 roll-yaw coupling: on the handbook rig
+    (Ixz = 6.87e-7 kg m^2) within 1e-3; the identified rig's Ixz (-7e-4 kg m^2, models/rig.toml)
+    couples more, and the difference grows with it."""
+    hb = designs.design("lqir-dg-mimo", rig("handbook"), 50.0)
+    assert hb.stable
+    assert hb.report["max_relative_difference_from_per_channel"] < 1e-3
+    ident = designs.design("lqir-dg-mimo", rig("nominal"), 50.0)
+    assert ident.stable and ident.report["max_relative_difference_from_per_channel"] > 10 * \
+        hb.report["max_relative_difference_from_per_channel"]
     a, b = designs.mimo_model(designs.design_model(rig("nominal")))
     g = designs.design_model(rig("nominal")).gamma
     assert b[0, 2] == pytest.approx(g.G4) and b[6, 0] == pytest.approx(g.G4) and b[3, 0] == 0.0

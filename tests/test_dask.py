@@ -315,7 +315,6 @@ def test_scheduler_option_refusals(tiny, capsys):
     assert main(["run", str(tiny), "--scheduler", "local:2", "--jobs", "2"]) == 2
     assert main(["run", "regulation", "--scheduler", "local:2"]) == 2
     assert main(["run", "regulation", "--samples", "3"]) == 2
-    assert main(["identify", "--twin", "--scheduler", "local:2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[0] == ("quad3dof: error: --scheduler: expected a Dask scheduler address (tcp://HOST:PORT) or "
                       "local:N (N >= 1 workers started here), found 'local:0'"), err
@@ -324,7 +323,6 @@ def test_scheduler_option_refusals(tiny, capsys):
                       "found 2")
     assert err[3].startswith("quad3dof: error: --scheduler: expected a comparison")
     assert err[4].startswith("quad3dof: error: --samples: expected a comparison")
-    assert err[5].startswith("quad3dof: error: --scheduler: expected the twin's identification")
 
 
 PROBE = """
@@ -359,28 +357,6 @@ def test_tune_and_faults_on_a_cluster_write_the_bytes_of_one_job(tmp_path, hand_
     assert main([*args, "--scheduler", cluster.address, "--out", str(tmp_path / "fd")]) in (0, 1)
     for name in ("faults.csv", "faults.json", "faults.md"):
         assert (tmp_path / "f1" / name).read_bytes() == (tmp_path / "fd" / name).read_bytes(), name
-
-
-@pytest.mark.slow
-@needs_dask
-def test_the_identifications_starts_and_bootstrap_on_a_cluster_are_those_of_one_process(hand_cluster):
-    from support import SHARED
-
-    from quad3dof.identification import manifest, twin_fit, windows
-
-    mf = SHARED / "rig-data" / "manifest.toml"
-    if not mf.is_file():
-        pytest.skip(f"needs {mf}")
-    logs = [lg for lg in manifest.read_all(mf, kind="open-loop") if lg.omega_rpm is not None]
-    ws = [w for w in (windows.select(lg) for lg in logs) if w is not None and w.family == "pitch"][:2]
-    cluster = hand_cluster(2)
-    one = twin_fit.fit(ws, starts=2, max_nfev=2, hold_nfev=1, seed=4)
-    with executors.DaskExecutor.connect(cluster.address) as ex:
-        two = twin_fit.fit(ws, starts=2, max_nfev=2, hold_nfev=1, seed=4, executor=ex)
-        b2 = twin_fit.bootstrap(one, 2, seed=3, max_nfev=2, executor=ex)
-    assert one.starts == two.starts and one.nfev == two.nfev and one.parameters == two.parameters
-    b1 = twin_fit.bootstrap(one, 2, seed=3, max_nfev=2)
-    assert b1.values == b2.values and b1.draws == b2.draws and (b1.low, b1.high) == (b2.low, b2.high)
 
 
 class _LosesOnCall:

@@ -22,3 +22,65 @@ def test_docs_build_strict(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "site" / "index.html").is_file()
+
+
+DOCS = sorted((REPO / "docs").glob("*.md")) + [REPO / "README.md", REPO / "models" / "README.md"]
+
+
+def _subcommands() -> dict[str, set[str]]:
+    """Each subcommand's option strings, from the CLI's own parser."""
+    import argparse
+
+    from quad3dof.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return {name: set(p._option_string_actions) for name, p in sub.choices.items()}
+
+
+def _commands(text: str) -> list[str]:
+    """The `quad3dof SUB ...` commands of a page: in code spans and in code blocks, one per line."""
+    import re
+
+    spans = re.findall(r"`([^`\n]+)`", re.sub(r"```.*?```", "", text, flags=re.S))
+    blocks = [line for b in re.findall(r"```[a-z]*\n(.*?)```", text, flags=re.S) for line in b.splitlines()]
+    out = []
+    for s in spans + blocks:
+        for m in re.finditer(r"(?:python -m )?quad3dof ([a-z][a-z-]*)((?: [^|;&`]*)?)", s):
+            out.append(m.group(0))
+    return out
+
+
+def test_the_docs_name_only_commands_options_benches_and_tests_that_exist():
+    """Every `quad3dof SUB --option` the manuals show is a subcommand with that option (the
+    parser's own), every bench/NAME.py they name exists, and every test they name is defined."""
+    import re
+
+    opts = _subcommands()
+    tests = {m for f in (REPO / "tests").glob("test_*.py") for m in re.findall(r"^def (test_\w+)", f.read_text(), re.M)}
+    problems = []
+    for page in DOCS:
+        text = page.read_text()
+        rel = page.relative_to(REPO)
+        for cmd in _commands(text):
+            sub = cmd.split()[1] if not cmd.startswith("python") else cmd.split()[3]
+            if sub not in opts:
+                problems.append(f"{rel}: `{cmd}`: no subcommand {sub!r}")
+                continue
+            for flag in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", cmd):
+                if flag not in opts[sub]:
+                    problems.append(f"{rel}: `{cmd}`: {sub} has no {flag}")
+        for bench in set(re.findall(r"bench/([a-z_0-9]+\.py)", text)):
+            if not (REPO / "bench" / bench).is_file():
+                problems.append(f"{rel}: bench/{bench} does not exist")
+        for name in set(re.findall(r"\b(test_[a-z0-9_]+)\b", text)):
+            if name not in tests and not (REPO / "tests" / f"{name}.py").is_file():
+                problems.append(f"{rel}: no test {name}")
+    assert not problems, "\n".join(problems)
+
+
+def test_the_docs_check_finds_a_missing_option_and_a_missing_test():
+    """The check above can fail: a made-up option, subcommand, bench and test are each found."""
+    opts = _subcommands()
+    assert "--params" in opts["compare"] and "--bootstrap" not in opts["identify"]
+    cmds = _commands("Run `quad3dof identify --bootstrap 5` and\n```\nquad3dof nothing --x\n```\n")
+    assert cmds == ["quad3dof identify --bootstrap 5", "quad3dof nothing --x"]

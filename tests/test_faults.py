@@ -238,15 +238,18 @@ def test_huge_torque_is_a_named_mujoco_warning_not_a_silent_reset():
     assert len(err.value.trajectory.t_s) == 6
 
 
-def _after_step(monkeypatch, call: int, action) -> None:
-    """Make mujoco.mj_step run `action(data)` after its call number `call` (1-based)."""
+def _after_step(monkeypatch, tick: int, action, steps_per_tick: int = 20) -> None:
+    """Make mujoco.mj_step run `action(data)` once the loop has stepped `tick` ticks (1-based) of
+    `steps_per_tick` physics steps (the loop steps a tick at once, or step by step with a lagged
+    rotor: twin.rotors)."""
     step = mujoco.mj_step
-    calls = []
+    done = [0]
 
     def patched(m, d, nstep=1):
         step(m, d, nstep)
-        calls.append(1)
-        if len(calls) == call:
+        before = done[0]
+        done[0] += nstep
+        if before < tick * steps_per_tick <= done[0]:
             action(d)
 
     monkeypatch.setattr(mujoco, "mj_step", patched)

@@ -22,6 +22,7 @@ def _set(r, data, euler, pqr, omega_rad_s):
     for i in range(4):
         data.qvel[r.rotor_dof_adr[i]] = omega_rad_s[i]
         data.ctrl[r.thrust_act[i]] = r.rotors.ctrl(omega_rad_s[i])  # the MJCF's curve: thrust = B Omega^2 here
+        data.ctrl[r.drag_act[i]] = r.rotors.drag_ctrl(omega_rad_s[i])  # and drag = D Omega^2
         data.ctrl[r.spin_act[i]] = omega_rad_s[i]  # servo force 0: the rotors freewheel
     mujoco.mj_forward(r.model, data)
     mujoco.mj_rnePostConstraint(r.model, data)

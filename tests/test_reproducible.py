@@ -198,18 +198,17 @@ def test_toml_results_carry_versions_their_readers_ignore(tmp_path):
     import tomllib
 
     from quad3dof.cli.common import versions
-    from quad3dof.identification import params
-    from quad3dof.twin import tomlfile
+    from quad3dof.identification import rigfile
+    from quad3dof.twin import calibration, tomlfile, variants
 
     text = tomlfile.dumps({"versions": versions()})
     assert {"quad3dof", "mujoco", "numpy", "scipy", "python-control"} <= set(tomllib.loads(text)["versions"])
-    fit = tmp_path / "fit.toml"
-    fit.write_text("[values]\nG3 = 30.0\n" + text)
-    from quad3dof.identification import model as im
-    from quad3dof.twin import linear, model
-
-    base = im.default_values(linear.rig_gamma(model.build("nominal")))
-    assert params.load(fit, base)["G3"] == 30.0  # a fit file with its [versions] table loads
+    doc = tomllib.loads(variants.IDENTIFIED_PATH.read_text())
+    doc["versions"] = {"quad3dof": "0.0.0-other", "mujoco": "9.9.9"}  # another build's
+    rig = tmp_path / "rig.toml"
+    rig.write_text(tomlfile.dumps(doc))
+    assert rigfile.read_gamma(rig) == rigfile.read_gamma(variants.IDENTIFIED_PATH)  # the reader ignores them
+    assert calibration.load(rig).parameters == calibration.load(variants.IDENTIFIED_PATH).parameters
 
 
 def test_tune_recording_is_reproducible_and_its_id_follows_the_task(tmp_path):

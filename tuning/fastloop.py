@@ -4,10 +4,10 @@ The same loop as `twin.loop.simulate` with a state-feedback controller, but on t
 corrected Gamma model instead of MuJoCo.  The plant, all read from the variant's MuJoCo model:
 
 - the Gamma of its inertia about the pivot (rings included, their share at zero attitude);
-- the rotors as MuJoCo's thrust actuators: ctrl = (W / W0)^n of each commanded speed W, its
-  first-order motor lag on ctrl (the actuator's act; the force of a physics step uses the act
-  before that step's update, as MuJoCo's), thrust_i = k_i act_i with each rotor's own k_i, and
-  a yaw drag torque drag_i (W_i / W0)^n_d (signed by the spin) through the same lag; the spin lagged on Omega for
+- the rotors as the twin's (`twin.rotors`): each speed Omega_i follows its command through the
+  motor lag (MuJoCo's implicit velocity servo), thrust_i = k_i (Omega_i / W0)^n with each rotor's
+  own k_i and a yaw drag torque drag_i (Omega_i / W0)^n_d (signed by the spin), both from the
+  speed at the start of the physics step as MuJoCo's actuators; the same speeds for
   the gyroscopic terms and the reaction torque of the spin-up, I_r dOmega_r/dt about z_B
   (MuJoCo's spin servos push back on the body; the paper's model lacks it, and at the first
   tick of a regulation it is as large as the drag torques);
@@ -154,15 +154,13 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag, mixer, x0, ref,
     to_rad = RAD_S_PER_RPM
     phi, th, psi, p, q, r = x0
     om = np.full(4, hover * to_rad)  # spin [rad/s] (gyroscopic terms)
-    act = np.full(4, (hover * to_rad / w0) ** expo)  # the thrust actuators' act: ctrl through the motor lag
-    actd = np.full(4, (hover * to_rad / w0) ** expo_d)  # the drag actuators' act
     o_r_prev = 0.0  # Omega_r at equal rotor speeds
     z = np.zeros(3)
     n = ref.shape[0]
     itse = 0.0
     prev = 0.0
     sat = 0.0
-    alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
+    keep = 1.0 / (1.0 + dt / tau) if tau > 0 else 0.0  # as twin.rotors.keep_factor
     hover2 = (hover * to_rad) ** 2
     square = expo == 2.0  # b Omega^2 rotors
     square_d = expo_d == 2.0
@@ -207,27 +205,25 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag, mixer, x0, ref,
                 depth = max(depth, rpm - hi)
                 rpm = hi
             cmd[i] = rpm * to_rad
-            c_w = cmd[i] / w0
-            ctl[i] = c_w * c_w if square else c_w ** expo  # (a square: 9 % of the run time in pow)
-            ctd[i] = c_w * c_w if square_d else c_w ** expo_d
         sat += min(1.0, depth / full_rpm)  # as twin.metrics.saturation_depth_s
         if rec.shape[0]:  # trajectory()
             rec[k, 0], rec[k, 1], rec[k, 2], rec[k, 3], rec[k, 4], rec[k, 5] = phi, th, psi, p, q, r
             for i in range(4):
                 rec[k, 6 + i] = cmd[i] / to_rad
-        if tau <= 0.0:  # no lag: the actuators pass ctrl through (MuJoCo's dyntype none)
+        if tau <= 0.0:  # no lag: the speed is the command
             for i in range(4):
-                act[i] = ctl[i]
-                actd[i] = ctd[i]
+                om[i] = cmd[i]
         for _ in range(nstep):
-            # thrust from the actuators' act of this step, which then follows ctrl through the
-            # lag (MuJoCo's order: the force of step j uses act_j, the integrator makes act_j+1)
-            t1, t2, t3, t4 = k1 * act[0], k2 * act[1], k3 * act[2], k4 * act[3]
-            n_drag = a1 * actd[0] + a2 * actd[1] + a3 * actd[2] + a4 * actd[3]
+            # thrust and drag from the speed at the start of this step, which then follows the
+            # command through MuJoCo's implicit velocity servo (`twin.rotors`)
             for i in range(4):
-                om[i] += alpha * (cmd[i] - om[i])
-                act[i] += alpha * (ctl[i] - act[i])
-                actd[i] += alpha * (ctd[i] - actd[i])
+                c_w = om[i] / w0
+                ctl[i] = c_w * c_w if square else c_w ** expo  # (a square: 9 % of the run time in pow)
+                ctd[i] = c_w * c_w if square_d else c_w ** expo_d
+            t1, t2, t3, t4 = k1 * ctl[0], k2 * ctl[1], k3 * ctl[2], k4 * ctl[3]
+            n_drag = a1 * ctd[0] + a2 * ctd[1] + a3 * ctd[2] + a4 * ctd[3]
+            for i in range(4):
+                om[i] = keep * om[i] + (1.0 - keep) * cmd[i]
             o_r = om[0] - om[1] + om[2] - om[3]
             o_r_dot = (o_r - o_r_prev) / dt  # the rotors' spin-up pushes back on the body
             o_r_prev = o_r

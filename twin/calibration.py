@@ -259,7 +259,8 @@ class Calibration:
         """The physics step, the parameters, and the mixer's b and d set to the thrust and drag
         curves' slopes at the mixer's hover speed (`omega_mean_rpm`), so that the controllers' model
         of the rotors is the identified one: b = (n / 2) k W_h^(n - 2) / W0^n with k the rotors' mean
-        thrust at W0, d = (n_d / 2) q W_h^(n_d - 2) / W0^n_d with q their mean drag torque at W0.  The mixer of eq. (5-8) has one b for
+        thrust at W0, d = (n_d / 2) q W_h^(n_d - 2) / W0^n_d with q their mean drag torque at W0.
+        The mixer of eq. (5-8) has one b for
         every rotor: with the fitted rotors 1.36x apart, a roll torque command gives 0.90x and a
         pitch one 1.10x its torque on this rig, and a yaw command leaks into roll and pitch."""
         spec.option.timestep = self.timestep_s  # first: the spin servos' gain follows the step
