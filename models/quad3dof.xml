@@ -41,8 +41,9 @@
     <!-- rig-data/README.md: the Simulink chain saturates commands to [1300, 6000] rpm -->
     <numeric name="omega_range_rpm" data="1300 6000"/>    <!-- [rpm] -->
     <!-- first-order motor lag of the rotor speed: an assumption (no rotor speed is measured
-         on the rig); identification replaces it.  The rotor spin servos use kv = I_rotor / tau,
-         so each spin joint's speed lags its command; thrust and drag follow from that speed
+         on the rig); identification replaces it.  The rotor spin servos use
+         kv = I_rotor (exp(h / tau) - 1) / h at the step h, so each spin joint's speed lags its
+         command by exactly exp(-h / tau) per step (twin/calibration.py sets kv at every build); thrust and drag follow from that speed
          (twin/rotors.py sets their controls every physics step). -->
     <numeric name="motor_tau_s" data="0.02"/>             <!-- [s] -->
     <!-- visual geometry only (twin/meshes.py) -->
@@ -76,8 +77,9 @@
       <general dyntype="none" gaintype="fixed" gainprm="0.288" biastype="none" ctrllimited="false"/>
     </default>
     <default class="spin">
-      <!-- ctrl = Omega_cmd [rad/s] in the rotor joint's sign; kv = I_rotor / motor_tau_s -->
-      <velocity kv="2.2199e-3" ctrllimited="false"/>
+      <!-- ctrl = Omega_cmd [rad/s] in the rotor joint's sign; kv = I_rotor (exp(h / tau) - 1) / h
+           with h = 1 ms and tau = motor_tau_s -->
+      <velocity kv="2.2763e-3" ctrllimited="false"/>
     </default>
   </default>
 

@@ -160,7 +160,7 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag, mixer, x0, ref,
     itse = 0.0
     prev = 0.0
     sat = 0.0
-    keep = 1.0 / (1.0 + dt / tau) if tau > 0 else 0.0  # as twin.rotors.keep_factor
+    keep = math.exp(-dt / tau) if tau > 0 else 0.0  # as twin.rotors.keep_factor
     hover2 = (hover * to_rad) ** 2
     square = expo == 2.0  # b Omega^2 rotors
     square_d = expo_d == 2.0

@@ -223,19 +223,33 @@ class RigParameters:
         set_motor_tau(spec, self.motor_tau_s)
 
 
-def set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
-    """Set the first-order lag of the rotor speed: the numeric and the spin servos' kv = I_r / tau
-    (`twin.rotors`).
+#: the servo's gain is capped where e^(-h / tau) is 0 to double precision: a lag this far below one
+#: physics step is no lag (and e^(h / tau) would overflow)
+MAX_STEPS_PER_TAU = 40.0
 
-    tau_s = 0 removes the lag: the speed is the command, and the spin servo gets the shortest
-    time constant the integrator represents (one physics step).
+
+def set_timestep(spec: mujoco.MjSpec, timestep_s: float) -> None:
+    """Set the physics step and the spin servos' gain that the lag (the spec's `motor_tau_s`)
+    needs at that step (`set_motor_tau`)."""
+    spec.option.timestep = timestep_s
+    set_motor_tau(spec, float(spec.numeric("motor_tau_s").data[0]))
+
+
+def set_motor_tau(spec: mujoco.MjSpec, tau_s: float) -> None:
+    """Set the first-order lag of the rotor speed: the numeric and the spin servos' gain
+    kv = I_r (e^(h / tau) - 1) / h at the spec's physics step h, which makes MuJoCo's implicit
+    servo the exact lag e^(-h / tau) per step (`twin.rotors`).  Call it after the step is set.
+
+    tau_s = 0 removes the lag: the speed is the command, and the spin servo gets the time
+    constant of one physics step.
     """
     spec.numeric("motor_tau_s").data = [tau_s]
     inertia = float(spec.body("rotor1").inertia[2])
-    spin_tau = tau_s if tau_s > 0 else spec.option.timestep
+    h = spec.option.timestep
+    spin_tau = tau_s if tau_s > 0 else h
     for i in range(1, 5):
         spin = spec.actuator(f"spin{i}")
-        kv = inertia / spin_tau
+        kv = inertia * math.expm1(min(h / spin_tau, MAX_STEPS_PER_TAU)) / h
         spin.gainprm[0] = kv
         spin.biasprm[2] = -kv
 

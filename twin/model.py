@@ -333,6 +333,7 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path
         parameters.apply(spec)
     if perturbation is not None:
         perturbation.apply(spec)
+    set_motor_tau(spec, float(spec.numeric("motor_tau_s").data[0]))  # the spin servos' gain at the spec's step
     free_axes = vs.free if free is None else parse_axes(free)
     if free is not None and variant not in variants.FULL \
             and set(free_axes) - set(vs.free):

@@ -1,9 +1,12 @@
 """The rotor model: each rotor's speed follows its command through a first-order lag (the ESC and
 the motor), and its thrust and yaw drag follow from that speed.
 
-MuJoCo integrates the speed itself: each rotor's spin joint is driven by a velocity servo with
-kv = I_rotor / tau, which implicitfast integrates as Omega_{k+1} = (Omega_k + (h / tau) W) /
-(1 + h / tau) over a step h at the command W.  The thrust and drag actuators have no dynamics of
+MuJoCo integrates the speed itself: each rotor's spin joint is driven by a velocity servo, which
+implicitfast integrates as Omega_{k+1} = (Omega_k + g W) / (1 + g) over a step h at the command W,
+g = h kv / I_rotor.  Its gain is kv = I_rotor (e^(h / tau) - 1) / h (`twin.calibration.set_motor_tau`),
+so that 1 / (1 + g) = e^(-h / tau): the exact lag of a held command, whatever the physics step (the
+plain kv = I_rotor / tau would lag by tau + h / 2, and a lag fitted at one step would mean another
+at the next).  The thrust and drag actuators have no dynamics of
 their own (MuJoCo cannot raise a lagged state to a power): their controls are (Omega / W0)^n and
 (Omega / W0)^n_d of the speed at the start of each physics step, so thrust k (Omega / W0)^n lags
 as a motor does (on its speed), not as a first-order filter on the thrust.  This module is that
@@ -13,14 +16,16 @@ rule, once, for the closed loop (`twin.loop`) and the replays of identification
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.signal import lfilter
 
 
 def keep_factor(tau_s: float, timestep_s: float) -> float:
-    """The share of the speed's distance to its command kept over one step: 1 / (1 + h / tau)
-    (MuJoCo's implicit velocity servo), 0 without a lag."""
-    return 1.0 / (1.0 + timestep_s / tau_s) if tau_s > 0 else 0.0
+    """The share of the speed's distance to its command kept over one step: e^(-h / tau) (MuJoCo's
+    implicit velocity servo with the gain of `twin.calibration.set_motor_tau`), 0 without a lag."""
+    return math.exp(-timestep_s / tau_s) if tau_s > 0 else 0.0
 
 
 def speeds(start_rad_s: np.ndarray, commands_rad_s: np.ndarray, tau_s: float, timestep_s: float) -> np.ndarray:
