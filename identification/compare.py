@@ -24,7 +24,7 @@ import numpy as np
 
 from quad3dof.identification import replay, rig_chain, windows
 from quad3dof.identification.scores import LogScore
-from quad3dof.twin import kinematics, loop, model
+from quad3dof.twin import calibration, kinematics, loop, model
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.calibration import Calibration
 from quad3dof.twin.errors import InputError
@@ -166,11 +166,7 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
         rate = 1.0 / lg.sample_time_s
         # a row spacing the physics step does not divide (data_film_1: 22.5 ms) gets the
         # largest physics step below the model's that does (22.5 / 23 = 0.978 ms)
-        spec.option.timestep = physics_step_for(lg.sample_time_s, spec.option.timestep)
-        if twin is not None:
-            from quad3dof.twin import calibration
-
-            calibration.set_motor_tau(spec, twin.parameters.motor_tau_s)  # the spin servos at this step
+        calibration.set_timestep(spec, physics_step_for(lg.sample_time_s, spec.option.timestep))
         rig = model.rig_from_model(spec.compile(), "identified" if twin is not None else variant, tuple(lg.free))
         try:
             loop.steps_per_tick(rig.timestep_s, rate)

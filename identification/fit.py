@@ -6,7 +6,8 @@ Three stages, none of which needs a start value from anywhere but the MJCF:
    a linear least-squares problem per (thrust exponent, motor lag) on a grid, with the generic
    prior as extra rows: global in the two nonlinear terms, convex in the rest;
 2. screening: the regression's best point and the best of each thrust-exponent band
-   (`starting_points`) each start the output-error fit for a few evaluations, on MuJoCo;
+   (`starting_points`) each start the output-error fit for a few evaluations, on MuJoCo; the
+   better half goes on for as many again, until one is left (successive halving);
 3. refinement: the best screened start goes on to convergence.
 
 The output error is the twin's own open-loop replay (`identification.replay`, MuJoCo through
@@ -59,7 +60,8 @@ class Options:
         timestep_s: MuJoCo's step in the replays [s].
         horizon_s: the replay horizon: the first this much of each window is fitted (None: whole) [s].
         starts: how many points of the regression start the output-error fit (`starting_points`).
-        screen_nfev: evaluations each start gets before the best goes on.
+        screen_nfev: evaluations each start gets per round of the screening (successive halving:
+            the better half of the starts gets as many again, until one is left).
         max_nfev: evaluations of the refinement.
         nthread: MuJoCo rollout threads.
         fd_step: forward-difference step in each term's fitted coordinate, times its prior sd.
@@ -395,14 +397,24 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     for origin, z0 in seeds:
         c0 = problem.cost(z0)
         counter[0] += 1
-        if options.screen_nfev:
-            sol = problem.solve(z0, options.screen_nfev, counter, lambda n, c: report("screening", n, c))
-            z, c = sol.x, float(sol.cost)
-        else:
-            z, c = z0, c0
-        starts.append(Start(origin, c0, c, tuple(float(a) for a in T.from_z(z))))
-        screened.append((c, z))
-        report("screening", counter[0], min(s.cost for s in starts))
+        starts.append(Start(origin, c0, c0, tuple(float(a) for a in T.from_z(z0))))
+        screened.append((c0, z0))
+    # successive halving: every start gets screen_nfev evaluations, then the better half as many
+    # again from where it got to, until one is left (the regression's points start 3-4 orders of
+    # magnitude above the optimum on the shared rig, and which of them drops first after a few
+    # evaluations decides the basin)
+    alive = list(range(len(seeds)))
+    while options.screen_nfev and alive:
+        for k in alive:
+            so_far = min(s.cost for s in starts)
+            sol = problem.solve(screened[k][1], options.screen_nfev, counter,
+                                lambda n, c, best=so_far: report("screening", n, min(c, best)))
+            screened[k] = (float(sol.cost), sol.x)
+            starts[k] = dataclasses.replace(starts[k], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
+            report("screening", counter[0], min(s.cost for s in starts))
+        if len(alive) == 1:
+            break
+        alive = sorted(alive, key=lambda k: screened[k][0])[:max(1, len(alive) // 2)]
     stage_s["screening"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -35,8 +35,8 @@ from quad3dof.twin.errors import InputError
 from quad3dof.twin.units import RAD_S_PER_RPM
 from quad3dof.twin.variants import AXES
 
-#: the grid of the nonlinear terms
-EXPONENT_GRID = tuple(np.round(np.arange(1.6, 3.61, 0.1), 2))
+#: the grid of the nonlinear terms (the best three points are then refined continuously, `_Equations.refine`)
+EXPONENT_GRID = tuple(np.round(np.arange(1.6, 3.61, 0.2), 2))
 #: the drag exponents tried at each thrust exponent n: 2 (drag on the rotor speed squared, the speed
 #: regulated to the command) and n (drag with the thrust: the ESC maps the command to the speed)
 DRAG_EXPONENT = 2.0

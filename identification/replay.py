@@ -80,23 +80,28 @@ def start_speeds(w: Window, p: RigParameters, timestep_s: float) -> np.ndarray:
     return rotors.at_rows(sp, cmd[first:w.start], k, p.motor_tau_s, timestep_s)[w.start - first]
 
 
-def _compiled(p: RigParameters, free: tuple[str, ...], timestep_s: float) -> tuple[mujoco.MjModel, model.Rig]:
-    spec, _, axes = model.build_spec("handbook", free=free, parameters=p, visuals=False)
-    spec.option.timestep = timestep_s
-    calibration.set_motor_tau(spec, p.motor_tau_s)  # the spin servos' kv at this step when tau = 0
-    m = spec.compile()
-    return m, model.rig_from_model(m, "identified", axes)
+def _compiled(p: RigParameters, free: tuple[str, ...], timestep_s: float) -> mujoco.MjModel:
+    spec = model.build_spec("handbook", free=free, parameters=p, visuals=False)[0]
+    calibration.set_timestep(spec, timestep_s)
+    return spec.compile()
+
+
+#: the locked axes whose angle changes the dynamics: a locked yaw turns the whole rig about the
+#: vertical, along gravity, and changes nothing (a replay need not weld it at its reading)
+WELDED_AXES = ("roll", "pitch")
 
 
 def _welded(m0: mujoco.MjModel, rig: model.Rig, attitude0: np.ndarray) -> mujoco.MjModel:
-    """A copy of the model with each locked axis welded at its angle."""
+    """The model with each locked roll or pitch welded at its angle (a copy when one is not 0)."""
+    turn = [j for j, axis in enumerate(AXES) if axis in WELDED_AXES and rig.qpos_adr[j] < 0 and attitude0[j]]
+    if not turn:
+        return m0
     m = copy.copy(m0)
-    for j, axis in enumerate(AXES):
-        if rig.qpos_adr[j] < 0 and attitude0[j]:
-            body, ax = model.LOCKED_BODY[axis]
-            half = 0.5 * float(attitude0[j])
-            m.body_quat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)] = \
-                [math.cos(half)] + [math.sin(half) * v for v in ax]
+    for j in turn:
+        body, ax = model.LOCKED_BODY[AXES[j]]
+        half = 0.5 * float(attitude0[j])
+        m.body_quat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)] = \
+            [math.cos(half)] + [math.sin(half) * v for v in ax]
     return m
 
 
@@ -119,8 +124,13 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                     out[c][i] = np.tile(windows[i].attitude0, (windows[i].rows, 1))
             continue
         ms, states, ctrls, where = [], [], [], []
+        rig = None
+        # the rotor speeds of a window depend on the candidates' lag alone: once per (window, lag)
+        speed_rows: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for c, p in enumerate(candidates):
-            m0, rig = _compiled(p, free, timestep_s)
+            m0 = _compiled(p, free, timestep_s)
+            if rig is None:  # the indices are the pattern's, the same for every candidate
+                rig = model.rig_from_model(m0, "identified", free)
             d = mujoco.MjData(m0)
             w0 = rig.rotors.ref_speed_rad_s
             for i in idx:
@@ -133,16 +143,19 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                     if rig.qpos_adr[j] >= 0:
                         d.qpos[rig.qpos_adr[j]] = w.attitude0[j]
                         d.qvel[rig.dof_adr[j]] = rates0[j]
-                spin = start_speeds(w, p, timestep_s)
+                key = (i, p.motor_tau_s)
+                if key not in speed_rows:
+                    spin = start_speeds(w, p, timestep_s)
+                    rows = np.asarray(w.log.omega_rpm)[w.start:w.stop] * RAD_S_PER_RPM  # (checked above)
+                    held = np.repeat(rows[:-1] if len(rows) > 1 else rows, every[i], axis=0)
+                    held = np.vstack([held, np.repeat(held[-1:], nstep - len(held), axis=0)])[:nstep]
+                    speed_rows[key] = (spin, held, rotors.speeds(spin, held, p.motor_tau_s, timestep_s))
+                spin, held, v = speed_rows[key]  # v: each step's rotor speed
                 for r in range(4):
                     d.qvel[rig.rotor_dof_adr[r]] = spin[r]
                 state = np.empty(mujoco.mj_stateSize(m, STATE))
                 mujoco.mj_getState(m, d, state, STATE)
-                rows = np.asarray(w.log.omega_rpm)[w.start:w.stop] * RAD_S_PER_RPM  # (checked above)
-                held = np.repeat(rows[:-1] if len(rows) > 1 else rows, every[i], axis=0)
-                held = np.vstack([held, np.repeat(held[-1:], nstep - len(held), axis=0)])[:nstep]
                 u = np.zeros((nstep, m.nu))
-                v = rotors.speeds(spin, held, p.motor_tau_s, timestep_s)  # each step's rotor speed
                 u[:, list(rig.thrust_act)] = (v / w0) ** p.thrust_exponent
                 u[:, list(rig.drag_act)] = (v / w0) ** p.drag_exponent
                 u[:, list(rig.spin_act)] = held

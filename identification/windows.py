@@ -12,9 +12,10 @@ The reference's rule also ends a window at a stall or at a collapse of the domin
 end a replayable stretch wherever the excitation reverses on purpose (a doublet), so they are
 not part of this rule (on the shared runs they never end a window within the fit's horizon).
 
-The fit replays each window's first second (`head`: the reference found 1 s windows generalise
-better than whole ones); scores replay whole windows from their start.  Moving a start by one row moves a
-short window's score by up to 16 points, so the rule is fixed here and used everywhere.
+The fit replays the first FIT_SPAN_S of each window cut into segments of HORIZON_S, each from
+its measured start (`segments`: the reference found 1 s windows generalise better than whole
+ones); scores replay whole windows from their start.  Moving a start by one row moves a short
+window's score by up to 16 points, so the rule is fixed here and used everywhere.
 """
 
 from __future__ import annotations
