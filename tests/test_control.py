@@ -123,8 +123,9 @@ def test_integral_action_rejects_the_eq29_disturbance_and_lqr_does_not():
     sc = loader.find("disturbance")
     err = {c: _window_error(runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None),
                             55.0, 60.0) for c in ("lqr", "lqir", "lqir-dg")}
-    # the identified rig's Coulomb friction (0.022 N m on roll) leaves a stick band of about 0.15 deg
-    assert np.all(err["lqir"] < 0.25) and np.all(err["lqir-dg"] < 0.25)
+    # the identified rig's Coulomb friction (0.032 N m on roll) leaves a stick band of 0.1-0.26 deg
+    # (measured: lqir 0.09, lqir-dg 0.17 deg on roll); a lost integral would leave degrees
+    assert np.all(err["lqir"] < 0.35) and np.all(err["lqir-dg"] < 0.35)
     assert np.all(err["lqr"] > 1.0)  # a proportional loop keeps an offset under a constant torque
 
 
@@ -132,7 +133,7 @@ def test_integral_controllers_settle_with_the_added_mass():
     sc = loader.find("uncertainty")
     for c in ("lqir", "lqir-dg", "pid", "adrc", "dobc"):
         res = runner.run_scenario(sc, controller=c, plan_changes={"record_poses": False}, warn=None)
-        assert np.all(_window_error(res, 35.0, 40.0) < 0.25), c  # the friction's stick band (above)
+        assert np.all(_window_error(res, 35.0, 40.0) < 0.35), c  # the friction's stick band (above)
     res = runner.run_scenario(sc, controller="lqr", plan_changes={"record_poses": False}, warn=None)
     assert _window_error(res, 35.0, 40.0).max() > 1.0
 
@@ -144,7 +145,7 @@ def test_integral_controllers_settle_with_the_added_mass():
 KNOWN_FAILURES = {("regulation", "lqr"), ("regulation", "lqir-dg-authors"), ("regulation", "pid"),
                   ("tracking", "lqr"), ("tracking", "lqir-dg-authors"), ("disturbance", "lqr"),
                   ("disturbance", "lqir-dg-authors"), ("uncertainty", "lqir-dg-authors"),
-                  ("faults", "lqr"), ("faults", "lqir-dg-authors"), ("faults", "pid"), ("faults", "lqir")}
+                  ("faults", "lqr"), ("faults", "lqir-dg-authors"), ("faults", "pid")}
 
 
 @pytest.mark.parametrize("scenario", ["regulation"] + [pytest.param(s, marks=pytest.mark.slow)
