@@ -97,6 +97,8 @@ def start_from(p: RigParameters, gamma: Gamma) -> np.ndarray:
 
 #: the MJCF's pitch ring mass [kg] (body "pitch_ring"): `to_rig` puts the pitch-only pendulum there
 RING_MASS_KG = 0.1
+#: how far inside the triangle inequality of the principal inertias `to_rig` keeps Izz [-]
+RIGID_MARGIN = 0.9
 
 
 def _w0() -> float:
@@ -110,19 +112,29 @@ def to_rig(values: dict[str, float], base: RigParameters) -> RigParameters:
     the inverse of the Gamma's input rows times s = Iyy(anchor) G8 (b fixed: the rows are torque
     gains over inertia), every rotor's thrust at W0 s b W0^2 and drag arm d / b (exponents 2), the
     CG from the roll pendulum and the offsets, the pitch ring's height from the rest of pitch's, friction and
-    damping from their acceleration units; clipped to a physical rig (`terms.physical`)."""
+    damping from their acceleration units; clipped to a physical rig (`terms.physical`).
+
+    The reduced model holds Table 1's d, so its yaw row can ask for a yaw inertia no rigid body has
+    beside the others (Izz > Ixx + Iyy: on the shared rig, whose drag arm is a third of d / b).  The
+    twin's drag arm is its own term, so it takes that factor kappa: Izz is the nearest rigid value
+    (`RIGID_MARGIN` inside the triangle inequality) and the drag arm kappa d / b, which keeps the yaw
+    acceleration per drag torque, yaw friction and damping; the roll-yaw product keeps roll's
+    response to yaw torque."""
     c = CONSTANTS
     j_ry = np.linalg.inv(np.array([[values["G3"], values["G4"]], [values["G4"], values["G11"]]]))
     iyy_eff = 1.0 / values["G8"]
     s = base.inertia_kgm2[1] / iyy_eff
-    ixx, izz, ixz = s * j_ry[0, 0], s * j_ry[1, 1], s * j_ry[0, 1]
+    # the tensor's roll-yaw entry is -Ixz (`twin.calibration`)
+    ixx, izz, ixz = s * j_ry[0, 0], s * j_ry[1, 1], -s * j_ry[0, 1]
     iyy = base.inertia_kgm2[1]
+    izz_rigid = float(np.clip(izz, abs(ixx - iyy) / RIGID_MARGIN, (ixx + iyy) * RIGID_MARGIN))
+    kappa, izz = izz_rigid / izz, izz_rigid
     m_g = calibration.FRAME_MASS_KG * GRAVITY
     cg_z = -values["k_roll"] * ixx / m_g
     cg_x, cg_y = -values["o_pitch"] * iyy / m_g, values["o_roll"] * ixx / m_g
     ring_z = -(values["k_pitch"] * iyy + m_g * cg_z) / (RING_MASS_KG * GRAVITY)
     ir = max(0.5 * (abs(values["G5"]) * ixx + abs(values["G9"]) * iyy), 1e-6)
-    x = np.array([ixx, izz, ixz, ir, *([s * c.b * _w0() ** 2] * 4), 2.0, c.d / c.b, c.d / c.b, 2.0,
+    x = np.array([ixx, izz, ixz, ir, *([s * c.b * _w0() ** 2] * 4), 2.0, kappa * c.d / c.b, kappa * c.d / c.b, 2.0,
                   cg_x, cg_y, cg_z, ring_z, values["f_roll"] * ixx, values["f_pitch"] * iyy, values["f_yaw"] * izz,
                   values["c_roll"] * ixx, values["c_pitch"] * iyy, values["c_yaw"] * izz, values["tau_motor"]])
     prior = T.Prior.handbook(base)
@@ -227,7 +239,7 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
                                                 0.5 * float(problem.residuals([v0])[0] @ problem.residuals([v0])[0]),
                                                 float(sol.cost), tuple(float(a) for a in T.to_vector(p))),),
         reg, stage_s, gamma=Gamma(**{n: vals[n] for n in GAMMA_NAMES}),
-        reduced_scores=_reduced_scores(problem, sol.x, train))
+        reduced_scores=_reduced_scores(sol.x, train))
     stage_s["scores"] = time.perf_counter() - t0
     return result
 
@@ -255,10 +267,11 @@ def _estimates(sol) -> tuple[fit.Estimate, ...]:
     return tuple(out)
 
 
-def _reduced_scores(problem: _Problem, v: np.ndarray, train: Sequence[Window]) -> tuple[LogScore, ...]:
-    """The reduced model's own replays of the training windows, whole."""
-    whole = _Problem.of(train, None)
+def _reduced_scores(v: np.ndarray, train: Sequence[Window]) -> tuple[LogScore, ...]:
+    """The reduced model's own replays of the training windows, whole (as the twin's are scored)."""
+    batch = reduced.Batch.pack([dataclasses.replace(w.log, window=(w.start, w.stop)) for w in train])
+    for i, w in enumerate(train):
+        batch.x0[i, 3:] = kinematics.body_rates(*w.attitude0[:2], *w.euler_rates0) * batch.free[i]
     params = {k: np.array([_values(v)[k]]) for k in reduced.fastsim.PARAM_NAMES}
-    traj = reduced.simulate(whole.batch, params, CONSTANTS, window_only=True)
-    del problem
+    traj = reduced.simulate(batch, params, CONSTANTS, window_only=True)
     return tuple(LogScore.of(w.log, slice(w.start, w.stop), traj[0, k, :w.rows, :3]) for k, w in enumerate(train))

@@ -179,6 +179,45 @@ def test_the_gamma_method_writes_a_physical_twin_every_command_accepts(synthetic
     assert vals["G4"] ** 2 < vals["G3"] * vals["G11"]
 
 
+@needs_shared
+def test_the_gamma_methods_own_scores_replay_windows_longer_than_the_fitted_span():
+    """The reduced model scores whole windows, as the twin's are scored, also those longer than
+    the span the fit replays (a 3.7 s pitch run: 184 rows against the 2 s span's 100; the reduced
+    model's batch of fitted segments holds only those 100)."""
+    from quad3dof.identification import gamma
+
+    lg = workflow.read_logs([], str(MANIFEST), pattern="*OpenLoop/Pitch/Scenario_II.mat")[0]
+    w = windows.select(lg)
+    assert w is not None and w.rows * lg.sample_time_s > windows.FIT_SPAN_S
+    rig = _base()
+    v = gamma.start_from(rig, gamma.of_rig(rig))
+    whole = gamma._reduced_scores(v, [w])[0]
+    assert whole.window_s[1] == pytest.approx(lg.t_s[w.stop - 1])
+    assert np.isfinite(whole.rmse_deg["pitch"])
+
+
+@pytest.mark.parametrize("yaw_scale", [1.0, 1.0 / 3.0])
+def test_the_gamma_methods_twin_has_the_reduced_models_input_rows(yaw_scale):
+    """to_rig's twin, its Gamma computed by MuJoCo's inertia (`gamma.of_rig`) and scaled back by its
+    thrust and drag (`start_from`), gives the reduced model's G3, G8, G11 (within the rings' 1 %
+    share) and G4's sign; also when the yaw row asks for an Izz no rigid body has beside the others
+    (yaw_scale 1/3: Table 1's d three times the rig's), which the drag arm then takes."""
+    from quad3dof.identification import gamma
+
+    base = _base()
+    vals = gamma._values(gamma.start_from(base, gamma.of_rig(base)))
+    vals.update(G4=0.3 * math.sqrt(yaw_scale), f_yaw=0.5, c_yaw=0.3, G11=vals["G11"] * yaw_scale)
+    p = gamma.to_rig(vals, base)
+    ixx, iyy, izz, _ = p.inertia_kgm2
+    assert izz < ixx + iyy
+    back = gamma._values(gamma.start_from(p, gamma.of_rig(p)))
+    for name in ("G3", "G8", "G11", "f_yaw", "c_yaw"):
+        assert back[name] == pytest.approx(vals[name], rel=0.02), name
+    assert np.sign(back["G4"]) == np.sign(vals["G4"])
+    if yaw_scale == 1.0:
+        assert back["G4"] == pytest.approx(vals["G4"], rel=0.02)
+
+
 def test_the_report_renders_with_a_panel_per_axis(synthetic_rig, tmp_path):
     """The HTML report holds the tables and one plot per window, and headless Chromium renders it."""
     import shutil
