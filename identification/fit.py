@@ -407,8 +407,11 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     while options.screen_nfev and alive:
         for k in alive:
             so_far = min(s.cost for s in starts)
-            sol = problem.solve(screened[k][1], options.screen_nfev, counter,
-                                lambda n, c, best=so_far: report("screening", n, min(c, best)))
+
+            def screening(n: int, c: float, best: float = so_far) -> None:
+                report("screening", n, min(c, best))
+
+            sol = problem.solve(screened[k][1], options.screen_nfev, counter, screening)
             screened[k] = (float(sol.cost), sol.x)
             starts[k] = dataclasses.replace(starts[k], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
             report("screening", counter[0], min(s.cost for s in starts))

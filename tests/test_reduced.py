@@ -23,14 +23,14 @@ FREE = {"I_roll": ("roll",), "I_pitch": ("pitch",), "I_yaw": ("yaw",), "II_roll_
 
 def _simulation_case():
     """Real open-loop rig logs (Euler rates, single- and multi-axis) and the sample CSVs (body
-    rates, another row spacing), with parameter sets around the nominal Gamma, all extras on:
+    rates, another row spacing), with parameter sets around the handbook Gamma, all extras on:
     a motor lag batch with one set at tau = 0, and one diverging set (clamps engaged)."""
     rig_logs = [lg for lg in manifest.read_all(RIG / "manifest.toml", kind="open-loop") if lg.omega_rpm is not None]
     wins = [w for w in map(windows.select, rig_logs) if w is not None]
     samples = [logs.read_csv(SAMPLE / f"{n}.csv", free=f) for n, f in FREE.items()]
     lgs = [dataclasses.replace(w.log, window=(w.start, w.stop)) for w in wins] + samples
     batch = im.Batch.pack(lgs)
-    base = im.default_values(linear.rig_gamma(rig("nominal")))
+    base = im.default_values(linear.rig_gamma(rig("handbook")))  # the MJCF, not the shipped rig file
     rng = np.random.default_rng(20261215)
     nb = 6
     P = {k: np.full(nb, v) for k, v in base.items()}
