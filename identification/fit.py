@@ -48,6 +48,12 @@ CORRELATION_S = 0.1
 DIVERGED = 10.0
 #: the stage names, in order
 STAGES = ("regression", "screening", "refinement", "scores")
+#: the factors of the scale moves tried after the refinement (`terms.scale_move`), and how many rounds
+SCALE_FACTORS = (0.8, 0.9, 1.1, 1.25)
+SCALE_ROUNDS = 2
+#: the best scale move is refined when its cost is below this multiple of the refined one (a straight
+#: move along a curved valley lands on its wall), and kept when the refinement ends lower
+SCALE_WALL = 1.25
 
 Progress = Callable[[str, int, float], None]
 
@@ -305,6 +311,30 @@ class Problem:
                              xtol=self.options.tol, ftol=self.options.tol)
 
 
+def _scale_moves(problem: Problem, sol, options: Options, counter: list[int], progress: Callable[[int, float], None]):
+    """The refinement continued across the roll and yaw scale valleys (`terms.scale_move`): the
+    moves of every factor evaluated as one batch; the best, when it is within SCALE_WALL of the
+    cost, refined again and kept if it ends lower; up to SCALE_ROUNDS times.  On synthetic rigs the
+    refinement stops in these valleys (seed 10: cost 19.2 with the roll inertia and the roll pair's
+    thrust 22 % low together; the 1.1 move, 19.3, refined: 12.0)."""
+    for _ in range(SCALE_ROUNDS):
+        x = T.from_z(sol.x)
+        zs = [T.to_z(T.physical(T.scale_move(x, axis, f), problem.prior)) for axis in T.SCALE_AXES
+              for f in SCALE_FACTORS]
+        rs = problem.residuals(zs)
+        counter[0] += len(zs)
+        costs = [0.5 * float(r @ r) for r in rs]
+        k = int(np.argmin(costs))
+        progress(counter[0], min(float(sol.cost), costs[k]))
+        if not costs[k] < SCALE_WALL * float(sol.cost):
+            break
+        moved = problem.solve(zs[k], options.max_nfev, counter, progress)
+        if not moved.cost < sol.cost:
+            break
+        sol = moved
+    return sol
+
+
 #: the thrust-exponent bands the starts come from: the regression's best point, then the best point of
 #: each band it is not in (where the equation error is flat in the exponent, the starts still span it)
 EXPONENT_BANDS = ((1.4, 2.0), (2.0, 2.6), (2.6, 3.2), (3.2, 3.61))
@@ -426,6 +456,7 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     # model class misses by 30 % must not outweigh the prior as if it were missed by 5 %)
     problem = problem.scaled(problem.error_scale(screened[best][1]))
     sol = problem.solve(screened[best][1], options.max_nfev, counter, lambda n, c: report("refinement", n, c))
+    sol = _scale_moves(problem, sol, options, counter, lambda n, c: report("refinement", n, c))
     starts[best] = dataclasses.replace(starts[best], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
     stage_s["refinement"] = time.perf_counter() - t0
 

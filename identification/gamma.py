@@ -95,8 +95,8 @@ def start_from(p: RigParameters, gamma: Gamma) -> np.ndarray:
     return np.array([vals[n] for n in NAMES], dtype=float)
 
 
-#: the MJCF's pitch ring mass [kg] (body "pitch_ring"): `to_rig` puts the pitch-only pendulum there
-RING_MASS_KG = 0.1
+#: the MJCF's pitch ring mass [kg]: `to_rig` puts the pitch-only pendulum there
+RING_MASS_KG = T.PITCH_RING_MASS_KG
 #: how far inside the triangle inequality of the principal inertias `to_rig` keeps Izz [-]
 RIGID_MARGIN = 0.9
 

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from quad3dof.twin.calibration import RigParameters
+from quad3dof.twin.calibration import FRAME_MASS_KG, RigParameters
 from quad3dof.twin.errors import InputError
 
 
@@ -199,3 +199,37 @@ class Prior:
     def handbook(cls, base: RigParameters) -> Prior:
         """The prior centred on a rig's values (the MJCF's hand-set ones)."""
         return cls(base, tuple(float(v) for v in clip(to_vector(base))))
+
+
+#: the MJCF's pitch ring mass [kg] (models/quad3dof.xml, body "pitch_ring")
+PITCH_RING_MASS_KG = 0.1
+#: the axes with a scale move (`scale_move`); pitch has none: its inertia is the anchor
+SCALE_AXES = ("roll", "yaw")
+
+
+def scale_move(x: np.ndarray, axis: str, factor: float) -> np.ndarray:
+    """Term values (TERMS order) moved along an axis's scale: every term that sets that axis's
+    acceleration per unit of torque times `factor`, the others compensated so the rest of the
+    dynamics stays as it was.  Attitude data fix torque over inertia, and Iyy anchors pitch only:
+    roll's and yaw's own scales are pinned by weak terms (gravity about roll, the couplings), so the
+    fit's cost runs along a long, nearly flat valley there, which the refinement can stop in.
+
+    - roll: Ixx, the roll pair's thrust (rotors 2 and 4), roll friction and damping, and the CG's
+      y and z times factor (Ixz kept: it also sets yaw's response to roll torque); the pitch ring's CG keeps pitch's pendulum (m g cg_z + m_r g
+      z_r), and the CW drag arm keeps the yaw torque of rotors 2 and 4.
+    - yaw: Izz, both drag arms, yaw friction and damping times factor (the rotors' spin-up
+      reaction and the rings' yaw inertia are not scaled).
+    """
+    y = np.array(x, dtype=float)
+    if axis == "roll":
+        for name in ("inertia_xx", "thrust_at_ref_2", "thrust_at_ref_4", "friction_roll", "damping_roll", "cg_y",
+                     "cg_z"):
+            y[INDEX[name]] *= factor
+        y[INDEX["pitch_ring_cg_z"]] -= FRAME_MASS_KG / PITCH_RING_MASS_KG * (y[INDEX["cg_z"]] - x[INDEX["cg_z"]])
+        y[INDEX["yaw_drag_arm_cw"]] /= factor
+    elif axis == "yaw":
+        for name in ("inertia_zz", "yaw_drag_arm_ccw", "yaw_drag_arm_cw", "friction_yaw", "damping_yaw"):
+            y[INDEX[name]] *= factor
+    else:
+        raise InputError("axis", f"one of {', '.join(SCALE_AXES)}", axis)
+    return y

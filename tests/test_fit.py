@@ -179,6 +179,30 @@ def test_the_gamma_method_writes_a_physical_twin_every_command_accepts(synthetic
     assert vals["G4"] ** 2 < vals["G3"] * vals["G11"]
 
 
+@pytest.mark.parametrize("axis", ["roll", "yaw"])
+def test_a_scale_move_leaves_its_axis_alone_and_the_refinement_crosses_the_valley(axis, tmp_path):
+    """terms.scale_move changes every term that sets an axis's acceleration per torque by one
+    factor: a run with only that axis free replays the same (roll exactly; yaw within 3 % of its
+    travel over 2 s: the rotors' spin-up reaction and the rings' yaw inertia are not scaled), while a
+    3-DoF run moves by degrees (the couplings pin the scale
+    weakly, which is why the valley is long and why the refinement is continued across it)."""
+    truth = synthrig.draw(4)
+    rig_runs = synthrig.runs(truth, 4, plan=((axis, (axis,)), ("all_a", synthrig.AXES)))
+    manifest, _ = synthrig.write(tmp_path, truth, rig_runs)
+    ws = workflow.split(workflow.read_logs([], str(manifest)), None)[0]
+    x = _truth_terms(truth)
+    moved = T.scale_move(x, axis, 1.2)
+    assert moved[T.INDEX["inertia_xx" if axis == "roll" else "inertia_zz"]] == pytest.approx(1.2 * x[T.INDEX[
+        "inertia_xx" if axis == "roll" else "inertia_zz"]])
+    a, b = replay.simulate(ws, [T.from_vector(x, _base()), T.from_vector(moved, _base())], fit.TIMESTEP_S)
+    single = next(i for i, w in enumerate(ws) if w.log.free == (axis,))
+    both = 1 - single
+    j = synthrig.AXES.index(axis)
+    travel = np.ptp(a[single][:, j])
+    assert np.abs(a[single] - b[single]).max() < 0.03 * travel
+    assert np.degrees(np.abs(a[both] - b[both])).max() > 2.0
+
+
 @needs_shared
 def test_the_gamma_methods_own_scores_replay_windows_longer_than_the_fitted_span():
     """The reduced model scores whole windows, as the twin's are scored, also those longer than
