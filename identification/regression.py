@@ -246,7 +246,7 @@ class _Inverse:
 
 
 def _weld(m0: mujoco.MjModel, rig: model.Rig, attitude0: np.ndarray) -> mujoco.MjModel:
-    return replay._welded(m0, rig, attitude0)
+    return replay.welded(m0, rig, attitude0)
 
 
 @dataclasses.dataclass(frozen=True)

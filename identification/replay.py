@@ -91,24 +91,34 @@ def _compiled(p: RigParameters, free: tuple[str, ...], timestep_s: float) -> muj
 WELDED_AXES = ("roll", "pitch")
 
 
-def _welded(m0: mujoco.MjModel, rig: model.Rig, attitude0: np.ndarray) -> mujoco.MjModel:
-    """The model with each locked roll or pitch welded at its angle (a copy when one is not 0)."""
-    turn = [j for j, axis in enumerate(AXES) if axis in WELDED_AXES and rig.qpos_adr[j] < 0 and attitude0[j]]
-    if not turn:
+def _weld(m: mujoco.MjModel, bodies: Sequence[tuple[int, int, tuple[float, ...]]], attitude0: np.ndarray) -> None:
+    """Each locked roll or pitch of m welded at its angle, in place (the bodies' rest quaternion is
+    the identity): bodies are (axis index, body id, hinge axis)."""
+    for j, body, ax in bodies:
+        half = 0.5 * float(attitude0[j])
+        m.body_quat[body] = [math.cos(half)] + [math.sin(half) * v for v in ax]
+
+
+def welded(m0: mujoco.MjModel, rig: model.Rig, attitude0: np.ndarray) -> mujoco.MjModel:
+    """A copy of m0 with each locked roll or pitch welded at its angle (m0 itself when none is)."""
+    bodies = [(j, mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_BODY, model.LOCKED_BODY[axis][0]),
+               model.LOCKED_BODY[axis][1]) for j, axis in enumerate(AXES)
+              if axis in WELDED_AXES and rig.qpos_adr[j] < 0 and attitude0[j]]
+    if not bodies:
         return m0
     m = copy.copy(m0)
-    for j in turn:
-        body, ax = model.LOCKED_BODY[AXES[j]]
-        half = 0.5 * float(attitude0[j])
-        m.body_quat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)] = \
-            [math.cos(half)] + [math.sin(half) * v for v in ax]
+    _weld(m, bodies, attitude0)
     return m
 
 
 def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], timestep_s: float,
              nthread: int = 2) -> list[list[np.ndarray]]:
     """The twin's angles over each window for each candidate: out[c][w] is (rows, 3) [rad] at the
-    window's rows (row 0: the measured start; locked axes at their reading)."""
+    window's rows (row 0: the measured start; locked axes at their reading).
+
+    One compiled model per candidate and set of free axes; the windows are replayed one after the
+    other, every candidate's in one `mujoco.rollout` call, with the locked axes welded in place at
+    the window's reading (no model copies)."""
     out: list[list[np.ndarray]] = [[np.empty(0)] * len(windows) for _ in candidates]
     for w in windows:
         if w.log.omega_rpm is None:
@@ -116,41 +126,40 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
     patterns = sorted({w.log.free for w in windows}, key=lambda f: (len(f), [AXES.index(a) for a in f]))
     for free in patterns:
         idx = [i for i, w in enumerate(windows) if w.log.free == free]
-        every = {i: steps_per_row(windows[i].log.sample_time_s, timestep_s) for i in idx}
-        nstep = max(every[i] * (windows[i].rows - 1) for i in idx)
-        if nstep < 1:
-            for c in range(len(candidates)):
-                for i in idx:
-                    out[c][i] = np.tile(windows[i].attitude0, (windows[i].rows, 1))
-            continue
-        ms, states, ctrls, where = [], [], [], []
-        rig = None
-        # the rotor speeds of a window depend on the candidates' lag alone: once per (window, lag)
-        speed_rows: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        for c, p in enumerate(candidates):
-            m0 = _compiled(p, free, timestep_s)
-            if rig is None:  # the indices are the pattern's, the same for every candidate
-                rig = model.rig_from_model(m0, "identified", free)
-            d = mujoco.MjData(m0)
-            w0 = rig.rotors.ref_speed_rad_s
-            for i in idx:
-                w = windows[i]
-                m = _welded(m0, rig, w.attitude0)
+        models = [_compiled(p, free, timestep_s) for p in candidates]
+        rig = model.rig_from_model(models[0], "identified", free)  # the pattern's indices, every candidate's
+        bodies = [(j, mujoco.mj_name2id(models[0], mujoco.mjtObj.mjOBJ_BODY, model.LOCKED_BODY[axis][0]),
+                   model.LOCKED_BODY[axis][1]) for j, axis in enumerate(AXES)
+                  if axis in WELDED_AXES and rig.qpos_adr[j] < 0]
+        datas = [mujoco.MjData(models[0]) for _ in range(max(1, nthread))]
+        d = datas[0]
+        w0 = rig.rotors.ref_speed_rad_s
+        for i in idx:
+            w = windows[i]
+            every = steps_per_row(w.log.sample_time_s, timestep_s)
+            nstep = every * (w.rows - 1)
+            if nstep < 1:
+                for c in range(len(candidates)):
+                    out[c][i] = np.tile(w.attitude0, (w.rows, 1))
+                continue
+            rows = np.asarray(w.log.omega_rpm)[w.start:w.stop] * RAD_S_PER_RPM  # (checked above)
+            held = np.repeat(rows[:-1], every, axis=0)
+            # the rotor speeds of a window depend on the candidates' lag alone: once per lag
+            speeds: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+            states, ctrls = [], []
+            for c, p in enumerate(candidates):
+                m = models[c]
+                _weld(m, bodies, w.attitude0)
                 mujoco.mj_resetData(m, d)
                 d.time = CLOCK0_S
-                rates0 = w.euler_rates0
                 for j in range(3):
                     if rig.qpos_adr[j] >= 0:
                         d.qpos[rig.qpos_adr[j]] = w.attitude0[j]
-                        d.qvel[rig.dof_adr[j]] = rates0[j]
-                key = (i, p.motor_tau_s)
-                if key not in speed_rows:
+                        d.qvel[rig.dof_adr[j]] = w.euler_rates0[j]
+                if p.motor_tau_s not in speeds:
                     spin = start_speeds(w, p, timestep_s)
-                    rows = np.asarray(w.log.omega_rpm)[w.start:w.stop] * RAD_S_PER_RPM  # (checked above)
-                    held = np.repeat(rows[:-1] if len(rows) > 1 else rows, every[i], axis=0)
-                    held = np.vstack([held, np.repeat(held[-1:], nstep - len(held), axis=0)])[:nstep]
-                    speed_rows[key] = (spin, held, rotors.speeds(spin, held, p.motor_tau_s, timestep_s))
-                spin, held, v = speed_rows[key]  # v: each step's rotor speed
+                    speeds[p.motor_tau_s] = (spin, rotors.speeds(spin, held, p.motor_tau_s, timestep_s))
+                spin, v = speeds[p.motor_tau_s]  # v: each step's rotor speed
                 for r in range(4):
                     d.qvel[rig.rotor_dof_adr[r]] = spin[r]
                 state = np.empty(mujoco.mj_stateSize(m, STATE))
@@ -159,27 +168,22 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                 u[:, list(rig.thrust_act)] = (v / w0) ** p.thrust_exponent
                 u[:, list(rig.drag_act)] = (v / w0) ** p.drag_exponent
                 u[:, list(rig.spin_act)] = held
-                ms.append(m)
                 states.append(state)
                 ctrls.append(u)
-                where.append((c, i, rig))
-        datas = [mujoco.MjData(ms[0]) for _ in range(max(1, nthread))]
-        with divergence_warnings():
-            st, _ = mujoco.rollout.rollout(ms, datas, np.array(states), np.array(ctrls),
-                                           initial_warmstart=np.zeros((len(ms), ms[0].nv)))
-        clock = CLOCK0_S + np.arange(1, nstep + 1) * timestep_s
-        diverged = np.abs(st[:, :, 0] - clock[None]) > 0.5 * timestep_s
-        for k, (c, i, rig) in enumerate(where):
-            w = windows[i]
-            e = every[i]
-            q = np.tile(w.attitude0, (w.rows, 1))
-            for j in range(3):
-                if rig.qpos_adr[j] >= 0:  # the state is (time, qpos, qvel, act, ...)
-                    q[1:, j] = st[k, e - 1::e, 1 + rig.qpos_adr[j]][:w.rows - 1]
-            bad = diverged[k, e - 1::e][:w.rows - 1]
-            if bad.any():
-                q[1 + int(np.argmax(bad)):] = np.nan
-            out[c][i] = q
+            with divergence_warnings():
+                st, _ = mujoco.rollout.rollout(models, datas, np.array(states), np.array(ctrls),
+                                               initial_warmstart=np.zeros((len(models), models[0].nv)))
+            clock = CLOCK0_S + np.arange(1, nstep + 1) * timestep_s
+            diverged = np.abs(st[:, :, 0] - clock[None]) > 0.5 * timestep_s
+            for c in range(len(candidates)):
+                q = np.tile(w.attitude0, (w.rows, 1))
+                for j in range(3):
+                    if rig.qpos_adr[j] >= 0:  # the state is (time, qpos, qvel, act, ...)
+                        q[1:, j] = st[c, every - 1::every, 1 + rig.qpos_adr[j]][:w.rows - 1]
+                bad = diverged[c, every - 1::every][:w.rows - 1]
+                if bad.any():
+                    q[1 + int(np.argmax(bad)):] = np.nan
+                out[c][i] = q
     return out
 
 

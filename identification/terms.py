@@ -215,8 +215,9 @@ def scale_move(x: np.ndarray, axis: str, factor: float) -> np.ndarray:
     fit's cost runs along a long, nearly flat valley there, which the refinement can stop in.
 
     - roll: Ixx, the roll pair's thrust (rotors 2 and 4), roll friction and damping, and the CG's
-      y and z times factor (Ixz kept: it also sets yaw's response to roll torque); the pitch ring's CG keeps pitch's pendulum (m g cg_z + m_r g
-      z_r), and the CW drag arm keeps the yaw torque of rotors 2 and 4.
+      y and z times factor (Ixz kept: it also sets yaw's response to roll torque); the pitch
+      ring's CG keeps pitch's pendulum (m g cg_z + m_r g z_r), and the CW drag arm keeps the yaw
+      torque of rotors 2 and 4.
     - yaw: Izz, both drag arms, yaw friction and damping times factor (the rotors' spin-up
       reaction and the rings' yaw inertia are not scaled).
     """
