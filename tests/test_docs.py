@@ -84,3 +84,19 @@ def test_the_docs_check_finds_a_missing_option_and_a_missing_test():
     assert "--params" in opts["compare"] and "--bootstrap" not in opts["identify"]
     cmds = _commands("Run `quad3dof identify --bootstrap 5` and\n```\nquad3dof nothing --x\n```\n")
     assert cmds == ["quad3dof identify --bootstrap 5", "quad3dof nothing --x"]
+
+
+def test_the_architecture_page_lists_every_module_in_its_room():
+    """docs/architecture.md names every module of every room, in that room's section."""
+    import re
+
+    text = (REPO / "docs" / "architecture.md").read_text()
+    missing = []
+    for room in ("twin", "control", "scenarios", "embedded", "identification", "tuning", "cli"):
+        m = re.search(rf"^### `{room}/`.*?(?=^### |^## )", text, re.S | re.M)
+        assert m, f"no section for {room}/"
+        named = set(re.findall(r"`([a-z_]+)`", m.group(0)))
+        for f in sorted((REPO / room).glob("*.py")):
+            if f.stem != "__init__" and f.stem not in named:
+                missing.append(f"{room}/{f.name}")
+    assert not missing, missing
