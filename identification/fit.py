@@ -311,6 +311,19 @@ class Problem:
                              xtol=self.options.tol, ftol=self.options.tol)
 
 
+def handbook_prior() -> T.Prior:
+    """The generic prior: centred on the handbook MJCF's values (`terms.Prior.handbook`)."""
+    from quad3dof.twin import model
+
+    return T.Prior.handbook(RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0]))
+
+
+def global_stage(train: Sequence[Window], prior: T.Prior, options: Options, report: Progress) -> regression.Regression:
+    """The regression stage (`identification.regression`), reporting its progress as "regression"."""
+    report("regression", 0, math.nan)
+    return regression.regress(train, prior, options.timestep_s, progress=lambda n: report("regression", n, math.nan))
+
+
 def _scale_moves(problem: Problem, sol, options: Options, counter: list[int], progress: Callable[[int, float], None]):
     """The refinement continued across the roll and yaw scale valleys (`terms.scale_move`): the
     moves of every factor evaluated as one batch; the best, when it is within SCALE_WALL of the
@@ -407,14 +420,11 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     """
     if not train:
         raise InputError("train", "one or more windows with free motion", "none")
-    from quad3dof.twin import model
-
-    prior = prior or T.Prior.handbook(RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0]))
+    prior = prior or handbook_prior()
     report = progress or (lambda stage, n, c: None)
     stage_s: dict[str, float] = {}
     t0 = time.perf_counter()
-    report("regression", 0, math.nan)
-    reg = regression.regress(train, prior, options.timestep_s, progress=lambda n: report("regression", n, math.nan))
+    reg = global_stage(train, prior, options, report)
     stage_s["regression"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

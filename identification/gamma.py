@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from quad3dof.identification import fit, reduced, regression, terms as T, windows as W
+from quad3dof.identification import fit, reduced, terms as T, windows as W
 from quad3dof.identification.scores import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.twin import calibration, kinematics, linear, model
@@ -188,12 +188,11 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     """
     if not train:
         raise InputError("train", "one or more windows with free motion", "none")
-    prior = prior or T.Prior.handbook(RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0]))
+    prior = prior or fit.handbook_prior()
     report = progress or (lambda stage, n, c: None)
     stage_s: dict[str, float] = {}
     t0 = time.perf_counter()
-    report("regression", 0, math.nan)
-    reg = regression.regress(train, prior, options.timestep_s, progress=lambda n: report("regression", n, math.nan))
+    reg = fit.global_stage(train, prior, options, report)
     start_rig = T.from_vector(reg.best.x, prior.base)
     v0 = start_from(start_rig, of_rig(start_rig))
     stage_s["regression"] = time.perf_counter() - t0
