@@ -169,13 +169,14 @@ class _Inverse:
     def force(self, p: RigParameters, speed: np.ndarray | None = None, dspeed: np.ndarray | None = None
               ) -> np.ndarray:
         """M(q) q'' (the filtered acceleration) plus the filtered velocity and gravity forces c(q, q')."""
-        return self._force(p, speed, dspeed, True) + self.rows.filtered(self._force(p, speed, dspeed, False))
+        inertial, bias = self._forces(p, speed, dspeed)
+        return inertial + self.rows.filtered(bias)
 
-    def _force(self, p: RigParameters, speed: np.ndarray | None, dspeed: np.ndarray | None, inertial: bool
-               ) -> np.ndarray:
-        """inertial: M(q) q'' alone (mj_inverse with and without q''); else c(q, q') alone."""
+    def _forces(self, p: RigParameters, speed: np.ndarray | None, dspeed: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """(M(q) q'', c(q, q')) at every row, each (n, 3): mj_inverse with q'' and without it."""
         p = dataclasses.replace(p, friction_nm=(0.0, 0.0, 0.0), damping_nms=(0.0, 0.0, 0.0))
-        out = np.zeros((len(self.rows.q), 3))
+        inertial, bias = np.zeros((len(self.rows.q), 3)), np.zeros((len(self.rows.q), 3))
         models: dict[tuple[str, ...], tuple[mujoco.MjModel, mujoco.MjData, model.Rig]] = {}
         for k, w in enumerate(self.windows):
             if w.log.free not in models:
@@ -186,6 +187,7 @@ class _Inverse:
                 models[w.log.free] = (m, mujoco.MjData(m), model.rig_from_model(m, "inverse", axes))
             m, d, rig = models[w.log.free]
             m = _weld(m, rig, w.attitude0)
+            dofs = [(j, rig.dof_adr[j]) for j in range(3) if rig.dof_adr[j] >= 0]
             sel = np.flatnonzero(self.rows.window == k)
             for r in sel:
                 d.qpos[:] = 0.0
@@ -204,11 +206,10 @@ class _Inverse:
                 full = d.qfrc_inverse.copy()
                 d.qacc[:] = 0.0
                 mujoco.mj_inverse(m, d)
-                part = full - d.qfrc_inverse if inertial else d.qfrc_inverse
-                for j in range(3):
-                    if rig.dof_adr[j] >= 0:
-                        out[r, j] = part[rig.dof_adr[j]]
-        return out
+                for j, a in dofs:
+                    inertial[r, j] = full[a] - d.qfrc_inverse[a]
+                    bias[r, j] = d.qfrc_inverse[a]
+        return inertial, bias
 
     def rotor_columns(self, p: RigParameters) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3, 4) generalized force per N of each rotor's thrust, and per N m of its yaw drag."""
