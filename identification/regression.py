@@ -206,9 +206,9 @@ class _Inverse:
                 full = d.qfrc_inverse.copy()
                 d.qacc[:] = 0.0
                 mujoco.mj_inverse(m, d)
-                for j, a in dofs:
-                    inertial[r, j] = full[a] - d.qfrc_inverse[a]
-                    bias[r, j] = d.qfrc_inverse[a]
+                for j, adr in dofs:
+                    inertial[r, j] = full[adr] - d.qfrc_inverse[adr]
+                    bias[r, j] = d.qfrc_inverse[adr]
         return inertial, bias
 
     def rotor_columns(self, p: RigParameters) -> tuple[np.ndarray, np.ndarray]:
