@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 
 import numpy as np
 
@@ -85,12 +84,6 @@ class Window:
         fitted to the START_ROWS rows nearest the start (centred on it where the log allows),
         evaluated at the start row, so that neither noise nor the rig's acceleration biases it."""
         return np.where(self.free_mask, start_rates(self.log, self.start), 0.0)
-
-    def weights(self) -> np.ndarray:
-        """(3,) residual weight per axis, 1 / (sqrt(n) max(std(y), WEIGHT_FLOOR_DEG)), 0 when locked."""
-        y = self.log.attitude[self.start:self.stop]
-        floor = math.radians(WEIGHT_FLOOR_DEG)
-        return np.where(self.free_mask, 1.0 / (math.sqrt(self.rows) * np.maximum(y.std(axis=0), floor)), 0.0)
 
 
 #: rows of the local quadratic that gives a replay's start rates
