@@ -63,7 +63,7 @@ def _rig(seed: int, folder: Path) -> dict | None:
     for s in res.scores_validate:
         for a, f in s.fit_percent.items():
             (moving if s.travel_deg[a] >= 10.0 else small).append((f, s.rmse_deg[a]))
-    base = RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0])
+    base = RigParameters.of_spec(model.build_spec("handbook")[0])
     tt = synthrig.twin_terms(truth, base.inertia_kgm2[1], ARM_M, calibration.FRAME_MASS_KG, RINGS)
     informed = [e for e in res.estimates if not e.held_by_prior]
     covered = [e for e in informed if e.low <= tt[e.name] <= e.high or abs(e.value - tt[e.name]) <= 0.1 * abs(tt[e.name])]

@@ -51,7 +51,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0,6,7", help="comma list of synthrig seeds")
     args = ap.parse_args()
-    base = RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0])
+    base = RigParameters.of_spec(model.build_spec("handbook")[0])
     prior = T.Prior.handbook(base)
     for seed in (int(s) for s in args.seeds.split(",")):
         truth = synthrig.draw(seed)

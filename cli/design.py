@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -27,10 +28,12 @@ def gains(args) -> int:
     gammas = args.gammas if args.gammas in ("model", "paper") else rigfile.design_model(args.gammas)
     d = designs.design(args.controller, rig, args.rate, preset=args.preset, gammas=gammas, r_d=args.rd,
                         units=args.units, weights=weights)
+    rep = dict(d.report)
+    for axis, m in designs.margins(d).items():
+        rep[axis] = {**rep[axis], **dataclasses.asdict(m)}
     if args.json:
-        print(json.dumps(d.report, indent=2, sort_keys=True))
+        print(json.dumps(rep, indent=2, sort_keys=True))
         return EXIT_OK
-    rep = d.report
     print(f"{args.controller} ({args.preset} preset, {rep['gammas']} Gamma, {args.units} weights) at {args.rate:g} Hz: "
           f"sampled loop {'stable' if d.stable else 'UNSTABLE'}")
     for axis in ("roll", "pitch", "yaw"):

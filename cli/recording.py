@@ -81,7 +81,7 @@ def _scalars(rec: rr.RecordingStream, path: str, times: rr.TimeColumn, values: n
 
 
 def _log_meshes(rec: rr.RecordingStream, rig: Rig, root: str, bodies, alpha: float | None = None) -> None:
-    for m in meshes.model_meshes(rig.model):
+    for m in meshes.rig_meshes(rig.model):
         if m.body not in bodies:
             continue
         rgba = np.array(m.rgba)
@@ -322,7 +322,7 @@ def _drawn_meshes(m: mujoco.MjModel) -> dict[str, tuple[np.ndarray, np.ndarray, 
     """
     drawn = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b): b for b in COMPARE_BODIES}
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {b: [] for b in COMPARE_BODIES}
-    for mesh in meshes.model_meshes(m):
+    for mesh in meshes.rig_meshes(m):
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, mesh.body)
         verts = mesh.vertices
         while b not in drawn and b > 0:  # up to the drawn ancestor, through each body's pose in its parent

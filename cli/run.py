@@ -1,4 +1,9 @@
-"""`quad3dof run` (a scenario or a comparison) and `quad3dof replay`."""
+"""`quad3dof run` (a scenario or a comparison) and `quad3dof replay`.
+
+A run reaches its first tick on the simulation's own modules: Rerun (the recording is written
+from the finished trajectory), the plots, the identified rig files and the tuned gains are
+imported where they are used (tests/test_startup.py lists what a run may import).
+"""
 
 from __future__ import annotations
 
@@ -7,13 +12,10 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from quad3dof.cli import plots, recording
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, LONG_RUN_S, check_out, versions, versions_md
 from quad3dof.cli.interrupt import StopRequest
 from quad3dof.cli.progress import Progress
-from quad3dof.identification import rigfile
 from quad3dof.scenarios import comparison, executors, loader, replay as replay_lib, runner
-from quad3dof.tuning import tune
 from quad3dof.twin import calibration, logio, outputs
 from quad3dof.twin.errors import InputError
 
@@ -32,6 +34,8 @@ def write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, 
     """NAME.rrd (unless not recording), then NAME.csv, then NAME.json: a summary on disk means
     the set is written."""
     if record:
+        from quad3dof.cli import recording  # Rerun: after the last tick
+
         summary["recording_id"] = recording.write(out / f"{name}.rrd", rig, traj, name, seed,
                                                   settings=summary["settings"], versions=summary["versions"],
                                                   **overlay)
@@ -67,6 +71,8 @@ def _comparison(comp: comparison.Comparison, args) -> int:
     complete = len(rows) == total
     tab = comparison.table(rows)
     out = Path(args.out) if args.out else Path("runs") / comp.name
+    from quad3dof.cli import plots, recording  # after the runs
+
     pngs = {s: plots.box_plot_png(s, rows) for s in tab}
     for s, png in pngs.items():
         with outputs.atomic_path(out / f"{comp.name}_{s}.png") as tmp:
@@ -131,10 +137,17 @@ def run(args) -> int:
         changes["seed"] = args.seed
     controller, weights = args.controller, None
     if args.gains:
+        from quad3dof.tuning import tune
+
         controller, weights = tune.load_gains(args.gains)
         if args.controller and args.controller != controller:
             raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
-    gammas = args.gammas if args.gammas in ("model", "paper") else rigfile.design_model(args.gammas)
+    if args.gammas in ("model", "paper"):
+        gammas = args.gammas
+    else:
+        from quad3dof.identification import rigfile
+
+        gammas = rigfile.design_model(args.gammas)
     rig_file = calibration.load(args.params) if args.params else None
     if rig_file is not None and (args.variant or sc.variant) not in ("nominal", "handbook", "roll", "pitch", "yaw",
                                                                      "roll-pitch"):
@@ -147,6 +160,8 @@ def run(args) -> int:
     stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "
                        f"the run so far to {out}/" if duration >= LONG_RUN_S else None)
     # --connect: refused before simulating when no viewer answers; disconnected on the way out
+    if args.connect:
+        from quad3dof.cli import recording  # live streaming needs Rerun from the first tick
     with stop.installed(), (recording.LiveStream(args.connect) if args.connect else contextlib.nullcontext()) as live:
         # SIGINT/SIGTERM: stop at the next tick, write the partial run, exit 128 + signal
         res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,

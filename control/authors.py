@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from quad3dof.control.linalg import matrix, positive, weight
 
@@ -60,6 +59,8 @@ def nash_rde(a, b, q, r: float, r_d: float, horizon_s: float = AUTHORS_HORIZON_S
         dp = a.T @ p + p @ a + q - p @ s @ p - p @ s_d @ pd
         dpd = a.T @ pd + pd @ a + q - pd @ s_d @ pd - pd @ s @ p
         return np.concatenate([dp.ravel(), dpd.ravel()])
+
+    from scipy.integrate import solve_ivp  # this design's own dependency, not every run's
 
     x0 = np.concatenate([np.eye(4).ravel(), np.eye(4).ravel()]) * terminal
     sol = solve_ivp(rhs, (0.0, positive(horizon_s, "horizon_s")), x0, method="LSODA", rtol=1e-10, atol=1e-10)

@@ -18,7 +18,6 @@ import dataclasses
 import math
 from typing import Any
 
-import control as ct  # python-control
 import numpy as np
 import scipy.linalg
 
@@ -161,25 +160,49 @@ class Design:
     Attributes:
         controller: the controller that runs.
         report: JSON-ready description (per channel: K, K_d, K_sampled, poles,
-            spectral_radius, margins; plus the settings).
+            spectral_radius; plus the settings).
         stable: the sampled loop (of the running gains on the design model) is stable.
+        loops: per channel of a state-feedback design, the continuous loop (axis, A (n, n),
+            B (n, 1), K (1, n)) that `margins` reads; empty for the other designs.
     """
 
     controller: Controller
     report: dict
     stable: bool
+    loops: tuple[tuple[str, np.ndarray, np.ndarray, np.ndarray], ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class Margins:
+    """Gain and phase margins of one channel's loop broken at the plant input,
+    L(s) = K (sI - A)^-1 B (python-control's `margin`).
+
+    Attributes:
+        gain_margin: the gain margin [-], None where the phase never crosses -180 deg.
+        phase_margin_deg: the phase margin [deg], None where the gain never crosses 1.
+    """
+
+    gain_margin: float | None
+    phase_margin_deg: float | None
 
 
 def _channel_input(ch: ChannelModel, gain: float) -> ChannelModel:
     return ChannelModel(a=ch.a, b=ch.b * gain)
 
 
-def _margins(a, b, k) -> dict:
-    """Gain and phase margins of the loop broken at the plant input, L(s) = K (sI - A)^-1 B."""
-    loop = ct.ss(a, b, np.atleast_2d(k), 0)
-    gm, pm, _, _ = ct.margin(loop)
-    return {"gain_margin": None if not math.isfinite(gm) else float(gm),
-            "phase_margin_deg": None if not math.isfinite(pm) else float(pm)}
+def margins(d: Design) -> dict[str, Margins]:
+    """Each state-feedback channel's margins (axis -> Margins; empty for the other designs).
+
+    python-control is imported here: margins are a design review's figure (`quad3dof gains`),
+    not a run's.
+    """
+    import control as ct  # python-control (never this project's folder: see tests/test_packaging.py)
+
+    out = {}
+    for axis, a, b, k in d.loops:
+        gm, pm, _, _ = ct.margin(ct.ss(a, b, np.atleast_2d(k), 0))
+        out[axis] = Margins(None if not math.isfinite(gm) else float(gm), None if not math.isfinite(pm) else float(pm))
+    return out
 
 
 def _rho(ad, bd, k) -> float:
@@ -190,6 +213,7 @@ def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float
                     units: str, u_max: float | None) -> Design:
     rows: list[np.ndarray] = []
     report: dict[str, Any] = {}
+    loops = []
     stable = True
     input_gain = {"roll": dm.gamma.G3, "pitch": dm.gamma.G8, "yaw": dm.gamma.G11}
     for axis, ch in zip(CHANNELS, dm.channels):
@@ -223,7 +247,8 @@ def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float
         entry.update(K=np.ravel(k).tolist(), K_sampled=None if k_s is None else np.ravel(k_s).tolist(),
                      poles=[[float(p.real), float(p.imag)] for p in np.asarray(poles)],
                      spectral_radius=_rho(ad, bd, k), spectral_radius_running=rho,
-                     weights=list(q), **_margins(a, b, k))
+                     weights=list(q))
+        loops.append((axis, a, b, np.atleast_2d(k)))
         report[axis] = entry
         gains = np.ravel(running)
         rows.append(gains if integral else np.concatenate([gains, [0.0]]))
@@ -231,7 +256,7 @@ def _state_feedback(name: str, w: StateWeights, dm: DesignModel, period_s: float
     gains = np.array(rows)
     report.update(state_order=["rate", "angle_error", "integral_angle_error"][: 3 if name != "lqr" else 2],
                   r=w.r, r_d=w.r_d, input_units=units)
-    return Design(StateFeedback(gains, to_torque, period_s, u_max), report, stable)
+    return Design(StateFeedback(gains, to_torque, period_s, u_max), report, stable, tuple(loops))
 
 
 def _authors(dm: DesignModel, period_s: float, u_max: float | None, pendulum: bool) -> Design:

@@ -159,10 +159,10 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
             skipped.append(Skipped(lg.source, made))
             continue
         if twin is not None:
-            spec = model.build_spec("handbook", free=lg.free, visuals=False)[0]
+            spec = model.build_spec("handbook", free=lg.free)[0]
             twin.apply(spec)
         else:
-            spec = model.build_spec(variant, free=lg.free, visuals=False)[0]
+            spec = model.build_spec(variant, free=lg.free)[0]
         rate = 1.0 / lg.sample_time_s
         # a row spacing the physics step does not divide (data_film_1: 22.5 ms) gets the
         # largest physics step below the model's that does (22.5 / 23 = 0.978 ms)

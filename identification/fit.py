@@ -315,7 +315,7 @@ def handbook_prior() -> T.Prior:
     """The generic prior: centred on the handbook MJCF's values (`terms.Prior.handbook`)."""
     from quad3dof.twin import model
 
-    return T.Prior.handbook(RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0]))
+    return T.Prior.handbook(RigParameters.of_spec(model.build_spec("handbook")[0]))
 
 
 def global_stage(train: Sequence[Window], prior: T.Prior, options: Options, report: Progress) -> regression.Regression:

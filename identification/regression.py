@@ -180,7 +180,7 @@ class _Inverse:
         models: dict[tuple[str, ...], tuple[mujoco.MjModel, mujoco.MjData, model.Rig]] = {}
         for k, w in enumerate(self.windows):
             if w.log.free not in models:
-                spec, _, axes = model.build_spec("handbook", free=w.log.free, parameters=p, visuals=False)
+                spec, _, axes = model.build_spec("handbook", free=w.log.free, parameters=p)
                 for a in axes:
                     spec.joint(a).limited = mujoco.mjtLimited.mjLIMITED_FALSE
                 m = spec.compile()
@@ -219,7 +219,7 @@ class _Inverse:
         jacp, jacr = np.zeros((3, 0)), np.zeros((3, 0))
         for k, w in enumerate(self.windows):
             if w.log.free not in models:
-                spec, _, axes = model.build_spec("handbook", free=w.log.free, parameters=p, visuals=False)
+                spec, _, axes = model.build_spec("handbook", free=w.log.free, parameters=p)
                 m = spec.compile()
                 models[w.log.free] = (m, mujoco.MjData(m), model.rig_from_model(m, "inverse", axes))
             m, d, rig = models[w.log.free]

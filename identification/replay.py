@@ -81,7 +81,7 @@ def start_speeds(w: Window, p: RigParameters, timestep_s: float) -> np.ndarray:
 
 
 def _compiled(p: RigParameters, free: tuple[str, ...], timestep_s: float) -> mujoco.MjModel:
-    spec = model.build_spec("handbook", free=free, parameters=p, visuals=False)[0]
+    spec = model.build_spec("handbook", free=free, parameters=p)[0]
     calibration.set_timestep(spec, timestep_s)
     return spec.compile()
 

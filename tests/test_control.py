@@ -52,6 +52,27 @@ def test_sampled_game_equals_scaled_dlqr():
     assert d.saddle_margin > 0 and d.spectral_radius < 1
 
 
+@pytest.mark.parametrize("channel", [DOUBLE_INTEGRATOR,
+                                     ChannelModel(a=np.array([[-0.4, 7.4], [1.0, 0.0]]), b=np.array([[31.0], [0.0]]))],
+                         ids=["double-integrator", "unstable-pendulum"])
+def test_lqr_and_lqir_equal_python_controls(channel):
+    """The SciPy Riccati designs of control/lqr.py against python-control's lqr, dlqr and c2d."""
+    q2, q3, r, t = (2.0, 50.0), (1.0, 200.0, 300.0), 0.7, 0.02
+    np.testing.assert_allclose(lqr.lqr(channel, q2, r)[0], ct.lqr(channel.a, channel.b, np.diag(q2), r)[0], rtol=1e-9)
+    a, b = lqr.augmented_continuous(channel)
+    k, s, e = lqr.lqir(channel, q3, r)
+    k_ct, s_ct, e_ct = ct.lqr(a, b, np.diag(q3), r)
+    np.testing.assert_allclose(k, k_ct, rtol=1e-9)
+    np.testing.assert_allclose(s, s_ct, rtol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(e), np.sort_complex(e_ct), rtol=1e-9)
+    sysd = ct.c2d(ct.ss(channel.a, channel.b, np.eye(2), np.zeros((2, 1))), t, method="zoh")
+    np.testing.assert_allclose(np.hstack(lqr.discrete(channel, t)), np.hstack([sysd.A, sysd.B]), rtol=1e-12, atol=1e-15)
+    ad, bd = lqr.augmented_discrete(channel, t)
+    np.testing.assert_allclose(lqr.dlqir(channel, q3, r, t)[0], ct.dlqr(ad, bd, np.diag(q3), r)[0], rtol=1e-9)
+    np.testing.assert_allclose(lqr.dlqr(channel, q2, r, t)[0],
+                               ct.dlqr(sysd.A, sysd.B, np.diag(q2), r)[0], rtol=1e-9)
+
+
 def test_game_refusals_name_the_condition():
     a, b = lqr.augmented_continuous(DOUBLE_INTEGRATOR)
     with pytest.raises(game.InfeasibleGame, match="R_d must exceed R"):
@@ -169,7 +190,9 @@ def test_gains_json_and_refusals(capsys):
     rep = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(rep["roll"]["K"], (24.2777, 30.8371, 19.5825), atol=1e-4)
     for axis in ("roll", "pitch", "yaw"):
-        assert {"K", "K_d", "K_sampled", "poles", "spectral_radius"} <= set(rep[axis])
+        assert {"K", "K_d", "K_sampled", "poles", "spectral_radius", "phase_margin_deg", "gain_margin"} <= set(rep[axis])
+        loop = ct.ss(*lqr.augmented_continuous(DOUBLE_INTEGRATOR), np.atleast_2d(rep[axis]["K"]), 0)
+        assert rep[axis]["phase_margin_deg"] == pytest.approx(ct.margin(loop)[1])
     assert main(["gains", "--controller", "lqir-dg", "--rd", "0.9"]) == 2
     assert "R_d must exceed R" in capsys.readouterr().err
     assert main(["gains", "--controller", "lqr", "--rd", "2"]) == 2

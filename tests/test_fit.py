@@ -29,7 +29,7 @@ RINGS = (3e-4, 2e-4, 4e-4)
 
 
 def _base() -> RigParameters:
-    return RigParameters.of_spec(model.build_spec("handbook", visuals=False)[0])
+    return RigParameters.of_spec(model.build_spec("handbook")[0])
 
 
 def _truth_terms(truth: synthrig.Truth) -> np.ndarray:
@@ -274,7 +274,7 @@ def test_the_twins_loop_replays_a_window_as_the_fit_simulates_it():
     w = windows.Window(lg, 0, len(run.t_s), "the end", "3dof")
     p = T.from_vector(_truth_terms(truth), _base())
     fitted = replay.simulate([w], [p], 0.005)[0][0]
-    spec, _, axes = model.build_spec("handbook", visuals=False)
+    spec, _, axes = model.build_spec("handbook")
     calibration.Calibration(p, 0.005, "test").apply(spec)
     rig = model.rig_from_model(spec.compile(), "identified", axes)
     pqr = kinematics.body_rates(*w.attitude0[:2], *w.euler_rates0)
@@ -355,7 +355,7 @@ def test_every_candidate_the_fit_builds_is_a_physical_rig():
         x = T.physical(rng.uniform(lo, hi), prior)
         p = T.from_vector(x, prior.base)
         p.apply_check()
-        spec = model.build_spec("handbook", visuals=False)[0]
+        spec = model.build_spec("handbook")[0]
         p.apply(spec)
         spec.compile()
 

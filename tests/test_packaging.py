@@ -11,7 +11,7 @@ from pathlib import Path
 import control as ct
 
 import quad3dof
-from quad3dof.control import lqr as lqir
+from quad3dof.control import designs
 
 from support import REPO
 
@@ -20,9 +20,12 @@ def _is_python_control(module) -> bool:
     return hasattr(module, "lqr") and hasattr(module, "dlqr") and Path(module.__file__).parent != REPO / "control"
 
 
-def test_control_inside_the_project_is_python_control():
-    assert lqir.ct is ct
-    assert _is_python_control(lqir.ct)
+def test_control_inside_the_project_is_python_control(nominal):
+    """The margins (the project's one use of python-control) import python-control, not control/."""
+    m = designs.margins(designs.design("lqir", nominal, 50.0))
+    assert set(m) == {"roll", "pitch", "yaw"} and all(x.phase_margin_deg > 30 for x in m.values())
+    assert sys.modules["control"] is ct
+    assert _is_python_control(ct)
     assert ct.__name__ == "control"
 
 
@@ -35,8 +38,8 @@ def test_project_control_is_a_subpackage():
 
 def test_repo_root_on_sys_path_still_gives_python_control():
     # what `python -m quad3dof` started in the repository root sees: cwd first on sys.path
-    code = ("import sys, control, quad3dof.control.lqr as l; "
-            "assert hasattr(control, 'dlqr'), control.__file__; assert l.ct is control; print(control.__file__)")
+    code = ("import sys, quad3dof.control.lqr, control; "
+            "assert hasattr(control, 'dlqr'), control.__file__; print(control.__file__)")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert Path(out.stdout.strip()).parent != REPO / "control"
 

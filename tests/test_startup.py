@@ -37,3 +37,48 @@ def test_fast_paths_import_nothing_heavy(argv, code):
     assert line == ["HEAVY "], (argv, line)
     if code == 2:
         assert len(proc.stderr.strip().splitlines()) == 1 and proc.stderr.startswith("quad3dof: error: ")
+
+
+#: what a run may have imported when its first tick ends: the simulation (MuJoCo, NumPy), SciPy's
+#: linear algebra (the Riccati solvers of the design), TOML writing and the standard library
+RUN_MAY_IMPORT = {"mujoco", "numpy", "scipy", "tomli_w", "quad3dof", "glfw", "cython_runtime"}
+SCIPY_MAY_IMPORT = {"scipy.linalg"}
+FIRST_TICK = """
+import sys
+from quad3dof.scenarios import runner
+run_scenario, seen = runner.run_scenario, []
+
+def observed(*args, **kwargs):
+    theirs = kwargs.get("observer")
+
+    def first(rows, live):
+        if not seen:
+            seen.append(sorted(sys.modules))
+        if theirs is not None:
+            theirs(rows, live)
+    return run_scenario(*args, **{**kwargs, "observer": first})
+
+runner.run_scenario = observed
+from quad3dof.cli import main
+code = main(sys.argv[1:])
+print("MODULES", ",".join(seen[0]))
+sys.exit(code)
+"""
+
+
+@pytest.mark.parametrize("record", [False, True], ids=["no-record", "record"])
+def test_a_run_reaches_its_first_tick_on_the_simulations_modules(tmp_path, record):
+    """Rerun, trimesh, python-control, matplotlib, SciPy's signal/optimize/stats, numba and the
+    identification load after the first tick or not at all (docs/performance.md times the
+    first tick)."""
+    argv = ["run", "regulation", "--duration", "0.04", "--out", str(tmp_path)] + ([] if record else ["--no-record"])
+    proc = subprocess.run([sys.executable, "-c", FIRST_TICK, *argv], capture_output=True, text=True, timeout=120)
+    assert proc.returncode in (0, 1), proc.stderr  # 0.04 s cannot meet the settling criteria
+    mods = [x for x in proc.stdout.splitlines() if x.startswith("MODULES ")][0].split(" ", 1)[1].split(",")
+    outside = {m.split(".")[0] for m in mods} - set(sys.stdlib_module_names)
+    outside = {m for m in outside if not m.startswith("_")}  # C extensions' and interpreter's own helpers
+    assert outside <= RUN_MAY_IMPORT, sorted(outside - RUN_MAY_IMPORT)
+    scipy_parts = {m for m in mods if m.startswith("scipy.") and m.count(".") == 1 and not m.split(".")[1][0] == "_"}
+    assert scipy_parts - {"scipy.version"} <= SCIPY_MAY_IMPORT, sorted(scipy_parts)
+    assert not [m for m in mods if m.startswith("quad3dof.identification") or m.startswith("quad3dof.tuning")]
+    assert (tmp_path / "regulation.rrd").exists() == record and (tmp_path / "regulation.json").exists()

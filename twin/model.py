@@ -16,7 +16,7 @@ from typing import TypeVar
 import mujoco
 import numpy as np
 
-from quad3dof.twin import calibration, meshes, variants
+from quad3dof.twin import calibration, variants
 from quad3dof.twin.errors import InputError
 
 MODEL_PATH = variants.MODEL_PATH
@@ -311,8 +311,7 @@ LOCKED_BODY = {"roll": ("quad", (1.0, 0.0, 0.0)), "pitch": ("pitch_ring", (0.0, 
 def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path: Path | str = MODEL_PATH,
                perturbation: Perturbation | None = None,
                parameters: calibration.RigParameters | calibration.Calibration | None = None,
-               locked_rad: Sequence[float] | None = None, visuals: bool = True
-               ) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
+               locked_rad: Sequence[float] | None = None) -> tuple[mujoco.MjSpec, VariantSpec, tuple[str, ...]]:
     """Apply a variant's edits (then identified parameters, then a perturbation) and lock the
     axes that are not free.
 
@@ -321,7 +320,6 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path
             terms, physics step and mixer constants), applied after the variant's edits.
         locked_rad: the angle each locked axis is welded at (roll, pitch, yaw) [rad]; default 0
             (a rig log's locked axes read a few degrees).
-        visuals: add the visual meshes (simulation alone does not need them).
 
     Returns:
         The edited spec, the variant and the free axes.
@@ -347,8 +345,6 @@ def build_spec(variant: str = "nominal", free: Sequence[str] | None = None, path
                 body, ax = LOCKED_BODY[axis]
                 half = 0.5 * angle
                 spec.body(body).quat = [math.cos(half)] + [math.sin(half) * c for c in ax]
-    if visuals:
-        meshes.add_visuals(spec)
     return spec, vs, free_axes
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 
 def keep_factor(tau_s: float, timestep_s: float) -> float:
@@ -42,6 +41,8 @@ def _recursion(start: np.ndarray, commands: np.ndarray, keep: float) -> np.ndarr
     start = np.asarray(start, dtype=float)
     if len(commands) == 0:
         return np.zeros((0,) + start.shape)
+    from scipy.signal import lfilter  # replays' dependency: scipy.signal takes ~1 s to import
+
     nxt = lfilter([1.0 - keep], [1.0, -keep], commands, axis=0, zi=(keep * start)[None])[0]
     return np.vstack([start[None], nxt[:-1]])
 
