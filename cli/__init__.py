@@ -71,7 +71,8 @@ def _scheduler_option(p: argparse.ArgumentParser, what: str) -> None:
 
 def _model_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", dest="model_path", default=str(variants.MODEL_PATH),
-                   type=existing_file("--model", "an MJCF file"), help="the base MJCF model")
+                   type=existing_file("--model", "an MJCF file"),
+                   help="the base MJCF model (default: the shipped models/quad3dof.xml)")
 
 
 def _add_run(sub) -> None:
@@ -91,7 +92,7 @@ def _add_run(sub) -> None:
     r.add_argument("--duration", type=finite_float("--duration", 0.0), help="simulated time [s] (default: the "
                    "scenario's)")
     r.add_argument("--seed", type=seed, help="seed of the AHRS noise (default: the scenario's)")
-    r.add_argument("--out", help="output folder (default: runs/NAME/)")
+    r.add_argument("--out", help="output folder, its NAME.* replaced (default: runs/NAME/; runs/NAME-sil/, runs/NAME-pil/ with --impl)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
     r.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, metavar="URL",
                    help="also stream the run to a running Rerun viewer while it goes (default URL: "
@@ -216,13 +217,13 @@ def _add_tune(sub) -> None:
     tu.add_argument("--duration", type=finite_float("--duration"),
                     help="override the scenarios' duration [s], one controller period to 3600 s")
     tu.add_argument("--out", help="the gains file (default: runs/tune/CONTROLLER_gains.toml)")
-    tu.add_argument("--model", choices=("fast", "twin"), help="search on the compiled loop or on MuJoCo (default: "
-                    f"fast for {', '.join(registry.FAST)} with itse, else twin)")
+    tu.add_argument("--simulator", choices=("fast", "twin"), help="search on the compiled loop or on MuJoCo "
+                    f"(default: fast for {', '.join(registry.FAST)} with itse, else twin)")
     tu.add_argument("--confirm", type=integer("--confirm", 0), default=8,
                     help="searched candidates re-run on MuJoCo besides the winner (fast model)")
     tu.add_argument("--no-record", action="store_true", help="do not write the .rrd next to the gains file")
     tu.set_defaults(command_module="tune", command="tune", fields={"tol": "--tol", "cost": "--cost",
-                                                                    "model": "--model"})
+                                                                    "model": "--simulator"})
 
 
 def _add_faults(sub) -> None:

@@ -23,11 +23,22 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 LONG_RUN_S = 60.0
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults in --help once: an option whose help names its default, or that has none
+    (None, a flag's False), is printed as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default is None or action.default is False:
+            return text
+        return super()._get_help_string(action) or text
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors and exit status 2; option defaults shown in --help."""
+    """argparse with one-line errors and exit status 2; option defaults shown in --help, once."""
 
     def __init__(self, *args, **kwargs) -> None:
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", _Help)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]

@@ -9,7 +9,6 @@ import numpy as np
 
 from quad3dof.cli.common import EXIT_OK
 from quad3dof.control import designs
-from quad3dof.identification import rigfile
 from quad3dof.twin import linear, model
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.gamma import TABLE10
@@ -25,7 +24,12 @@ def gains(args) -> int:
         controller, weights = tune.load_gains(args.gains)
         if controller != args.controller:
             raise InputError("--gains", f"a gains file for --controller {args.controller}", controller)
-    gammas = args.gammas if args.gammas in ("model", "paper") else rigfile.design_model(args.gammas)
+    if args.gammas in ("model", "paper"):
+        gammas = args.gammas
+    else:
+        from quad3dof.identification import rigfile  # a rig file's Gamma (the identification's modules)
+
+        gammas = rigfile.design_model(args.gammas)
     d = designs.design(args.controller, rig, args.rate, preset=args.preset, gammas=gammas, r_d=args.rd,
                         units=args.units, weights=weights)
     rep = dict(d.report)

@@ -30,9 +30,24 @@ def _plan_changes(args) -> dict:
     return changes
 
 
+#: what a run writes in its folder: NAME plus these
+RUN_OUTPUTS = (".rrd", ".csv", ".json")
+
+
 def write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, seed: int, **overlay) -> None:
     """NAME.rrd (unless not recording), then NAME.csv, then NAME.json: a summary on disk means
-    the set is written."""
+    the set is written.  The run owns its NAME.* in the folder: an earlier run's files are
+    replaced, and an earlier recording that this run does not rewrite is removed; stderr says which."""
+    earlier = [out / f"{name}{ext}" for ext in RUN_OUTPUTS if (out / f"{name}{ext}").exists()]
+    stale = [p for p in earlier if p.suffix == ".rrd" and not record]
+    for p in stale:
+        p.unlink()
+    if earlier:
+        kept = [p.name for p in earlier if p not in stale]
+        sys.stderr.write(f"quad3dof: {out}/ held an earlier {name} run: "
+                         + "; ".join(x for x in (f"replacing {', '.join(kept)}" if kept else "",
+                                                 f"removed {', '.join(p.name for p in stale)} (--no-record)"
+                                                 if stale else "") if x) + "\n")
     if record:
         from quad3dof.cli import recording  # Rerun: after the last tick
 
@@ -41,6 +56,12 @@ def write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, 
                                                   **overlay)
     outputs.write_text(out / f"{name}.csv", logio.trajectory_csv(traj))
     outputs.write_json(out / f"{name}.json", summary)
+
+
+def default_out(name: str, impl: str = "python") -> Path:
+    """runs/NAME/, or runs/NAME-IMPL/ for an exported chain (sil, pil), so that the Python run and
+    the chain's run of one scenario sit side by side."""
+    return Path("runs") / (name if impl == "python" else f"{name}-{impl}")
 
 
 def _comparison(comp: comparison.Comparison, args) -> int:
@@ -92,9 +113,11 @@ def _comparison(comp: comparison.Comparison, args) -> int:
         sys.stderr.write(f"quad3dof: {comp.name}: {lost}; {len(rows)} of {total} runs written (complete: false) "
                          f"-> {out}/\n")
         return EXIT_FAILED
-    if stop():
+    if stop() and complete:  # after the last run: the results are whole, the exit is theirs
+        sys.stderr.write(f"quad3dof: {stop.name} came after the last run; {comp.name} is complete -> {out}/\n")
+    elif stop():
         sys.stderr.write(f"quad3dof: {comp.name} stopped by {stop.name} after {len(rows)} of {total} runs; "
-                         f"partial results (complete: {str(complete).lower()}) -> {out}/\n")
+                         f"partial results (complete: false) -> {out}/\n")
         return stop.exit_code
     return EXIT_OK
 
@@ -153,7 +176,7 @@ def run(args) -> int:
                                                                      "roll-pitch"):
         raise InputError("--params", "an identified rig on the nominal variant or its locked-axis variants "
                          f"(not {args.variant or sc.variant}, whose own edits it would undo)", str(args.params))
-    out = Path(args.out) if args.out else Path("runs") / sc.name
+    out = Path(args.out) if args.out else default_out(sc.name, args.impl)
     made: list = []  # the exported chain's commander, when --impl sil or pil
     hook = None if args.impl == "python" else _impl_hook(args.impl, made)
     duration = changes.get("duration_s", sc.plan.duration_s)
@@ -200,8 +223,8 @@ def run(args) -> int:
     for fe in res.summary.faults:
         print(f"  fault {fe['name']} ({fe['kind']}, {fe['start_s']:g}-{fe['end_s']:g} s): acted at "
               f"{fe['effect_ticks']} of {fe['window_ticks']} ticks; {fe['evidence']}")
-    if stop():  # the signal came after the last tick: the outputs are complete, the exit says it came
-        return stop.exit_code
+    if stop():  # the signal came after the last tick: the run is complete, and its exit is its verdict
+        sys.stderr.write(f"quad3dof: {stop.name} came after the last tick; {sc.name} is complete -> {out}/\n")
     return EXIT_OK if res.status == "passed" else EXIT_FAILED
 
 
@@ -225,6 +248,11 @@ def replay(args) -> int:
     print(f"{name}: replay {res.status} on {args.variant} (free {','.join(res.rig.free)}, {res.rate_hz:g} Hz, "
           f"{n} rows); "
           f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in res.rmse_deg.items()) + f" -> {out}/")
-    if stop():
+    print(f"  open loop: nothing holds the attitude, so the replay departs from the log as its errors grow (on the "
+          f"nominal twin, whose CG sits above the pivot, within a second or two) and an RMSE over all {n} rows "
+          f"says mostly how long the log is; `quad3dof compare {args.log}` scores the windows identification fits")
+    if stop() and res.status == "interrupted":
         return stop.exit_code
+    if stop():
+        sys.stderr.write(f"quad3dof: {stop.name} came after the last row; the replay is complete -> {out}/\n")
     return EXIT_OK if res.status == "completed" else EXIT_FAILED

@@ -21,9 +21,9 @@ def tune(args) -> int:
     """Search, confirm the winner on MuJoCo, write the gains file and its recording."""
     check_out(args.out, folder=False)
     scenarios = tuple(args.scenario or ["regulation"])
-    task, note = tune_lib.plan_task(args.controller, scenarios, args.rate, args.cost, args.duration, args.model)
+    task, note = tune_lib.plan_task(args.controller, scenarios, args.rate, args.cost, args.duration, args.simulator)
     if note:
-        sys.stderr.write(f"quad3dof: tune: {note}; searching with --model twin\n")
+        sys.stderr.write(f"quad3dof: tune: {note}; searching with --simulator twin\n")
     progress = Progress("iterations")
     with executors.open_executor(args.scheduler, args.jobs) as ex:
         where = ex.describe()

@@ -22,7 +22,7 @@ import scipy.io
 
 from quad3dof.twin import kinematics, logio
 from quad3dof.twin.logio import Log
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import RPM_PER_RAD_S
 
@@ -149,8 +149,7 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         table = entry.get(key)
         unknown = sorted(set(table) - LAYOUT_KEYS[key]) if isinstance(table, dict) else []
         if unknown:
-            raise InputError(f"{src}: {key}.{unknown[0]}", f"a known key ({', '.join(sorted(LAYOUT_KEYS[key]))})",
-                             "unknown key")
+            raise UnknownKey(f"{src}: {key}.{unknown[0]}", unknown[0], LAYOUT_KEYS[key])
     for key, table in (("drop_leading_invalid", entry), ("omega.constant", entry.get("omega") or {})):
         v = table.get(key.split(".")[-1], True)
         if not isinstance(v, bool):

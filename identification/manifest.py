@@ -14,7 +14,7 @@ from pathlib import Path
 
 from quad3dof.identification import logs
 from quad3dof.twin import tomlfile
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.model import AXES
 
 ENTRY_KEYS = {"file", "origin", "kind", "experiment", "free", "sample_time_s", "time_scale_note",
@@ -36,7 +36,7 @@ def load(path: Path | str) -> list[dict]:
             raise InputError(where, "a [[log]] table", e)
         unknown = sorted(set(e) - ENTRY_KEYS)
         if unknown:
-            raise InputError(f"{where}.{unknown[0]}", f"a known key ({', '.join(sorted(ENTRY_KEYS))})", "unknown key")
+            raise UnknownKey(f"{where}.{unknown[0]}", unknown[0], ENTRY_KEYS)
         if not isinstance(e.get("file"), str):
             raise InputError(f"{where}.file", "a file path relative to the manifest", e.get("file"))
         if "kind" in e and e["kind"] not in KINDS:

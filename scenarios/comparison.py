@@ -20,7 +20,7 @@ import numpy as np
 
 from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.scenarios import batch, loader, runner
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.model import MODEL_PATH, Perturbation
 
 
@@ -80,7 +80,7 @@ def parse(src: str, doc: dict) -> Comparison:
     allowed = {"kind", "name", "description", "controllers", "scenarios", "samples", "seed", "perturbation"}
     for key in doc:
         if key not in allowed:
-            raise InputError(f"{src}: {key}", f"a known key ({', '.join(sorted(allowed))})", "unknown key")
+            raise UnknownKey(f"{src}: {key}", key, allowed)
     ctl = doc.get("controllers", list(CONTROLLERS))
     if not isinstance(ctl, list) or not ctl or any(c not in CONTROLLERS for c in ctl):
         raise InputError(f"{src}: controllers", f"a list from {', '.join(CONTROLLERS)}", ctl)
@@ -103,8 +103,7 @@ def parse(src: str, doc: dict) -> Comparison:
             raise InputError(f"{src}: perturbation", "a table", p)
         for key, v in p.items():
             if key not in fields:
-                raise InputError(f"{src}: perturbation.{key}", f"a known key ({', '.join(sorted(fields))})",
-                                 "unknown key")
+                raise UnknownKey(f"{src}: perturbation.{key}", key, fields)
             if key == "inertia_pct":
                 ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
             else:

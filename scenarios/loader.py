@@ -16,7 +16,7 @@ from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.twin.ahrs import RATE_KINDS, AhrsConfig
 from quad3dof.twin import faults as faultlib
 from quad3dof.twin import tomlfile
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.loop import RunPlan
 from quad3dof.twin.metrics import Metrics
 from quad3dof.twin.model import VARIANT_NAMES
@@ -128,7 +128,7 @@ def _table(src: str, prefix: str, table: dict, schema: dict) -> dict:
     for key, v in table.items():
         where = f"{src}: {prefix}{key}"
         if key not in schema:
-            raise InputError(where, f"a known key ({', '.join(schema)})", "unknown key")
+            raise UnknownKey(where, key, schema)
         out[key] = _value(where, v, schema[key])
     return out
 
@@ -205,8 +205,8 @@ def parse(src: str, doc: dict) -> Scenario:
     by_controller = []
     for key, table in subs.items():
         if key not in CONTROLLER_NAMES:
-            raise InputError(f"{src}: expect.{key}", f"a criterion ({', '.join(_EXPECT)}) or a controller table "
-                             f"({', '.join(CONTROLLER_NAMES)})", "unknown key")
+            raise UnknownKey(f"{src}: expect.{key}", key, [*_EXPECT, *CONTROLLER_NAMES],
+                             "a criterion or a controller table")
         merged = {**expect, **_table(src, f"expect.{key}.", table, _EXPECT)}
         by_controller.append((key, Expect(**merged)))
     for prefix, table in [("expect.", expect)] + [(f"expect.{k}.", dict(e.__dict__)) for k, e in by_controller]:

@@ -396,6 +396,8 @@ MAT_CASES = [
      ["m.toml", "angles.axes", "distinct"]),
     ("mat-manifest-file-missing", mat_log(entry=('file = "x.mat"', 'file = "y.mat"'), command="identify"),
      ["m.toml", "y.mat", "file", "existing .mat"]),
+    ("mat-manifest-key-typo", mat_log(entry=('file = "x.mat"', 'fiel = "x.mat"'), command="identify"),
+     ["m.toml", "log[0].fiel", "found 'fiel'", "the nearest is file"]),
     ("mat-manifest-does-not-describe-it", mat_log(entry=('file = "x.mat"', 'file = "other.mat"')),
      ["m.toml", "[[log]] entry", "x.mat"]),
 ]
@@ -421,7 +423,7 @@ GAINS_CASES = [
      ["g.toml", "tune.controller", "lqg"]),
     ("gains-missing-variable", gains_file(("log10_r_d = 0.3\n", "")), ["g.toml", "search.log10_r_d", "missing"]),
     ("gains-unknown-variable", gains_file(("log10_q_roll_rate", "log10_q_roll_rat")),
-     ["g.toml", "search.log10_q_roll_rat", "unknown key"]),
+     ["g.toml", "search.log10_q_roll_rat", "found 'log10_q_roll_rat'", "the nearest is log10_q_roll_rate"]),
     ("gains-text-value", gains_file(("log10_q_yaw_int = 1.0", 'log10_q_yaw_int = "high"')),
      ["g.toml", "search.log10_q_yaw_int", "finite number"]),
     ("gains-nan-value", gains_file(("log10_q_yaw_int = 1.0", "log10_q_yaw_int = nan")), ["g.toml", "search.log10_q_yaw_int"]),

@@ -348,7 +348,7 @@ def test_tune_and_faults_on_a_cluster_write_the_bytes_of_one_job(tmp_path, hand_
     cluster = hand_cluster(2)
     for model in ("fast", "twin"):
         args = ["tune", "--controller", "lqr", "--ants", "4", "--iterations", "2", "--duration", "2", "--seed", "1",
-                "--model", model, "--no-record", "--confirm", "1"]
+                "--simulator", model, "--no-record", "--confirm", "1"]
         assert main([*args, "--out", str(tmp_path / f"{model}1.toml")]) == 0
         assert main([*args, "--scheduler", cluster.address, "--out", str(tmp_path / f"{model}d.toml")]) == 0
         assert (tmp_path / f"{model}1.toml").read_bytes() == (tmp_path / f"{model}d.toml").read_bytes(), model

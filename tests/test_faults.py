@@ -199,7 +199,7 @@ def test_fault_validation_names_the_field_and_scenarios_parse_fault_tables():
     with pytest.raises(InputError) as err:
         loader.parse("x.toml", {**base, "fault": [{"kind": "rotor-fire", "start_s": 1.0, "duration_s": 1.0}]})
     assert "x.toml: fault[0].kind" in str(err.value) and "ahrs-frozen" in str(err.value)
-    with pytest.raises(InputError, match="unknown key"):
+    with pytest.raises(InputError, match="found 'sev'"):
         loader.parse("x.toml", {**base, "fault": [{"kind": "latency", "start_s": 1.0, "duration_s": 1.0, "sev": 2}]})
     sc = loader.parse("x.toml", {**base, "fault": [
         {"kind": "rotor-thrust-loss", "start_s": 1.0, "duration_s": 0.5, "severity": 0.5, "rotor": 3},

@@ -14,7 +14,7 @@ from quad3dof.tuning import tune
 
 def test_tune_same_seed_same_file_with_any_jobs_and_it_loads(tmp_path, capsys):
     args = ["tune", "--controller", "lqir-dg", "--ants", "4", "--iterations", "3", "--duration", "4", "--seed", "2",
-            "--model", "twin"]
+            "--simulator", "twin"]
     assert main([*args, "--out", str(tmp_path / "a.toml")]) == 0
     assert main([*args, "--jobs", "2", "--out", str(tmp_path / "b.toml")]) == 0
     a = (tmp_path / "a.toml").read_bytes()
@@ -69,7 +69,7 @@ def test_fast_model_search_is_reproducible_and_tracks_mujoco(tmp_path):
     assert rows["/cost/iterations/best"] == doc["tune"]["nit"] == 6
     assert 0 < rows["/cost/evaluations/candidate"] <= doc["tune"]["nfev"]
     assert rows["/best/regulation/angles/roll_deg"] == 500  # 10 s at 50 Hz
-    assert main(["tune", "--controller", "pid", "--model", "fast"]) == 2  # the fast model is state feedback only
+    assert main(["tune", "--controller", "pid", "--simulator", "fast"]) == 2  # the fast model is state feedback only
 
 
 @pytest.mark.parametrize("controller", ["lqir-dg", "lqir", "lqr"])
@@ -128,7 +128,7 @@ def test_what_the_fast_model_lacks_is_refused_and_scenario_errors_are_not_refusa
     out = str(tmp_path / "g.toml")
     base = ["tune", "--controller", "lqir", "--scenario", "faults", "--ants", "2", "--iterations", "1", "--confirm", "0",
             "--no-record", "--out", out]
-    assert main([*base, "--model", "fast"]) == 2
+    assert main([*base, "--simulator", "fast"]) == 2
     assert "--model: expected twin for scenario 'faults'" in capsys.readouterr().err
     assert main([*base, "--duration", "5"]) == 2
     assert "fault prop-damage" in capsys.readouterr().err and not (tmp_path / "g.toml").exists()

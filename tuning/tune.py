@@ -30,7 +30,7 @@ from quad3dof.control.pid import PidGains
 from quad3dof.scenarios import executors, loader, runner
 from quad3dof.tuning import fastdesign, fastloop, tcacs
 from quad3dof.twin import model, tomlfile, variants
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.metrics import angle_error_rad
 
 COSTS = ("itse", "itae")
@@ -305,8 +305,7 @@ def load_gains(path) -> tuple[str, object]:
     search = doc["search"]
     unknown = sorted(set(search) - set(names))
     if unknown:
-        raise InputError(f"{path}: search.{unknown[0]}", f"a search variable of {controller} ({', '.join(names)})",
-                         "unknown key")
+        raise UnknownKey(f"{path}: search.{unknown[0]}", unknown[0], names, f"a search variable of {controller}")
     x = []
     for n in names:
         v = search.get(n)

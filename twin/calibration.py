@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from quad3dof.twin import tomlfile
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.variants import AXES
 
 #: rotors turning counter-clockwise seen from above (conventions.md): 1 and 3
@@ -302,15 +302,14 @@ def is_rig_file(path) -> bool:
 
 def load(path) -> Calibration:
     """An identified rig from a parameter file's `[rig]` table (written by `quad3dof identify
-    --model twin`); every field is checked (InputError naming the file and the field)."""
+    --method twin`); every field is checked (InputError naming the file and the field)."""
     doc = tomlfile.read(path, "identified rig TOML file")
     rig = doc.get("rig")
     if not isinstance(rig, dict):
-        raise InputError(f"{path}: rig", "a [rig] table (quad3dof identify --model twin --out FILE)", "missing")
+        raise InputError(f"{path}: rig", "a [rig] table (quad3dof identify --out FILE)", "missing")
     unknown = sorted(set(rig) - RIG_KEYS - {"timestep_s"})
     if unknown:
-        raise InputError(f"{path}: rig.{unknown[0]}", f"a rig parameter ({', '.join(sorted(RIG_KEYS))})",
-                         "unknown key")
+        raise UnknownKey(f"{path}: rig.{unknown[0]}", unknown[0], RIG_KEYS, "a rig parameter")
     missing = sorted(RIG_KEYS - set(rig))
     if missing:
         raise InputError(f"{path}: rig.{missing[0]}", "present", "missing")

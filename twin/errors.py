@@ -27,6 +27,24 @@ class InputError(ValueError):
         super().__init__(msg)
 
 
+class UnknownKey(InputError):
+    """A key that a file's table does not have: names it, the keys it has, and the nearest one.
+
+    Args:
+        where: the key's place (e.g. ``"manifest.toml: log[3].fiel"``).
+        key: the key found.
+        known: the keys the table has.
+        what: what a key there is (e.g. "a rig parameter").
+    """
+
+    def __init__(self, where: str, key: str, known, what: str = "a known key") -> None:
+        import difflib
+
+        known = sorted(known)
+        near = difflib.get_close_matches(str(key), known, n=1)
+        super().__init__(where, f"{what} ({', '.join(known)}{f'; the nearest is {near[0]}' if near else ''})", str(key))
+
+
 class DivergenceError(RuntimeError):
     """A run that diverged.
 

@@ -35,7 +35,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from quad3dof.twin.errors import InputError
+from quad3dof.twin.errors import InputError, UnknownKey
 from quad3dof.twin.faultkinds import (ADDED_MASS_ARM_M, BURST_RATE_PER_ANGLE, KIND_NAMES, KINDS,  # noqa: F401
                                       KindInfo)
 from quad3dof.twin.model import AXES, Rig
@@ -152,7 +152,7 @@ def parse(src: str, tables) -> tuple[Fault, ...]:
             raise InputError(pre, "a table ([[fault]])", t)
         for key in t:
             if key not in _FAULT_KEYS:
-                raise InputError(f"{pre}.{key}", f"a known key ({', '.join(sorted(_FAULT_KEYS))})", "unknown key")
+                raise UnknownKey(f"{pre}.{key}", key, _FAULT_KEYS)
         for key in ("kind", "start_s", "duration_s"):
             if key not in t:
                 raise InputError(f"{pre}.{key}", "present (required)", "missing")

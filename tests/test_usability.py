@@ -1,0 +1,108 @@
+"""What a new user trips over: help that prints each default once, a run that owns its output
+folder, a signal after the last tick, a replay that says why it drifts, a typo'd key, the
+Quickstart, and git ignoring what the docs write."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from quad3dof.cli import main, run as run_cli
+from quad3dof.scenarios import runner
+
+from support import REPO
+
+COMMANDS = ("run", "replay", "gains", "model", "identify", "compare", "convert", "tune", "faults", "export", "list")
+SHORT = ["run", "regulation", "--duration", "0.04"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_prints_each_default_once_and_no_install_path(command, capsys):
+    try:
+        code = main([command, "--help"])
+    except SystemExit as done:
+        code = done.code
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "(default: None)" not in text and "site-packages" not in text
+    flat = re.sub(r"\s+", " ", text)
+    for option in re.split(r" (?=--[a-z])", flat):
+        assert option.count("(default") <= 1, option
+
+
+def test_a_run_owns_its_folder_and_says_what_it_replaced(tmp_path, capsys):
+    out = tmp_path / "out"
+    main([*SHORT, "--out", str(out)])
+    assert (out / "regulation.rrd").exists()
+    capsys.readouterr()
+    main([*SHORT, "--out", str(out), "--no-record"])
+    err = capsys.readouterr().err
+    assert not (out / "regulation.rrd").exists()  # not the earlier run's recording beside this run's CSV
+    assert "removed regulation.rrd" in err and "replacing regulation.csv, regulation.json" in err
+    assert sorted(p.name for p in out.iterdir()) == ["regulation.csv", "regulation.json"]
+
+
+def test_an_exported_chains_run_does_not_overwrite_the_python_runs_folder():
+    assert run_cli.default_out("regulation") == Path("runs/regulation")
+    assert run_cli.default_out("regulation", "pil") == Path("runs/regulation-pil")
+    assert run_cli.default_out("regulation", "sil") == Path("runs/regulation-sil")
+
+
+def test_a_signal_after_the_last_tick_leaves_the_runs_own_verdict(tmp_path, monkeypatch, capsys):
+    real = runner.run_scenario
+
+    def then_sigint(*args, **kwargs):
+        res = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)  # the handler the run installed sets its stop flag
+        return res
+
+    monkeypatch.setattr(runner, "run_scenario", then_sigint)
+    code = main([*SHORT, "--out", str(tmp_path), "--no-record", "--duration", "60"])
+    summary = json.loads((tmp_path / "regulation.json").read_text())
+    assert summary["complete"] is True
+    assert code == (0 if summary["status"] == "passed" else 1)
+    assert "SIGINT came after the last tick; regulation is complete" in capsys.readouterr().err
+
+
+def test_a_replay_says_that_an_open_loop_rig_drifts(tmp_path, capsys):
+    head = "t_s,phi_deg,theta_deg,psi_deg,p_dps,q_dps,r_dps,omega1_rpm,omega2_rpm,omega3_rpm,omega4_rpm"
+    rows = [f"{k * 0.02:.2f},0,0,0,0,0,0,2000,2000,2000,2000" for k in range(20)]
+    (tmp_path / "log.csv").write_text("\n".join([head, *rows]) + "\n")
+    main(["replay", str(tmp_path / "log.csv"), "--out", str(tmp_path / "out"), "--no-record"])
+    out = capsys.readouterr().out
+    assert "open loop: nothing holds the attitude" in out and f"quad3dof compare {tmp_path / 'log.csv'}" in out
+
+
+def test_the_quickstart_activates_the_venv_before_bare_commands_and_installs_once():
+    text = (REPO / "README.md").read_text()
+    block = text.split("## Quickstart", 1)[1].split("```sh", 1)[1].split("```", 1)[0].strip().splitlines()
+    activated = False
+    for line in block:
+        activated |= "activate" in line
+        if line.split()[0] in ("quad3dof", "rerun", "python"):
+            assert activated, line
+    assert sum("pip install" in line for line in block) == 1 and "rerun-sdk" not in "\n".join(block)
+    ci = (REPO / ".ci" / "run").read_text()
+    assert block[0].replace("pip install '", "pip install -q '") in ci  # CI runs the README's test command
+
+
+@pytest.mark.skipif(shutil.which("git") is None or not (REPO / ".git").exists(), reason="needs a git checkout")
+@pytest.mark.parametrize("path", ["fw/quad3dof.ino", "runs/regulation/regulation.rrd"])
+def test_git_ignores_what_the_docs_examples_write(path):
+    assert subprocess.run(["git", "check-ignore", "-q", path], cwd=REPO).returncode == 0, path
+
+
+def test_gains_reads_no_identification_without_a_rig_file():
+    code = ("import sys; from quad3dof.cli import main; main(['gains', '--controller', 'lqir-dg']); "
+            "print('IDENT', any(m.startswith('quad3dof.identification') for m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "IDENT False" in proc.stdout
