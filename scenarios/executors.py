@@ -24,8 +24,10 @@ from typing import Any, Protocol, Self
 from quad3dof import __version__
 from quad3dof.twin.errors import InputError
 
-#: how long a command waits for a scheduler to answer at start [s]
+#: how long a command waits for a scheduler to answer at start, its handshake included [s]
 CONNECT_TIMEOUT_S = 5.0
+#: what a Dask scheduler's first message (its comm handshake, msgpack) carries, sent as it accepts
+DASK_HANDSHAKE_KEY = b"pickle-protocol"
 #: how long a command waits for a scheduler's first worker [s] (a cluster manager's workers start late)
 WORKER_WAIT_S = 60.0
 #: between looks at the cluster's finished items while none came in [s]
@@ -149,11 +151,29 @@ class LocalProcesses(_Closing):
         return [f.result() for f in futures if f.done() and not f.cancelled()]
 
 
+def package_digest() -> str:
+    """SHA-256 over the installed quad3dof package's files (its modules, models, scenarios and
+    firmware sources, by relative path and bytes): two installs that share a version but not
+    their code differ here."""
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent  # the package root (the repository in an editable install)
+    rooms = ("", "twin", "control", "identification", "scenarios", "tuning", "cli", "models", "embedded")
+    digest = hashlib.sha256()
+    for room in rooms:
+        for f in sorted(p for p in (root / room).glob("*") if p.suffix in (".py", ".xml", ".toml", ".c", ".ino")
+                        and p.is_file() and not (room == "" and p.name == "pyproject.toml")):
+            digest.update(f"{room}/{f.name}\0".encode() + f.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def worker_versions() -> dict[str, str]:
-    """The versions of `CHECKED` where this runs (on a worker: what its results are made with)."""
+    """The versions of `CHECKED` where this runs (on a worker: what its results are made with),
+    and the digest of the quad3dof files it runs (`package_digest`)."""
     from importlib import metadata
 
-    out = {"quad3dof": __version__}
+    out = {"quad3dof": __version__, "quad3dof files": package_digest()}
     for dist in CHECKED[1:]:
         try:
             out[dist] = metadata.version(dist)
@@ -176,6 +196,56 @@ def check_versions(here: dict[str, str], workers: dict[str, Any]) -> None:
             if theirs.get(name) != here.get(name):
                 raise InputError("scheduler", f"workers with {name} {here.get(name)} (as here)",
                                  f"{name} {theirs.get(name)} on {addr}")
+        if theirs.get("quad3dof files") != here.get("quad3dof files"):
+            raise InputError("scheduler", f"workers running the same quad3dof files as here (SHA-256 "
+                             f"{here.get('quad3dof files', '')[:12]})",
+                             f"{str(theirs.get('quad3dof files'))[:12]} on {addr} (an edited or other install "
+                             f"of quad3dof {here['quad3dof']})")
+
+
+def probe(address: str, deadline_s: float) -> None:
+    """Refuse, within deadline_s, an address where no Dask scheduler answers: nothing listens, it
+    does not accept, or what accepts sends no Dask handshake (a web server, say) - the cases in
+    which distributed's own connect retries for longer than its timeout or waits forever.
+
+    Raises:
+        InputError: field "scheduler", naming the address, the deadline and what happened.
+    """
+    import socket
+    import urllib.parse
+
+    parts = urllib.parse.urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme != "tcp":  # tls://, ws://: distributed's own connect
+        return
+    expected = f"a Dask scheduler answering at {address} within {deadline_s:g} s"
+    try:
+        host, port = parts.hostname or "", parts.port
+    except ValueError:
+        raise InputError("scheduler", "an address tcp://HOST:PORT with a port number", address) from None
+    if port is None:
+        raise InputError("scheduler", "an address tcp://HOST:PORT with a port number", address)
+    end = time.monotonic() + deadline_s
+    try:
+        with socket.create_connection((host, port), timeout=deadline_s) as sock:
+            got = b""
+            while DASK_HANDSHAKE_KEY not in got:
+                left = end - time.monotonic()
+                if left <= 0:
+                    raise InputError("scheduler", expected, "a connection that sent no Dask handshake "
+                                     f"({len(got)} bytes; not a Dask scheduler?)")
+                sock.settimeout(left)
+                chunk = sock.recv(4096)
+                if not chunk:
+                    raise InputError("scheduler", expected, f"a connection closed after {len(got)} bytes "
+                                     "without a Dask handshake")
+                got += chunk
+                if len(got) > 65536:
+                    raise InputError("scheduler", expected, "a stream that is not a Dask handshake")
+    except TimeoutError:
+        raise InputError("scheduler", expected, "a connection that sent no Dask handshake (not a Dask "
+                         "scheduler?)") from None
+    except OSError as exc:
+        raise InputError("scheduler", expected, f"{type(exc).__name__}: {exc.strerror or exc}") from None
 
 
 @contextlib.contextmanager
@@ -250,8 +320,12 @@ class DaskExecutor(_Closing):
         else:
             address = spec
             try:
+                probe(address, connect_timeout_s)
                 client = distributed.Client(address, timeout=connect_timeout_s, set_as_default=False)
-            except (OSError, TimeoutError) as exc:
+            except InputError:
+                quiet.restore()
+                raise
+            except Exception as exc:  # distributed's own failures (CommClosedError, ...): one line
                 quiet.restore()
                 raise InputError("scheduler", f"a Dask scheduler answering at {address} within "
                                  f"{connect_timeout_s:g} s", f"{type(exc).__name__}: {exc}".splitlines()[0]) from None

@@ -21,6 +21,7 @@ import pytest
 
 from quad3dof.cli import main
 from quad3dof.scenarios import executors
+from quad3dof.twin.errors import InputError
 
 HAVE_DASK = find_spec("distributed") is not None
 needs_dask = pytest.mark.skipif(not HAVE_DASK, reason="the Dask extra is not installed (pip install "
@@ -298,6 +299,50 @@ def test_an_unreachable_scheduler_is_one_line_naming_the_address(tmp_path, tiny,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"quad3dof: error: --scheduler: expected a Dask scheduler answering "
                                                f"at {address} within 0.5 s, found "), err
+
+
+@needs_dask
+def test_a_closed_port_is_refused_at_once_within_the_stated_deadline(tmp_path, tiny, capsys):
+    address = f"tcp://127.0.0.1:{_free_port()}"  # the default 5 s deadline: a refusal needs no waiting
+    t0 = time.monotonic()
+    assert _compare(tiny, tmp_path / "x", "--scheduler", address) == 2
+    assert time.monotonic() - t0 < executors.CONNECT_TIMEOUT_S
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ConnectionRefusedError" in err[0] and f"within {executors.CONNECT_TIMEOUT_S:g} s" in err[0]
+
+
+@needs_dask
+def test_a_web_server_at_the_address_is_one_line_within_the_deadline(tmp_path, tiny, monkeypatch, capsys):
+    """A service that accepts and waits for a request (an HTTP server on the loopback) hung the
+    connect forever: the handshake it never sends is now part of the deadline."""
+    import http.server
+    import threading
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1.0)
+    address = f"tcp://127.0.0.1:{server.server_address[1]}"
+    try:
+        t0 = time.monotonic()
+        assert _compare(tiny, tmp_path / "x", "--scheduler", address) == 2
+        assert time.monotonic() - t0 < 5
+    finally:
+        server.shutdown()
+        server.server_close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"quad3dof: error: --scheduler: expected a Dask scheduler answering "
+                                               f"at {address} within 1 s, found ") and "no Dask handshake" in err[0]
+    assert not (tmp_path / "x").exists()
+
+
+def test_workers_of_the_same_version_with_other_files_are_refused():
+    here = executors.worker_versions()
+    assert len(here["quad3dof files"]) == 64 and executors.package_digest() == here["quad3dof files"]
+    edited = {**here, "quad3dof files": "0" * 64}  # an edited install of the same version
+    executors.check_versions(here, {"tcp://127.0.0.1:1": here})
+    with pytest.raises(InputError, match="same quad3dof files") as err:
+        executors.check_versions(here, {"tcp://127.0.0.1:1": edited})
+    assert "000000000000 on tcp://127.0.0.1:1" in str(err.value)
 
 
 def test_without_the_extra_the_scheduler_option_names_it(tmp_path, tiny, monkeypatch, capsys):
