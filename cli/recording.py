@@ -46,7 +46,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
-from quad3dof.cli.traces import AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_RGB
+from quad3dof.cli.traces import AXIS_COLOUR, AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_COLOUR, ROTOR_RGB
 from quad3dof.twin import meshes
 from quad3dof.twin.errors import InputError
 from quad3dof.twin.loop import RECORDED_BODIES, LiveRows, Trajectory
@@ -62,17 +62,60 @@ LIVE_BATCH_S = 0.25
 LIVE_TIMEOUT_S = 5.0
 
 
-def _blueprint(replay: bool, faults: bool = False) -> rrb.Blueprint:
-    series = [rrb.TimeSeriesView(origin="angles", name="Euler angles [deg]"),
-              rrb.TimeSeriesView(origin="rates", name="rates [deg/s]"),
-              rrb.TimeSeriesView(origin="rotors", name="rotor speeds [rpm]")]
+def _mix(rgb, toward: int, share: float) -> tuple[int, int, int]:
+    """rgb moved `share` of the way to grey level `toward` (255 white, 0 black)."""
+    red, green, blue = (int(round(c + (toward - c) * share)) for c in rgb)
+    return red, green, blue
+
+
+def _series_styles(rec: rr.RecordingStream, free: tuple[str, ...], replay: bool) -> None:
+    """One colour per axis (and per rotor); what a line is by its weight and shade: the twin
+    wide in the axis's colour, the AHRS reading light and thin, the reference dark, a log black."""
+    for i, axis in enumerate(AXES):
+        rgb = AXIS_RGB[axis]
+        if axis in free:
+            _series_style(rec, f"angles/{axis}_deg", rgb, 2.5, f"{axis} twin")
+            _series_style(rec, f"angles/{axis}_measured_deg", _mix(rgb, 255, 0.55), 1.0, f"{axis} AHRS")
+            if replay:
+                _series_style(rec, f"angles/{axis}_log_deg", LOG_RGB, 1.5, f"{axis} log")
+            else:
+                _series_style(rec, f"angles/{axis}_ref_deg", _mix(rgb, 0, 0.5), 1.5, f"{axis} reference")
+                _series_style(rec, f"torques/u_{axis}_nm", rgb, 1.5, f"{axis} torque")
+                _series_style(rec, f"disturbance/torque_{axis}_nm", rgb, 1.5, f"{axis} torque")
+        rate = _RATES[i]
+        _series_style(rec, f"rates/{rate}_dps", rgb, 2.0, f"{rate} ({axis}) twin")
+        _series_style(rec, f"rates/{rate}_measured_dps", _mix(rgb, 255, 0.55), 1.0, f"{rate} ({axis}) AHRS")
+        if replay:
+            _series_style(rec, f"rates/{rate}_log_dps", LOG_RGB, 1.0, f"{rate} log")
+    for i, rgb in enumerate(ROTOR_RGB):
+        _series_style(rec, f"rotors/omega{i + 1}_actual_rpm", rgb, 2.0, f"rotor {i + 1} speed")
+        _series_style(rec, f"rotors/omega{i + 1}_cmd_rpm", (*rgb, 120), 1.0, f"rotor {i + 1} command")
+        if not replay:
+            _series_style(rec, f"disturbance/rotor{i + 1}_rpm", rgb, 1.5, f"rotor {i + 1} [rpm]")
+
+
+def _blueprint(free: tuple[str, ...], replay: bool, faults: bool = False) -> rrb.Blueprint:
+    """The rig beside one plot per free axis's angle (the series told apart in the title, no
+    legend over the data), and the rates, rotors, torques, disturbances and faults in tabs."""
+    quiet = rrb.PlotLegend(visible=False)
+    what = "twin (wide), AHRS (light), log (black)" if replay else "twin (wide), AHRS (light), reference (dark)"
+    angles = [rrb.TimeSeriesView(origin="angles", name=f"{axis} [deg]: {what}", plot_legend=quiet,
+                                 contents=[f"angles/{axis}_deg", f"angles/{axis}_measured_deg",
+                                           f"angles/{axis}_{'log' if replay else 'ref'}_deg"])
+              for axis in AXES if axis in free]
+    rotor_names = ", ".join(f"{i + 1} {c}" for i, c in enumerate(ROTOR_COLOUR))
+    axes = ", ".join(f"{a} {AXIS_COLOUR[a]}" for a in AXES)
+    tabs = [rrb.TimeSeriesView(origin="rates", name=f"rates [deg/s]: p, q, r; {axes}; AHRS light", plot_legend=quiet),
+            rrb.TimeSeriesView(origin="rotors", name=f"rotor speeds [rpm]: {rotor_names}; speed wide, command faint",
+                               plot_legend=quiet)]
     if not replay:
-        series.append(rrb.TimeSeriesView(origin="torques", name="control torques [N m]"))
-        series.append(rrb.TimeSeriesView(origin="disturbance", name="disturbances [N m, rpm]"))
+        tabs.append(rrb.TimeSeriesView(origin="torques", name=f"control torques [N m]: {axes}", plot_legend=quiet))
+        tabs.append(rrb.TimeSeriesView(origin="disturbance", name=f"disturbances: torques [N m] {axes}; rotors [rpm] "
+                                       f"{rotor_names}", plot_legend=quiet))
     if faults:
-        series.append(rrb.TimeSeriesView(origin="faults", name="faults (1 = window open)"))
+        tabs.append(rrb.TimeSeriesView(origin="faults", name="faults (1 = window open)"))
     return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/", contents=["rig/**", "log_rig/**"], name="rig"),
-                                        rrb.Vertical(*series), column_shares=[2, 3]),
+                                        rrb.Vertical(*angles, rrb.Tabs(*tabs, active_tab=0)), column_shares=[2, 3]),
                          collapse_panels=True)
 
 
@@ -199,7 +242,8 @@ def write(path: Path | str, rig: Rig, traj: Trajectory, name: str, seed: int,
     rec = _stream(rid)
     with atomic_path(path) as tmp:
         rec.save(str(tmp))
-        _send_blueprint(rec, rid, _blueprint(log_attitude_rad is not None, bool(traj.faults)))
+        _send_blueprint(rec, rid, _blueprint(rig.free, log_attitude_rad is not None, bool(traj.faults)))
+        _series_styles(rec, rig.free, log_attitude_rad is not None)
         _provenance(rec, settings, versions)
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         times = rr.TimeColumn(TIMELINE, duration=traj.t_s)
@@ -369,6 +413,34 @@ def _series_style(rec: rr.RecordingStream, path: str, rgb, width: float, name: s
     rec.log(path, rr.SeriesLines(colors=[rgb], widths=width, names=name), static=True)
 
 
+#: a rotor command whose mean step between rows exceeds this share of its 5-95 % span chatters [-]
+CHATTER_SHARE = 0.15
+#: the opacity of a chattering command's line (0-255), so that the other rotors show through it
+CHATTER_ALPHA = 70
+
+
+def _rotor_rgba(rgb, values: np.ndarray) -> tuple[int, ...]:
+    """A rotor's colour, faint when its command chatters (a bang-bang or saturating chain):
+    drawn opaque, such a line fills its band and hides the other rotors."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) < 3:
+        return tuple(rgb)
+    span = float(np.percentile(v, 95) - np.percentile(v, 5))
+    chatters = span > 0 and float(np.mean(np.abs(np.diff(v)))) > CHATTER_SHARE * span
+    return (*rgb, CHATTER_ALPHA) if chatters else tuple(rgb)
+
+
+def _time_axis(t_s: np.ndarray) -> rrb.TimeAxis:
+    """A plot's time axis over its own log (each tab of a compare recording spans its log, not
+    the longest one's)."""
+    from rerun.encodings import TimeRange  # the encoding of a view range (rerun.datatypes is deprecated)
+
+    end = float(t_s[-1]) if len(t_s) else 0.0
+    return rrb.TimeAxis(view_range=TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                                             end=rrb.TimeRangeBoundary.absolute(seconds=end)))
+
+
 def _compare_log(rec: rr.RecordingStream, m: mujoco.MjModel, stem: str, tr,
                  body_meshes: tuple[dict[str, rr.Mesh3D], dict[str, rr.Mesh3D]]) -> rrb.Container:
     """One log's entities under compare/<stem> (the rig drawn with the first meshes, the ghost
@@ -392,25 +464,28 @@ def _compare_log(rec: rr.RecordingStream, m: mujoco.MjModel, stem: str, tr,
         score = (f": fit {tr.fit_percent[axis]:.1f} %, RMSE {tr.rmse_deg[axis]:.2f} deg"
                  if axis in tr.fit_percent and axis in tr.rmse_deg else "")
         plots.append(rrb.TimeSeriesView(origin=f"{root}/angles", contents=[log_path, model_path],
-                                        name=f"{axis} [deg]: log (black), {which} (colour){score}"))
+                                        name=f"{axis} [deg]: log (black), {which} (colour){score}",
+                                        axis_x=_time_axis(tr.t_s)))
     for i in range(4):
         if tr.model_rotor_rpm is None:  # open loop: the log's commands drive the model too
             if tr.log_rotor_rpm is not None:
                 path = f"{root}/rotors/omega{i + 1}_cmd_rpm"
-                _series_style(rec, path, ROTOR_RGB[i], 1.5, f"rotor {i + 1}")
+                _series_style(rec, path, _rotor_rgba(ROTOR_RGB[i], tr.log_rotor_rpm[:, i]), 1.5, f"rotor {i + 1}")
                 _scalars(rec, path, times, tr.log_rotor_rpm[:, i])
             continue
         path = f"{root}/rotors/omega{i + 1}_{which}_rpm"
-        _series_style(rec, path, ROTOR_RGB[i], 1.5, f"rotor {i + 1} {which}")
+        _series_style(rec, path, _rotor_rgba(ROTOR_RGB[i], tr.model_rotor_rpm[:, i]), 1.5, f"rotor {i + 1} {which}")
         _scalars(rec, path, times, tr.model_rotor_rpm[:, i])
         if tr.log_rotor_rpm is not None:
             path = f"{root}/rotors/omega{i + 1}_log_rpm"
-            _series_style(rec, path, LOG_ROTOR_RGB[i], 1.0, f"rotor {i + 1} log")  # thin: a log is noisy
+            _series_style(rec, path, _rotor_rgba(LOG_ROTOR_RGB[i], tr.log_rotor_rpm[:, i]), 1.0,
+                          f"rotor {i + 1} log")  # thin: a log is noisy
             _scalars(rec, path, times, tr.log_rotor_rpm[:, i])
     rotors = ("the log's, replayed" if tr.model_rotor_rpm is None else
               f"{which} (colour)" + (", log (grey)" if tr.log_rotor_rpm is not None else ", none in the log"))
-    plots.append(rrb.TimeSeriesView(origin=f"{root}/error", name=f"{which} - log [deg]"))
-    plots.append(rrb.TimeSeriesView(origin=f"{root}/rotors", name=f"rotor commands [rpm]: {rotors}"))
+    plots.append(rrb.TimeSeriesView(origin=f"{root}/error", name=f"{which} - log [deg]", axis_x=_time_axis(tr.t_s)))
+    plots.append(rrb.TimeSeriesView(origin=f"{root}/rotors", name=f"rotor commands [rpm]: {rotors}",
+                                    axis_x=_time_axis(tr.t_s)))
     _compare_rig(rec, m, f"{root}/rig", times, tr.model_rad, body_meshes[0])
     _compare_rig(rec, m, f"{root}/log_rig", times, tr.log_rad, body_meshes[1])
     status = f", {tr.status}" if tr.status else ""
@@ -589,7 +664,8 @@ class LiveStream:
     def _start(self, rig: Rig, faults: bool) -> None:
         """Blueprint, coordinates and meshes, once, before the first rows."""
         self._started = True
-        _send_blueprint(self._rec, self._rid, _blueprint(False, faults))
+        _send_blueprint(self._rec, self._rid, _blueprint(rig.free, False, faults))
+        _series_styles(self._rec, rig.free, False)
         self._rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         _log_meshes(self._rec, rig, "rig", RECORDED_BODIES)
 

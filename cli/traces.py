@@ -27,6 +27,9 @@ LOG_RGB = (20, 20, 20)
 AXIS_RGB = {"roll": (214, 39, 40), "pitch": (44, 160, 44), "yaw": (31, 119, 180)}
 ROTOR_RGB = ((255, 127, 14), (148, 103, 189), (140, 86, 75), (23, 190, 207))
 LOG_ROTOR_RGB = ((40, 40, 40), (90, 90, 90), (130, 130, 130), (170, 170, 170))
+#: the colours' names, for titles that stand in for legends
+AXIS_COLOUR = {"roll": "red", "pitch": "green", "yaw": "blue"}
+ROTOR_COLOUR = ("orange", "purple", "brown", "cyan")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -61,6 +62,43 @@ def test_recording_holds_the_series(tmp_path):
     static = {str(c.entity_path) for c in RrdReader(str(tmp_path / "regulation.rrd")).store().stream().to_chunks()
               if c.is_static}
     assert "/rig/quad/arm1" in static and "/rig/rotor2/disc2" in static
+
+
+def _static_colour(path: Path, entity: str) -> tuple[int, int, int, int]:
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.is_static and str(chunk.entity_path) == entity:
+            rb = chunk.to_record_batch()
+            names = [n for n in rb.schema.names if n.endswith("SeriesLines:colors")]
+            if names:
+                rgba = int(rb.column(names[0]).to_pylist()[0][0])
+                return rgba >> 24, (rgba >> 16) & 255, (rgba >> 8) & 255, rgba & 255
+    raise AssertionError(f"no line colour logged for {entity}")
+
+
+def _hue_gap(a: float, b: float) -> float:
+    return min(abs(a - b), 1.0 - abs(a - b))  # hue is an angle: red sits at both ends
+
+
+def test_a_run_recording_draws_one_colour_per_axis(tmp_path):
+    """True, AHRS and reference of an axis share its hue (the AHRS lighter, the reference darker);
+    the three axes differ; a chattering rotor command is drawn faint (cli/recording.py)."""
+    import colorsys
+
+    from quad3dof.cli import recording
+
+    assert _run(tmp_path, "--duration", "0.2") == 1
+    rrd = tmp_path / "regulation.rrd"
+    hues = {}
+    for axis in ("roll", "pitch", "yaw"):
+        true, meas, ref = (_static_colour(rrd, f"/angles/{axis}_{k}") for k in ("deg", "measured_deg", "ref_deg"))
+        h = [colorsys.rgb_to_hls(*(v / 255 for v in c[:3])) for c in (true, meas, ref)]
+        assert _hue_gap(h[0][0], h[1][0]) < 0.02 and _hue_gap(h[0][0], h[2][0]) < 0.02, (axis, h)  # one hue
+        assert h[1][1] > h[0][1] > h[2][1], (axis, h)  # AHRS lighter, reference darker
+        hues[axis] = h[0][0]
+    assert min(_hue_gap(a, b) for a, b in itertools.combinations(hues.values(), 2)) > 0.1, hues
+    t = np.arange(500)
+    assert recording._rotor_rgba((255, 127, 14), 3000 + 400 * (t % 2))[3] == recording.CHATTER_ALPHA
+    assert len(recording._rotor_rgba((255, 127, 14), 3000 + 400 * np.sin(t / 50))) == 3
 
 
 def test_csv_round_trip(tmp_path):

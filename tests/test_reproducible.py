@@ -140,7 +140,8 @@ def test_signal_leaves_a_readable_partial_run(tmp_path, children, sig, code):
     assert 0 < rows < 180000
     assert summary["metrics"]["duration_s"] == pytest.approx(rows / 50.0)
     reader = RrdReader(str(out / "regulation.rrd"))
-    n = sum(c.num_rows for c in reader.stream().to_chunks() if str(c.entity_path) == "/angles/roll_deg")
+    n = sum(c.num_rows for c in reader.stream().to_chunks()
+            if str(c.entity_path) == "/angles/roll_deg" and not c.is_static)  # (the static one: its line style)
     assert n == rows  # the recording holds the run up to the interruption
     assert not list(out.glob(".*.part"))
 
