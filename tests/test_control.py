@@ -262,3 +262,13 @@ def test_dobc_does_not_observe_a_locked_axis():
         acc = pid.step(y, np.zeros(3))
         assert d._prev_a[2] == acc[2]  # yaw's command is the PID's, bit for bit
     assert d._d[2] == 0.0 and d._d[0] != 0.0 and d._d[1] != 0.0
+
+
+def test_the_comparisons_cg_range_is_the_shipped_rigs_interval():
+    """The Monte Carlo perturbs the CG height over the identified rig's own 95 % interval (a
+    regenerated models/rig.toml moves it)."""
+    doc = tomllib.loads((loader.SCENARIO_DIR / "comparison.toml").read_text())
+    rig = tomllib.loads((loader.SCENARIO_DIR.parent / "models" / "rig.toml").read_text())
+    cg_z = rig["terms"]["cg_z"]  # z_B points down: a CG above the pivot is negative
+    low, high = doc["perturbation"]["cg_height_m"]
+    assert low == pytest.approx(-cg_z["high"], abs=5e-5) and high == pytest.approx(-cg_z["low"], abs=5e-5)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -100,3 +101,44 @@ def test_the_architecture_page_lists_every_module_in_its_room():
             if f.stem != "__init__" and f.stem not in named:
                 missing.append(f"{room}/{f.name}")
     assert not missing, missing
+
+
+def _row(page: str, starts: str) -> str:
+    rows = [line for line in (REPO / "docs" / page).read_text().splitlines() if line.startswith(f"| {starts}")]
+    assert len(rows) == 1, (page, starts)
+    return rows[0]
+
+
+def test_the_verified_regulation_figures_are_what_the_run_prints(tmp_path, capsys):
+    """docs/verified.md's regulation row against `quad3dof run regulation` itself."""
+    from quad3dof.cli import main
+
+    assert main(["run", "regulation", "--out", str(tmp_path), "--no-record"]) == 0
+    printed = capsys.readouterr().out
+    row = _row("verified.md", "Regulation, LQIR-DG")
+    rmse = re.search(r"RMSE deg: roll ([\d.]+), pitch ([\d.]+), yaw ([\d.]+)", printed).groups()
+    final = re.search(r"final \|error\| deg: roll ([\d.]+), pitch ([\d.]+), yaw ([\d.]+)", printed).groups()
+    itse = re.search(r"ITSE ([\d.]+)", printed).group(1)
+    sat = re.search(r"saturated ([\d.]+) s", printed).group(1)
+    assert f"RMSE roll {rmse[0]}, pitch {rmse[1]}, yaw {rmse[2]} deg" in row, (row, rmse)
+    assert f"final error roll {final[0]}, pitch {final[1]}, yaw {final[2]} deg" in row, (row, final)
+    assert f"ITSE {itse}" in row and f"{sat} s saturated" in row, (row, itse, sat)
+
+
+def test_the_verified_model_figures_are_what_model_prints(capsys):
+    """docs/verified.md's linearized-B and pendulum figures against `quad3dof model`."""
+    import json
+
+    from quad3dof.cli import main
+
+    figures = {}
+    for variant in ("ideal", "handbook"):
+        assert main(["model", "--variant", variant, "--json"]) == 0
+        figures[variant] = json.loads(capsys.readouterr().out)
+    b_row = _row("verified.md", "Linearized B")
+    for variant, info in figures.items():
+        figure = f"{info['B_max_relative_difference']:.1e}".replace("e-0", "e-")
+        assert f"{figure} ({variant}" in b_row, (variant, figure, b_row)
+    g3_mgh = figures["handbook"]["A_analytic"][0][1]
+    g8_mgh = figures["handbook"]["A_analytic"][2][3]
+    assert f"{g3_mgh:.2f}, {g8_mgh:.2f} 1/s^2" in _row("verified.md", "Hand-set (`handbook`) pendulum"), (g3_mgh, g8_mgh)
