@@ -92,7 +92,8 @@ def _add_run(sub) -> None:
     r.add_argument("--duration", type=finite_float("--duration", 0.0), help="simulated time [s] (default: the "
                    "scenario's)")
     r.add_argument("--seed", type=seed, help="seed of the AHRS noise (default: the scenario's)")
-    r.add_argument("--out", help="output folder, its NAME.* replaced (default: runs/NAME/; runs/NAME-sil/, runs/NAME-pil/ with --impl)")
+    r.add_argument("--out", help="output folder, its NAME.* replaced (default: runs/NAME/; runs/NAME-sil/, "
+                   "runs/NAME-pil/ with --impl)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
     r.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, metavar="URL",
                    help="also stream the run to a running Rerun viewer while it goes (default URL: "
@@ -228,8 +229,9 @@ def _add_tune(sub) -> None:
 
 def _add_faults(sub) -> None:
     fa = sub.add_parser("faults", help="the fault matrix: faults x severities x controllers; writes faults.csv, "
-                        "faults.json, faults.md", description="Run the regulation scenario with one fault per cell "
-                        "(starting at 10 s) for each controller, fault kind and severity.")
+                        "faults.json, faults.md, faults.png",
+                        description="Run the regulation scenario with one fault per cell (starting at 10 s) for each "
+                        "controller, fault kind and severity.")
     fa.add_argument("--controller", action="append", choices=registry.NAMES,
                     help="controller, repeatable (default: lqir-dg, lqir, lqr, pid, adrc, dobc)")
     fa.add_argument("--fault", action="append", metavar="KIND", choices=faultkinds.KIND_NAMES,

@@ -16,7 +16,7 @@ DEFAULT_OUT = Path("runs") / "fault-matrix"  # not runs/faults/: that is `quad3d
 
 
 def faults(args) -> int:
-    """Run the cells, write faults.csv, faults.md and faults.json, print the table."""
+    """Run the cells, write faults.csv, faults.md, faults.png (the heat map) and faults.json, print the table."""
     check_out(args.out, folder=True)
     controllers = tuple(dict.fromkeys(args.controller or faultmatrix.MAIN_CONTROLLERS))
     kinds = tuple(dict.fromkeys(args.fault or faultmatrix.MATRIX))
@@ -45,6 +45,11 @@ def faults(args) -> int:
         md = f"**Incomplete: stopped by {stop.name} after {len(rows)} of {n} cells.**\n\n" + md
     outputs.write_text(out / "faults.csv", faultmatrix.to_csv(rows))
     outputs.write_text(out / "faults.md", md)
+    if rows:
+        from quad3dof.cli import plots  # Pillow, after the cells
+
+        with outputs.atomic_path(out / "faults.png") as tmp:
+            tmp.write_bytes(plots.fault_matrix_png(rows))
     settings = faultmatrix.settings(controllers, kinds, severities, args.duration, args.seed, args.model_path)
     outputs.write_json(out / "faults.json", {"settings": settings, "versions": versions(), "cells": rows,
                                             "complete": stop.signum is None and lost is None, "cells_done": len(rows),

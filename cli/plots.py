@@ -80,8 +80,8 @@ class _Page:
     """A supersampled canvas with 1x coordinates: lines are drawn at SUPERSAMPLE times the size,
     text (anti-aliased by FreeType already) at 1x on the reduced image."""
 
-    def __init__(self) -> None:
-        w, h = PAGE_SIZE
+    def __init__(self, size: tuple[int, int] = PAGE_SIZE) -> None:
+        w, h = size
         self.img = Image.new("RGB", (w * SUPERSAMPLE, h * SUPERSAMPLE), _WHITE)
         self.draw = ImageDraw.Draw(self.img)
         self.fonts = {size: ImageFont.load_default(size=size) for size in (12, 13, 15, 17)}
@@ -103,8 +103,9 @@ class _Page:
                 pts = np.concatenate([pts, pts])
             self.draw.line(pts.ravel().tolist(), fill=fill, width=w)
 
-    def rect(self, box: tuple[float, float, float, float], outline, width: float = 1.0) -> None:
-        self.draw.rectangle(tuple(v * SUPERSAMPLE for v in box), outline=outline, width=round(width * SUPERSAMPLE))
+    def rect(self, box: tuple[float, float, float, float], outline, width: float = 1.0, fill=None) -> None:
+        self.draw.rectangle(tuple(v * SUPERSAMPLE for v in box), outline=outline, width=round(width * SUPERSAMPLE),
+                            fill=fill)
 
     def png(self) -> bytes:
         page = self.img.reduce(SUPERSAMPLE)
@@ -239,4 +240,51 @@ def compare_png(tr: CompareTrace) -> bytes:
     span = "the window's start" if tr.kind == "open loop" else "the log's first row"
     page.text((0.5 * (_LEFT + PAGE_SIZE[0] - _RIGHT), PAGE_SIZE[1] - 8),
               f"time from {span} [s] (t = {tr.start_s:g} s in the log)", size=13, anchor="md")
+    return page.png()
+
+
+#: the fault matrix's cell colours by verdict (RGB): held green, degraded amber, lost red, no effect grey
+VERDICT_RGB = {"held": (120, 190, 120), "degraded": (240, 190, 90), "lost": (215, 80, 70), "no-effect": (170, 170, 170)}
+#: a held or degraded cell fades toward white as its peak error falls below this [deg]
+_FULL_SHADE_DEG = 10.0
+
+
+def fault_matrix_png(rows: list[dict]) -> bytes:
+    """The fault matrix as a heat map (PNG bytes): a row per fault and severity, a column per
+    controller, each cell coloured by its verdict (a held or degraded cell the paler the smaller
+    its peak error) and labelled as faults.md labels it."""
+    from quad3dof.scenarios.faultmatrix import cell_text  # the matrix's own cell label
+
+    ctl = list(dict.fromkeys(r["controller"] for r in rows))
+    keys = list(dict.fromkeys((r["kind"], r["level"]) for r in rows))
+    by = {(r["controller"], r["kind"], r["level"]): r for r in rows}
+    label_w, cell_w, row_h, top, legend_h = 250, 118, 22, 58, 46
+    size = (label_w + cell_w * len(ctl) + 20, top + row_h * len(keys) + legend_h)
+    page = _Page(size)
+    page.text((12, 12), "Fault matrix: verdict per fault, severity and controller (peak error [deg] / recovery [s], "
+              "L: lost, seconds after the fault start)", size=15)
+    for j, c in enumerate(ctl):
+        page.text((label_w + (j + 0.5) * cell_w, top - 8), c, size=13, anchor="md")
+    for i, (kind, level) in enumerate(keys):
+        y = top + i * row_h
+        page.text((label_w - 8, y + row_h / 2), "no fault" if kind == "none" else f"{kind} {level}", size=12,
+                  anchor="rm")
+        for j, c in enumerate(ctl):
+            r = by.get((c, kind, level))
+            box = (label_w + j * cell_w, y, label_w + (j + 1) * cell_w, y + row_h)
+            if r is None:
+                page.rect(box, _GRID)
+                continue
+            rgb = VERDICT_RGB[r["verdict"]]
+            if r["verdict"] in ("held", "degraded") and r["peak_deg"] is not None:
+                pale = 0.65 * (1.0 - min(r["peak_deg"], _FULL_SHADE_DEG) / _FULL_SHADE_DEG)
+                rgb = tuple(int(round(v + (255 - v) * pale)) for v in rgb)
+            page.rect(box, _WHITE, 1.0, fill=rgb)
+            page.text(((box[0] + box[2]) / 2, y + row_h / 2), cell_text(r).replace("**", ""), size=12, anchor="mm")
+    y = size[1] - legend_h + 16
+    x = float(label_w)
+    for verdict, rgb in VERDICT_RGB.items():
+        page.rect((x, y, x + 16, y + 14), _FRAME, 1.0, fill=rgb)
+        x += 22 + page.text((x + 22, y + 7), verdict, size=13, anchor="lm") + 18
+    page.text((x + 10, y + 7), "(held and degraded paler for smaller peak errors)", size=12, fill=_MUTED, anchor="lm")
     return page.png()

@@ -45,13 +45,16 @@ MAIN_CONTROLLERS = ("lqir-dg", "lqir", "lqr", "pid", "adrc", "dobc")
 BASE_SCENARIO = "regulation"
 
 #: per kind: the target, and (severity, duration_s) of the low, medium and high levels.  The rotor
-#: levels are set against the identified rig's trim on the regulation scenario (`nominal`, hover
-#: 3500 rpm; lqir-dg at rest commands 3776 / 3714 / 3134 / 3336 rpm): rotor 1 stuck 76 rpm under its
-#: trim, at hover, 776 rpm under it; an ESC range of hover +- 350 / 330 / 300 rpm, about the 366 rpm
-#: rotor 3 needs below hover (a wider range never binds at rest: the fault would have no effect)
+#: levels are set against the identified rig's trim on the regulation scenario while the faults act
+#: (`nominal`, hover 3500 rpm, 10-15 s): rotor 1's command there is 3858-4098 rpm over the six
+#: controllers (lqr lowest, lqir highest), so rotor 1 stuck at 3800 rpm is just under every trim, at
+#: hover and at 3000 rpm far under it; the largest command offset from hover is 372 rpm for lqr and
+#: 433-627 rpm for the others, so an ESC range of hover +- 350 / 330 / 300 rpm binds for every one
+#: (a wider range leaves lqr's and pid's runs alone: the fault would have no effect).
+#: tests/test_faults.py::test_the_rotor_levels_follow_the_rigs_trim holds them to the trims.
 MATRIX: dict[str, tuple[dict, tuple[tuple[float, float], ...]]] = {
     "rotor-thrust-loss": ({"rotor": 1}, ((0.1, 5.0), (0.3, 5.0), (1.0, 5.0))),
-    "rotor-stuck": ({"rotor": 1}, ((3700.0, 5.0), (3500.0, 5.0), (3000.0, 5.0))),
+    "rotor-stuck": ({"rotor": 1}, ((3800.0, 5.0), (3500.0, 5.0), (3000.0, 5.0))),
     "rotor-saturation": ({}, ((350.0, 5.0), (330.0, 5.0), (300.0, 5.0))),
     "latency": ({}, ((1, 5.0), (3, 5.0), (8, 5.0))),
     "jitter": ({}, ((1, 5.0), (3, 5.0), (8, 5.0))),
@@ -282,7 +285,7 @@ def to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def _cell_text(r: dict) -> str:
+def cell_text(r: dict) -> str:
     """A matrix cell as the legend (and docs/faults.md) reads it: "H 1.3 / 2.6" (held, peak
     error [deg] / recovery time [s], "-" when not back), "D ..." (degraded, same), "**L** +0.4"
     (lost, seconds after the fault start) or "NO EFFECT"."""
@@ -319,7 +322,7 @@ def markdown(rows: list[dict], duration_s: float, seed: int) -> str:
         else:
             target = f" rotor {r0['rotor']}" if r0["rotor"] else f" {r0['axis']}" if r0["axis"] else ""
             sev = f"{level}: {r0['severity']:g}{target}, {r0['fault_duration_s']:g} s"
-        cells_ = [_cell_text(by[(c, kind, level)]) if (c, kind, level) in by else "" for c in ctl]
+        cells_ = [cell_text(by[(c, kind, level)]) if (c, kind, level) in by else "" for c in ctl]
         lines.append(f"| {'no fault' if kind == 'none' else kind} | {sev} | " + " | ".join(cells_) + " |")
     lines += ["", "| controller | held | degraded | lost | no effect | lost on |", "|---|---|---|---|---|---|"]
     for c in ctl:

@@ -424,3 +424,28 @@ def test_the_matrix_covers_every_fault_kind():
     from quad3dof.scenarios import faultmatrix
 
     assert set(faultmatrix.MATRIX) == set(faults.KIND_NAMES)
+
+
+def test_the_rotor_levels_follow_the_rigs_trim(tmp_path):
+    """While the faults act (10-15 s of the base scenario, no fault), rotor-stuck's low level sits
+    under rotor 1's command and every rotor-saturation level binds, for each main controller: a
+    regenerated models/rig.toml that moves the trims fails here, not as NO EFFECT in the matrix."""
+    import numpy as np
+
+    from quad3dof.cli import main
+    from quad3dof.scenarios import faultmatrix
+    from quad3dof.twin import logio
+
+    hover = 3500.0
+    stuck = [s for s, _ in faultmatrix.MATRIX["rotor-stuck"][1]]
+    sat = [s for s, _ in faultmatrix.MATRIX["rotor-saturation"][1]]
+    end = faultmatrix.FAULT_START_S + 5.0
+    for c in faultmatrix.MAIN_CONTROLLERS:
+        out = tmp_path / c
+        assert main(["run", faultmatrix.BASE_SCENARIO, "--controller", c, "--duration", str(end), "--no-record",
+                     "--out", str(out)]) in (0, 1)
+        log = logio.read_csv(out / f"{faultmatrix.BASE_SCENARIO}.csv")
+        during = np.asarray(log.omega_rpm)[np.asarray(log.t_s) >= faultmatrix.FAULT_START_S]
+        trim1 = float(during[:, 0].mean())
+        assert 0 < trim1 - stuck[0] < 400 and stuck[1] == hover, (c, trim1, stuck)
+        assert float(np.abs(during - hover).max()) > sat[0] > sat[1] > sat[2], (c, sat)
