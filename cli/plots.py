@@ -275,7 +275,7 @@ def fault_matrix_png(rows: list[dict]) -> bytes:
             if r is None:
                 page.rect(box, _GRID)
                 continue
-            rgb = VERDICT_RGB[r["verdict"]]
+            rgb: tuple[int, ...] = VERDICT_RGB[r["verdict"]]
             if r["verdict"] in ("held", "degraded") and r["peak_deg"] is not None:
                 pale = 0.65 * (1.0 - min(r["peak_deg"], _FULL_SHADE_DEG) / _FULL_SHADE_DEG)
                 rgb = tuple(int(round(v + (255 - v) * pale)) for v in rgb)

@@ -419,16 +419,39 @@ CHATTER_SHARE = 0.15
 CHATTER_ALPHA = 70
 
 
-def _rotor_rgba(rgb, values: np.ndarray) -> tuple[int, ...]:
-    """A rotor's colour, faint when its command chatters (a bang-bang or saturating chain):
-    drawn opaque, such a line fills its band and hides the other rotors."""
+#: a chattering command is also drawn as its running mean over this long [s]
+CHATTER_MEAN_S = 0.5
+
+
+def _chatters(values: np.ndarray) -> bool:
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if len(v) < 3:
-        return tuple(rgb)
+        return False
     span = float(np.percentile(v, 95) - np.percentile(v, 5))
-    chatters = span > 0 and float(np.mean(np.abs(np.diff(v)))) > CHATTER_SHARE * span
-    return (*rgb, CHATTER_ALPHA) if chatters else tuple(rgb)
+    return span > 0 and float(np.mean(np.abs(np.diff(v)))) > CHATTER_SHARE * span
+
+
+def _rotor_rgba(rgb, values: np.ndarray) -> tuple[int, ...]:
+    """A rotor's colour, faint when its command chatters (a bang-bang or saturating chain):
+    drawn opaque, such a line fills its band and hides the other rotors."""
+    return (*rgb, CHATTER_ALPHA) if _chatters(values) else tuple(rgb)
+
+
+def _rotor_series(rec: rr.RecordingStream, path: str, times: rr.TimeColumn, t_s: np.ndarray, values: np.ndarray,
+                  rgb, width: float, name: str) -> None:
+    """A rotor command; when it chatters, drawn faint, with its running mean (PATH_mean) wide on
+    top, so that each rotor's level stays readable beside the others."""
+    _series_style(rec, path, _rotor_rgba(rgb, values), width, name)
+    _scalars(rec, path, times, values)
+    if _chatters(values) and len(t_s) > 2:
+        n = max(1, int(round(CHATTER_MEAN_S / float(np.median(np.diff(t_s))))))
+        v = np.nan_to_num(np.asarray(values, dtype=float), nan=0.0)
+        csum = np.concatenate([[0.0], np.cumsum(v)])
+        lo = np.maximum(np.arange(len(v)) - n + 1, 0)
+        mean = (csum[np.arange(len(v)) + 1] - csum[lo]) / (np.arange(len(v)) + 1 - lo)
+        _series_style(rec, f"{path}_mean", tuple(rgb), width + 1.0, f"{name} ({CHATTER_MEAN_S:g} s mean)")
+        _scalars(rec, f"{path}_mean", times, mean)
 
 
 def _time_axis(t_s: np.ndarray) -> rrb.TimeAxis:
@@ -465,27 +488,28 @@ def _compare_log(rec: rr.RecordingStream, m: mujoco.MjModel, stem: str, tr,
                  if axis in tr.fit_percent and axis in tr.rmse_deg else "")
         plots.append(rrb.TimeSeriesView(origin=f"{root}/angles", contents=[log_path, model_path],
                                         name=f"{axis} [deg]: log (black), {which} (colour){score}",
-                                        axis_x=_time_axis(tr.t_s)))
+                                        axis_x=_time_axis(tr.t_s), plot_legend=rrb.PlotLegend(visible=False)))
     for i in range(4):
         if tr.model_rotor_rpm is None:  # open loop: the log's commands drive the model too
             if tr.log_rotor_rpm is not None:
-                path = f"{root}/rotors/omega{i + 1}_cmd_rpm"
-                _series_style(rec, path, _rotor_rgba(ROTOR_RGB[i], tr.log_rotor_rpm[:, i]), 1.5, f"rotor {i + 1}")
-                _scalars(rec, path, times, tr.log_rotor_rpm[:, i])
+                _rotor_series(rec, f"{root}/rotors/omega{i + 1}_cmd_rpm", times, tr.t_s, tr.log_rotor_rpm[:, i],
+                              ROTOR_RGB[i], 1.5, f"rotor {i + 1}")
             continue
-        path = f"{root}/rotors/omega{i + 1}_{which}_rpm"
-        _series_style(rec, path, _rotor_rgba(ROTOR_RGB[i], tr.model_rotor_rpm[:, i]), 1.5, f"rotor {i + 1} {which}")
-        _scalars(rec, path, times, tr.model_rotor_rpm[:, i])
-        if tr.log_rotor_rpm is not None:
-            path = f"{root}/rotors/omega{i + 1}_log_rpm"
-            _series_style(rec, path, _rotor_rgba(LOG_ROTOR_RGB[i], tr.log_rotor_rpm[:, i]), 1.0,
-                          f"rotor {i + 1} log")  # thin: a log is noisy
-            _scalars(rec, path, times, tr.log_rotor_rpm[:, i])
+        _rotor_series(rec, f"{root}/rotors/omega{i + 1}_{which}_rpm", times, tr.t_s, tr.model_rotor_rpm[:, i],
+                      ROTOR_RGB[i], 1.5, f"rotor {i + 1} {which}")
+        if tr.log_rotor_rpm is not None:  # thin: a log is noisy
+            _rotor_series(rec, f"{root}/rotors/omega{i + 1}_log_rpm", times, tr.t_s, tr.log_rotor_rpm[:, i],
+                          LOG_ROTOR_RGB[i], 1.0, f"rotor {i + 1} log")
+    colours = ", ".join(f"{i + 1} {c}" for i, c in enumerate(ROTOR_COLOUR))
     rotors = ("the log's, replayed" if tr.model_rotor_rpm is None else
               f"{which} (colour)" + (", log (grey)" if tr.log_rotor_rpm is not None else ", none in the log"))
-    plots.append(rrb.TimeSeriesView(origin=f"{root}/error", name=f"{which} - log [deg]", axis_x=_time_axis(tr.t_s)))
-    plots.append(rrb.TimeSeriesView(origin=f"{root}/rotors", name=f"rotor commands [rpm]: {rotors}",
-                                    axis_x=_time_axis(tr.t_s)))
+    quiet = rrb.PlotLegend(visible=False)  # the titles name the lines: no legend over the data
+    axes = ", ".join(f"{a} {AXIS_COLOUR[a]}" for a in AXES if a in tr.free)
+    plots.append(rrb.TimeSeriesView(origin=f"{root}/error", name=f"{which} - log [deg]: {axes}",
+                                    axis_x=_time_axis(tr.t_s), plot_legend=quiet))
+    plots.append(rrb.TimeSeriesView(origin=f"{root}/rotors", name=f"rotor commands [rpm]: {colours}; {rotors}; "
+                                    f"chattering: faint, with a {CHATTER_MEAN_S:g} s mean", axis_x=_time_axis(tr.t_s),
+                                    plot_legend=quiet))
     _compare_rig(rec, m, f"{root}/rig", times, tr.model_rad, body_meshes[0])
     _compare_rig(rec, m, f"{root}/log_rig", times, tr.log_rad, body_meshes[1])
     status = f", {tr.status}" if tr.status else ""

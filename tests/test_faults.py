@@ -308,9 +308,17 @@ def test_faults_command_same_bytes_for_any_jobs_and_bad_options_exit_2(tmp_path,
     args = ["faults", "--controller", "lqir", "--fault", "ahrs-frozen", "--fault", "latency", "--severity", "high"]
     assert main(args + ["--out", str(tmp_path / "a")]) == 0
     assert main(args + ["--jobs", "2", "--out", str(tmp_path / "b")]) == 0
-    for name in ("faults.csv", "faults.json", "faults.md"):
+    for name in ("faults.csv", "faults.json", "faults.md", "faults.png"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     import json
+
+    from PIL import Image
+
+    from quad3dof.cli.plots import VERDICT_RGB
+
+    with Image.open(tmp_path / "a" / "faults.png") as img:  # the heat map: a lost cell is drawn red
+        pixels = {img.getpixel((x, y)) for x in range(0, img.width, 7) for y in range(0, img.height, 7)}
+    assert VERDICT_RGB["lost"] in pixels
 
     cells = json.loads((tmp_path / "a" / "faults.json").read_text())["cells"]
     assert [(c["kind"], c["verdict"]) for c in cells] == [("none", "held"), ("ahrs-frozen", "lost"),
