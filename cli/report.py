@@ -45,8 +45,9 @@ def _window_plot(w: Window, predicted: np.ndarray, fit_percent: dict[str, float]
     for ax, j in zip(axes[:, 0], free):
         axis = AXES[j]
         ax.plot(t, np.degrees(w.log.attitude[w.start:w.stop, j]), color="black", lw=2.2, label="log")
+        fit_pc = fit_percent.get(axis, math.nan)
         ax.plot(t, np.degrees(predicted[:, j]), color=AXIS_COLOURS[axis], lw=1.6,
-                label=f"twin ({fit_percent.get(axis, math.nan):.0f} %)")
+                label=f"twin ({fit_pc:.0f} %)" if math.isfinite(fit_pc) else "twin (no fit: the log is flat)")
         ax.set_ylabel(f"{axis} [deg]", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=9, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
@@ -103,8 +104,7 @@ def write(path, result: fit.Identification, skipped: Sequence[tuple[str, str]], 
         figs = "".join(
             f"<figure><img alt='{html.escape(w.log.source)}' src='{_window_plot(w, q, s.fit_percent)}'>"
             f"<figcaption>{html.escape(w.log.source.split(': ')[-1])} ({w.family}, ended by {w.ended_by})"
-            f"</figcaption></figure>" for w, q, s in zip(ws, preds, scored)
-            if all(math.isfinite(v) for v in s.fit_percent.values()))
+            f"</figcaption></figure>" for w, q, s in zip(ws, preds, scored))
         parts.append(f"<h2>{label}: the log (black) against the twin's replay</h2><div class='grid'>{figs}</div>")
     if skipped:
         parts.append("<h3>Logs left out</h3><ul>" + "".join(
