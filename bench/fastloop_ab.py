@@ -33,7 +33,7 @@ from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios import loader
 from quad3dof.tuning import fastdesign, fastloop, tune
 from quad3dof.twin import loop, metrics, model
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
 ROOT = Path(__file__).resolve().parent.parent

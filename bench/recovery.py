@@ -31,7 +31,8 @@ import numpy as np
 
 from quad3dof.identification import fit, windows, workflow
 from quad3dof.identification import logs as logs_lib
-from quad3dof.twin import calibration, model, tomlfile
+from quad3dof.core import tomlfile
+from quad3dof.twin import calibration, model
 from quad3dof.twin.calibration import RigParameters
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))

@@ -49,7 +49,7 @@ import numpy as np
 
 from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.scenarios import loader, runner
-from quad3dof.twin import outputs
+from quad3dof.core import outputs
 from quad3dof.twin.units import DEG_PER_RAD
 
 #: bytes per tick that simulate() preallocates, and the part of it written tick by tick

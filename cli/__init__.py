@@ -21,7 +21,7 @@ from quad3dof import __version__, scenarios
 from quad3dof.cli.common import (EXIT_BAD_INPUT, Parser, as_option, existing_file, finite_float, integer, seed)
 from quad3dof.control import registry
 from quad3dof.twin import faultkinds, variants
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 #: library fields set by options common to several commands
 COMMON_FIELDS = {"rate_hz": "--rate", "duration_s": "--duration", "controller": "--controller", "preset": "--preset",

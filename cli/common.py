@@ -16,7 +16,7 @@ from importlib import metadata
 from pathlib import Path
 
 from quad3dof import __version__
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 #: runs at least this long [s, simulated] say on stderr that they started and how to stop them

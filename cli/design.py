@@ -10,7 +10,7 @@ import numpy as np
 from quad3dof.cli.common import EXIT_OK
 from quad3dof.control import designs
 from quad3dof.twin import linear, model
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import TABLE10
 
 

@@ -10,7 +10,7 @@ from quad3dof.embedded import chain as chainlib, package
 from quad3dof.identification import rigfile
 from quad3dof.tuning import tune
 from quad3dof.twin import calibration, model
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
 

@@ -10,7 +10,7 @@ from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
 from quad3dof.cli.interrupt import StopRequest
 from quad3dof.cli.progress import Progress
 from quad3dof.scenarios import executors, faultmatrix
-from quad3dof.twin import outputs
+from quad3dof.core import outputs
 
 DEFAULT_OUT = Path("runs") / "fault-matrix"  # not runs/faults/: that is `quad3dof run faults`'s folder
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from quad3dof.cli import plots, progress, recording, report, traces
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
 from quad3dof.identification import fit, manifest, rigfile, scores, workflow
-from quad3dof.twin import outputs, tomlfile
-from quad3dof.twin.errors import InputError
+from quad3dof.core import outputs, tomlfile
+from quad3dof.core.errors import InputError
 
 #: the shared real-rig manifest beside a checkout (shared/ next to the repository)
 REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent.parent / "shared" / "rig-data" / "manifest.toml"

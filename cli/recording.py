@@ -48,10 +48,10 @@ from scipy.spatial.transform import Rotation
 
 from quad3dof.cli.traces import AXIS_COLOUR, AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_COLOUR, ROTOR_RGB
 from quad3dof.twin import meshes
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.loop import RECORDED_BODIES, LiveRows, Trajectory
 from quad3dof.twin.model import AXES, Rig, build as build_rig
-from quad3dof.twin.outputs import atomic_path
+from quad3dof.core.outputs import atomic_path
 from quad3dof.twin.units import DEG_PER_RAD, wxyz_to_xyzw
 
 TIMELINE = "sim_time"

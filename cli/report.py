@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 
 from quad3dof.identification import fit, replay, rigfile, scores  # noqa: E402
 from quad3dof.identification.windows import Window  # noqa: E402
-from quad3dof.twin import outputs  # noqa: E402
+from quad3dof.core import outputs  # noqa: E402
 from quad3dof.twin.variants import AXES  # noqa: E402
 
 AXIS_COLOURS = {"roll": "#d62728", "pitch": "#2ca02c", "yaw": "#1f77b4"}

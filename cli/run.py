@@ -16,8 +16,9 @@ from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, LONG_RUN_S, check_out, ver
 from quad3dof.cli.interrupt import StopRequest
 from quad3dof.cli.progress import Progress
 from quad3dof.scenarios import comparison, executors, loader, replay as replay_lib, runner
-from quad3dof.twin import calibration, logio, outputs
-from quad3dof.twin.errors import InputError
+from quad3dof.core import outputs
+from quad3dof.twin import calibration, logio
+from quad3dof.core.errors import InputError
 
 
 def _plan_changes(args) -> dict:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.model import AXES
 
 #: a log's name in a file name: these characters only (others become "_")

@@ -14,7 +14,7 @@ from quad3dof.cli.interrupt import StopRequest
 from quad3dof.cli.progress import Progress
 from quad3dof.scenarios import executors
 from quad3dof.tuning import tune as tune_lib
-from quad3dof.twin import tomlfile
+from quad3dof.core import tomlfile
 
 
 def tune(args) -> int:

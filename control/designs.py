@@ -30,11 +30,11 @@ from quad3dof.control import registry
 from quad3dof.control.pid import Pid, PidGains
 from quad3dof.control.registry import GAMMA_SOURCES, INPUT_UNITS, PRESETS
 from quad3dof.twin import variants
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import TABLE10, Gamma
 from quad3dof.twin.linear import hover_physics, rig_gamma
 from quad3dof.twin.model import Rig, build
-from quad3dof.twin.outputs import json_ready
+from quad3dof.core.outputs import json_ready
 
 
 class InfeasibleWeights(InputError):

@@ -14,7 +14,7 @@ import importlib
 import math
 from collections.abc import Callable
 
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.variants import steps_per_tick
 
 PRESETS = ("twin", "paper")

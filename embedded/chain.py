@@ -22,7 +22,7 @@ from quad3dof.control.adrc import Adrc
 from quad3dof.control.dobc import Dobc
 from quad3dof.control.feedback import MimoFeedback, StateFeedback
 from quad3dof.control.pid import Pid
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.units import RPM_PER_RAD_S
 from quad3dof.twin.variants import AXES

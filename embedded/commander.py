@@ -13,7 +13,7 @@ from quad3dof.control.designs import Design
 from quad3dof.embedded import chain as chainlib, pil, toolchain
 from quad3dof.embedded.pil import PilCommander
 from quad3dof.embedded.sil import SilCommander
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
 IMPLS = ("python", "sil", "pil")

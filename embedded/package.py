@@ -21,7 +21,7 @@ from pathlib import Path
 
 from quad3dof.embedded import codegen, pil, sil, toolchain
 from quad3dof.embedded.chain import Chain
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 TARGETS = ("atmega2560", "host")
 SKETCH = "quad3dof"

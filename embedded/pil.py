@@ -26,7 +26,7 @@ import numpy as np
 from quad3dof.embedded import codegen, toolchain
 from quad3dof.embedded.chain import Chain
 from quad3dof.embedded.reference import StepOutput
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 MCU = "atmega2560"
 F_CPU_HZ = 16_000_000  # the Mega2560's crystal [Hz]

@@ -31,7 +31,7 @@ from quad3dof.embedded.commander import compiled
 from quad3dof.embedded.pil import PilCommander
 from quad3dof.embedded.reference import StepOutput
 from quad3dof.embedded.sil import SilCommander
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 
 class RigSettings(Protocol):

@@ -11,7 +11,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 #: the Debian packages of the whole toolchain (the README's install line)
 DEBIAN_PACKAGES = ("gcc-avr", "avr-libc", "simavr", "libsimavr-dev")

@@ -27,7 +27,7 @@ from quad3dof.identification.scores import LogScore
 from quad3dof.twin import calibration, kinematics, loop, model
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.calibration import Calibration
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.logio import Log
 from quad3dof.twin.model import AXES
 from quad3dof.twin.schedule import Setpoint

@@ -35,7 +35,7 @@ from quad3dof.identification import regression, replay, terms as T, windows as W
 from quad3dof.identification.scores import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.twin.calibration import RigParameters
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import Gamma
 
 #: the physics step of the fit's replays (and of the identified twin) [s]

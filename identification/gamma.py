@@ -30,7 +30,7 @@ from quad3dof.identification.scores import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.twin import calibration, kinematics, linear, model
 from quad3dof.twin.calibration import RigParameters
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 
 #: the reduced model's fixed input gains (Table 1): b [N s^2/rad^2], d [N m s^2/rad^2], d_cg [m]

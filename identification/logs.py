@@ -22,7 +22,7 @@ import scipy.io
 
 from quad3dof.twin import kinematics, logio
 from quad3dof.twin.logio import Log
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import RPM_PER_RAD_S
 

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from quad3dof.identification import logs
-from quad3dof.twin import tomlfile
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core import tomlfile
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.model import AXES
 
 ENTRY_KEYS = {"file", "origin", "kind", "experiment", "free", "sample_time_s", "time_scale_note",

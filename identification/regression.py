@@ -31,7 +31,7 @@ from quad3dof.identification import replay, terms as T
 from quad3dof.identification.windows import Window
 from quad3dof.twin import kinematics, model, rotors
 from quad3dof.twin.calibration import CCW_ROTORS, RigParameters
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.units import RAD_S_PER_RPM
 from quad3dof.twin.variants import AXES
 

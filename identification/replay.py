@@ -32,7 +32,7 @@ import numpy as np
 from quad3dof.identification.windows import Window
 from quad3dof.twin import calibration, model, rotors
 from quad3dof.twin.calibration import RigParameters
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.units import RAD_S_PER_RPM
 from quad3dof.twin.variants import AXES
 

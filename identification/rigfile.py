@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from quad3dof.identification import fit, gamma as gamma_lib, scores, terms as T, windows
-from quad3dof.twin import calibration, tomlfile
-from quad3dof.twin.errors import InputError
+from quad3dof.core import tomlfile
+from quad3dof.twin import calibration
+from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 
 

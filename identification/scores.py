@@ -18,7 +18,7 @@ import numpy as np
 from quad3dof.identification.windows import Window
 from quad3dof.twin.logio import Log
 from quad3dof.twin.variants import AXES
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 #: an axis whose logged angle moves at least this far in its window is scored by its NRMSE fit, the
 #: others by RMSE [deg] (reference-fit.md: "axes that move less than about 10 deg")

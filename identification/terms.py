@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from quad3dof.twin.calibration import FRAME_MASS_KG, RigParameters
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,7 +12,7 @@ from quad3dof.identification import compare as compare_lib
 from quad3dof.identification import fit, gamma, logs as logs_lib, manifest, windows
 from quad3dof.identification.logs import Log
 from quad3dof.twin import calibration, variants
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 #: the shared rig's 3-DoF open-loop runs, held out by default (reference-fit.md's split)
 VALIDATE_DEFAULT = "*OpenLoop/3DOF/*"

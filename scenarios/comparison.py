@@ -20,7 +20,7 @@ import numpy as np
 
 from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.scenarios import batch, loader, runner
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.model import MODEL_PATH, Perturbation
 
 

@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol, Self
 
 from quad3dof import __version__
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 #: how long a command waits for a scheduler to answer at start, its handshake included [s]
 CONNECT_TIMEOUT_S = 5.0
@@ -159,7 +159,7 @@ def package_digest() -> str:
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent  # the package root (the repository in an editable install)
-    rooms = ("", "twin", "control", "identification", "scenarios", "tuning", "cli", "models", "embedded")
+    rooms = ("", "core", "twin", "control", "identification", "scenarios", "tuning", "cli", "models", "embedded")
     digest = hashlib.sha256()
     for room in rooms:
         for f in sorted(p for p in (root / room).glob("*") if p.suffix in (".py", ".xml", ".toml", ".c", ".ino")

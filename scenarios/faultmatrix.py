@@ -31,7 +31,7 @@ from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios import batch, loader
 from quad3dof.twin import faults as faultlib
 from quad3dof.twin import loop, metrics, model
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
 FAULT_START_S = 10.0

@@ -15,8 +15,8 @@ from quad3dof import scenarios
 from quad3dof.control.registry import NAMES as CONTROLLERS
 from quad3dof.twin.ahrs import RATE_KINDS, AhrsConfig
 from quad3dof.twin import faults as faultlib
-from quad3dof.twin import tomlfile
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core import tomlfile
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.loop import RunPlan
 from quad3dof.twin.metrics import Metrics
 from quad3dof.twin.model import VARIANT_NAMES

@@ -11,7 +11,7 @@ import numpy as np
 from quad3dof.control import registry
 from quad3dof.twin import logio, loop, model
 from quad3dof.twin.ahrs import AhrsConfig
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.model import AXES, MODEL_PATH, Rig
 from quad3dof.twin.units import DEG_PER_RAD
 

@@ -15,7 +15,7 @@ from quad3dof.control import designs
 from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios.loader import Scenario
 from quad3dof.twin import loop, metrics, model
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 from quad3dof.twin.calibration import Calibration
 from quad3dof.twin.model import MODEL_PATH, Rig

@@ -22,7 +22,7 @@ import pytest
 import scipy.io
 
 from quad3dof.cli import main
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from support import REPO, SHARED
 
 if not SHARED.is_dir():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from quad3dof.twin import calibration, model
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 
 def _pivot_inertia(spec) -> np.ndarray:

@@ -21,7 +21,7 @@ import pytest
 
 from quad3dof.cli import main
 from quad3dof.scenarios import executors
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 HAVE_DASK = find_spec("distributed") is not None
 needs_dask = pytest.mark.skipif(not HAVE_DASK, reason="the Dask extra is not installed (pip install "

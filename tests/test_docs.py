@@ -91,9 +91,14 @@ def test_the_architecture_page_lists_every_module_in_its_room():
     """docs/architecture.md names every module of every room, in that room's section."""
     import re
 
+    import tomllib
+
     text = (REPO / "docs" / "architecture.md").read_text()
+    packages = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    rooms = [p.split(".")[1] for p in packages if p.count(".") == 1 and p != "quad3dof.models"]
+    assert "core" in rooms and "cli" in rooms, rooms
     missing = []
-    for room in ("twin", "control", "scenarios", "embedded", "identification", "tuning", "cli"):
+    for room in rooms:
         m = re.search(rf"^### `{room}/`.*?(?=^### |^## )", text, re.S | re.M)
         assert m, f"no section for {room}/"
         named = set(re.findall(r"`([a-z_]+)`", m.group(0)))

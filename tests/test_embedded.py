@@ -18,7 +18,7 @@ from quad3dof.control.base import TorqueCommander
 from quad3dof.embedded import chain as chainlib, codegen, package, sil
 from quad3dof.embedded.reference import Float32Chain
 from quad3dof.scenarios import loader, runner
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 from support import needs_pil, same_step
 

@@ -19,7 +19,7 @@ from quad3dof.control.base import TorqueCommander
 from quad3dof.scenarios import loader
 from quad3dof.twin import faults, linear, loop
 from quad3dof.twin.ahrs import AhrsConfig
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.faults import Fault
 from quad3dof.twin.mixer import Mixer
 

@@ -103,6 +103,7 @@ def synthetic_rig(tmp_path_factory):
     return folder, truth, held, err.getvalue()
 
 
+@pytest.mark.slow  # 23 s: a whole default identification of a synthetic rig (CI runs the slow tests too)
 def test_default_identify_predicts_a_random_rigs_held_out_runs(synthetic_rig, capsys):
     """From generic priors, the default identify's twin predicts the rig's held-out 3-DoF runs
     (scored whole, from their start) at 90 % NRMSE fit or more on every axis."""
@@ -115,12 +116,13 @@ def test_default_identify_predicts_a_random_rigs_held_out_runs(synthetic_rig, ca
     assert len(fits) == 6 and min(fits) >= 90.0, fits
 
 
+@pytest.mark.slow  # shares the identification above
 def test_default_identify_recovers_the_rigs_terms(synthetic_rig):
     """The terms the windows inform come back within their printed 95 % intervals (Gauss-Newton on
     the empirical-Bayes error scale) or within 10 % of the truth on the anchored scale; the thrust
     exponent within 0.15 and the lag within 10 ms."""
     folder, truth, _, _ = synthetic_rig
-    from quad3dof.twin import tomlfile
+    from quad3dof.core import tomlfile
 
     doc = tomlfile.read(folder / "fit.toml", "rig file")
     xt = dict(zip(T.NAMES, _truth_terms(truth)))

@@ -1,4 +1,4 @@
-"""The rooms' layers point one way: twin < control < scenarios, embedded < identification, tuning < cli.
+"""The rooms' layers point one way: core < twin < control < scenarios, embedded < identification, tuning < cli.
 
 Every import of a quad3dof module in the package's files is read with `ast` (top-level and
 inside functions alike); a module may import its own room and the rooms below it only.
@@ -10,7 +10,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-RANK = {"twin": 0, "control": 1, "scenarios": 2, "embedded": 2, "identification": 3, "tuning": 3, "cli": 4}
+RANK = {"core": -1, "twin": 0, "control": 1, "scenarios": 2, "embedded": 2, "identification": 3, "tuning": 3, "cli": 4}
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:

@@ -9,7 +9,7 @@ import scipy.io
 
 from quad3dof.cli import main
 from quad3dof.identification import compare, logs, manifest, rig_chain, windows
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 from support import SHARED, needs_shared
 

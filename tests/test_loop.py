@@ -11,7 +11,7 @@ from quad3dof.control import designs
 from quad3dof.control.base import TorqueCommander
 from quad3dof.twin import logio, loop
 from quad3dof.twin.ahrs import AhrsConfig
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
 from support import rig

@@ -107,7 +107,7 @@ def test_csv_round_trip(tmp_path):
     assert len(log.t_s) == 100 and log.sample_time_s == pytest.approx(0.02)
     text = (tmp_path / "regulation.csv").read_text()
     again = tmp_path / "again.csv"
-    from quad3dof.twin.outputs import write_text
+    from quad3dof.core.outputs import write_text
     write_text(again, text)
     assert logio.read_csv(again).attitude.tolist() == log.attitude.tolist()
     assert abs(np.degrees(log.attitude[0, 0]) - 10.0) < 0.3  # first row: 10 deg roll plus AHRS noise
@@ -209,7 +209,7 @@ def test_replay_of_sample_log_runs(tmp_path):
 
 
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):
-    from quad3dof.twin.outputs import atomic_path
+    from quad3dof.core.outputs import atomic_path
 
     target = tmp_path / "x.csv"
     with pytest.raises(RuntimeError):

@@ -200,7 +200,9 @@ def test_toml_results_carry_versions_their_readers_ignore(tmp_path):
 
     from quad3dof.cli.common import versions
     from quad3dof.identification import rigfile
-    from quad3dof.twin import calibration, tomlfile, variants
+    from quad3dof.core import tomlfile
+
+    from quad3dof.twin import calibration, variants
 
     text = tomlfile.dumps({"versions": versions()})
     assert {"quad3dof", "mujoco", "numpy", "scipy", "python-control"} <= set(tomllib.loads(text)["versions"])

@@ -9,7 +9,7 @@ import pytest
 
 from quad3dof.identification.fit import LogScore
 from quad3dof.identification.scores import MOVING_DEG, MovingScore, moving_score
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 
 def _score(path: str, fit: dict, rmse: dict, travel: dict) -> LogScore:

@@ -129,7 +129,7 @@ def test_what_the_fast_model_lacks_is_refused_and_scenario_errors_are_not_refusa
     base = ["tune", "--controller", "lqir", "--scenario", "faults", "--ants", "2", "--iterations", "1", "--confirm", "0",
             "--no-record", "--out", out]
     assert main([*base, "--simulator", "fast"]) == 2
-    assert "--model: expected twin for scenario 'faults'" in capsys.readouterr().err
+    assert "--simulator: expected twin for scenario 'faults'" in capsys.readouterr().err
     assert main([*base, "--duration", "5"]) == 2
     assert "fault prop-damage" in capsys.readouterr().err and not (tmp_path / "g.toml").exists()
     assert main(base) == 0

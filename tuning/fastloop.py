@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from quad3dof.twin import linear
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.loop import PITCH_LIMIT_DEG, RunPlan, steps_per_tick
 from quad3dof.twin.metrics import SATURATION_FULL_RPM
 from quad3dof.twin.mixer import Mixer

@@ -29,8 +29,9 @@ from quad3dof.control.dobc import DobcGains
 from quad3dof.control.pid import PidGains
 from quad3dof.scenarios import executors, loader, runner
 from quad3dof.tuning import fastdesign, fastloop, tcacs
-from quad3dof.twin import model, tomlfile, variants
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core import tomlfile
+from quad3dof.twin import model, variants
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.metrics import angle_error_rad
 
 COSTS = ("itse", "itae")

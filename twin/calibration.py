@@ -30,8 +30,8 @@ import math
 import mujoco
 import numpy as np
 
-from quad3dof.twin import tomlfile
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core import tomlfile
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.variants import AXES
 
 #: rotors turning counter-clockwise seen from above (conventions.md): 1 and 3

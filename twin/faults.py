@@ -35,7 +35,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from quad3dof.twin.errors import InputError, UnknownKey
+from quad3dof.core.errors import InputError, UnknownKey
 from quad3dof.twin.faultkinds import (ADDED_MASS_ARM_M, BURST_RATE_PER_ANGLE, KIND_NAMES, KINDS,  # noqa: F401
                                       KindInfo)
 from quad3dof.twin.model import AXES, Rig

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from quad3dof.twin import kinematics
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 from quad3dof.twin.loop import Trajectory
 from quad3dof.twin.units import DEG_PER_RAD
 from quad3dof.twin.variants import AXES

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin import rotors
 from quad3dof.twin import faults as faultlib
-from quad3dof.twin.errors import DivergenceError, InputError
+from quad3dof.core.errors import DivergenceError, InputError
 from quad3dof.twin.faults import Fault, FaultEffect
 from quad3dof.twin.model import AXES, Rig
 from quad3dof.twin.schedule import (RotorSpeedStep, Setpoint, TorquePulse, rotor_disturbance_rpm,

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from quad3dof.twin import calibration, variants
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 MODEL_PATH = variants.MODEL_PATH
 

@@ -12,7 +12,7 @@ import math
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
-from quad3dof.twin.errors import InputError
+from quad3dof.core.errors import InputError
 
 #: the shipped MJCF of the rig (the single source of truth of its numbers)
 MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "quad3dof.xml"

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import tomli_w
 
-from quad3dof.twin import outputs
-from quad3dof.twin.errors import InputError
+from quad3dof.core import outputs
+from quad3dof.core.errors import InputError
 
 
 def read(path: Path | str, what: str) -> dict:
