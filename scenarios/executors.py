@@ -159,7 +159,8 @@ def package_digest() -> str:
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent  # the package root (the repository in an editable install)
-    rooms = ("", "core", "twin", "control", "identification", "scenarios", "tuning", "cli", "models", "embedded")
+    rooms = ("", "core", "twin", "control", "identification", "scenarios", "tuning", "cli", "cli/recording", "models",
+             "embedded")
     digest = hashlib.sha256()
     for room in rooms:
         for f in sorted(p for p in (root / room).glob("*") if p.suffix in (".py", ".xml", ".toml", ".c", ".ino")

@@ -81,10 +81,10 @@ def _hue_gap(a: float, b: float) -> float:
 
 def test_a_run_recording_draws_one_colour_per_axis(tmp_path):
     """True, AHRS and reference of an axis share its hue (the AHRS lighter, the reference darker);
-    the three axes differ; a chattering rotor command is drawn faint (cli/recording.py)."""
+    the three axes differ; a chattering rotor command is drawn faint (cli/recording/layout.py)."""
     import colorsys
 
-    from quad3dof.cli import recording
+    from quad3dof.cli.recording import layout
 
     assert _run(tmp_path, "--duration", "0.2") == 1
     rrd = tmp_path / "regulation.rrd"
@@ -97,8 +97,8 @@ def test_a_run_recording_draws_one_colour_per_axis(tmp_path):
         hues[axis] = h[0][0]
     assert min(_hue_gap(a, b) for a, b in itertools.combinations(hues.values(), 2)) > 0.1, hues
     t = np.arange(500)
-    assert recording._rotor_rgba((255, 127, 14), 3000 + 400 * (t % 2))[3] == recording.CHATTER_ALPHA
-    assert len(recording._rotor_rgba((255, 127, 14), 3000 + 400 * np.sin(t / 50))) == 3
+    assert layout.rotor_rgba((255, 127, 14), 3000 + 400 * (t % 2))[3] == layout.CHATTER_ALPHA
+    assert len(layout.rotor_rgba((255, 127, 14), 3000 + 400 * np.sin(t / 50))) == 3
 
 
 def test_csv_round_trip(tmp_path):
