@@ -20,9 +20,10 @@ import time
 
 import numpy as np
 
+from quad3dof.core import paths
 from quad3dof.identification import fit, scores, workflow
 
-MANIFEST = "../shared/rig-data/manifest.toml"
+MANIFEST = str(paths.shared_manifest())  # $QUAD3DOF_SHARED, else ../shared beside the checkout
 #: the reference's truncated windows [s]
 TRUNCATE_S = 1.0
 

@@ -9,11 +9,10 @@ from pathlib import Path
 from quad3dof.cli import plots, progress, recording, report, traces
 from quad3dof.cli.common import EXIT_FAILED, EXIT_OK, check_out, versions
 from quad3dof.identification import fit, manifest, rigfile, scores, workflow
-from quad3dof.core import outputs, tomlfile
+from quad3dof.core import outputs, paths, tomlfile
 from quad3dof.core.errors import InputError
 
 #: the shared real-rig manifest beside a checkout (shared/ next to the repository)
-REPO_SHARED_MANIFEST = Path(__file__).resolve().parent.parent.parent / "shared" / "rig-data" / "manifest.toml"
 
 
 def _logs(args) -> list:
@@ -177,15 +176,15 @@ def _impl_factory(impl: str):
 
 
 def _default_manifest(log: str | None) -> Path:
-    """Without --describe: the nearest manifest.toml above the log, else the shared one beside
-    the checkout or the working folder (../shared/rig-data/manifest.toml)."""
+    """Without --describe: the nearest manifest.toml above the log, else the shared rig's
+    (`core.paths.shared_manifest`: $QUAD3DOF_SHARED, or shared/ beside the checkout)."""
     candidates = [d / "manifest.toml" for d in Path(log).resolve().parents] if log else []
-    candidates += [REPO_SHARED_MANIFEST, Path.cwd().parent / "shared" / "rig-data" / "manifest.toml"]
+    candidates.append(paths.shared_manifest())
     for c in candidates:
         if c.is_file():
             return c
-    raise InputError("--describe", "a manifest TOML (none above the log, none at ../shared/rig-data/manifest.toml)",
-                     "missing")
+    raise InputError("--describe", f"a manifest TOML (none above the log, none at {paths.shared_manifest()}; "
+                     f"${paths.SHARED_ENV} names the shared data folder)", "missing")
 
 
 def convert(args) -> int:

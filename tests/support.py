@@ -5,10 +5,11 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
+from quad3dof.core import paths
 from quad3dof.twin import model
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED = REPO.parent / "shared"
+SHARED = paths.shared_folder()  # $QUAD3DOF_SHARED, else ../shared beside the checkout
 
 
 @functools.cache

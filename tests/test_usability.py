@@ -106,3 +106,20 @@ def test_gains_reads_no_identification_without_a_rig_file():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "IDENT False" in proc.stdout
+
+
+def test_the_shared_data_folder_is_named_by_an_environment_variable(tmp_path, monkeypatch):
+    from quad3dof.cli import identify as identify_cli
+    from quad3dof.core import paths
+    from quad3dof.core.errors import InputError
+
+    (tmp_path / "rig-data").mkdir()
+    (tmp_path / "rig-data" / "manifest.toml").write_text("")
+    monkeypatch.setenv(paths.SHARED_ENV, str(tmp_path))
+    assert paths.shared_folder() == tmp_path
+    assert identify_cli._default_manifest(None) == tmp_path / "rig-data" / "manifest.toml"
+    monkeypatch.setenv(paths.SHARED_ENV, str(tmp_path / "nowhere"))
+    with pytest.raises(InputError, match="QUAD3DOF_SHARED names the shared data folder"):
+        identify_cli._default_manifest(None)
+    monkeypatch.delenv(paths.SHARED_ENV)
+    assert paths.shared_folder() == REPO.parent / "shared"
