@@ -165,8 +165,8 @@ def simulate(windows: Sequence[Window], candidates: Sequence[RigParameters], tim
                 state = np.empty(mujoco.mj_stateSize(m, STATE))
                 mujoco.mj_getState(m, d, state, STATE)
                 u = np.zeros((nstep, m.nu))
-                u[:, list(rig.thrust_act)] = (v / w0) ** p.thrust_exponent
-                u[:, list(rig.drag_act)] = (v / w0) ** p.drag_exponent
+                u[:, list(rig.thrust_act)], u[:, list(rig.drag_act)] = rotors.actuator_ctrl(
+                    v / w0, p.thrust_exponent, p.drag_exponent)
                 u[:, list(rig.spin_act)] = held
                 states.append(state)
                 ctrls.append(u)

@@ -331,7 +331,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     # [rpm]) through the lag (twin.rotors): Omega <- W + (Omega - W) keep each physics step, in
     # units of W0 (rpm * rpm_to_w0)
     rpm_to_w0, thrust_n = 1.0 / (RPM_PER_RAD_S * rig.rotors.ref_speed_rad_s), rig.rotors.thrust_exponent
-    drag_n = rig.rotors.drag_exponent
+    drag_n, curves = rig.rotors.drag_exponent, rotors.actuator_ctrl
     keep = rotors.keep_factor(rig.rotors.tau_s, rig.timestep_s)
     speed = [v * rpm_to_w0 for v in held]  # the rotors' speed [W0]
     warn_count = data.warning.number  # a view: every mjtWarning, not only BADQACC
@@ -399,15 +399,13 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         target = [v * rpm_to_w0 for v in held]
         if keep == 0.0:  # no lag: the speed is the command for the whole tick
             for i in range(4):
-                ctrl[thrust_act[i]] = target[i] ** thrust_n
-                ctrl[drag_act[i]] = target[i] ** drag_n
+                ctrl[thrust_act[i]], ctrl[drag_act[i]] = curves(target[i], thrust_n, drag_n)
             speed = target
             mujoco.mj_step(model, data, nstep)
         else:
             for _ in range(nstep):  # each step's thrust and drag from the speed at its start
                 for i in range(4):
-                    ctrl[thrust_act[i]] = speed[i] ** thrust_n
-                    ctrl[drag_act[i]] = speed[i] ** drag_n
+                    ctrl[thrust_act[i]], ctrl[drag_act[i]] = curves(speed[i], thrust_n, drag_n)
                 mujoco.mj_step(model, data)
                 speed = [w + (v - w) * keep for v, w in zip(speed, target)]
         if np.count_nonzero(warn_count):  # cheaper than warn_count.any()

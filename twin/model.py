@@ -16,7 +16,7 @@ from typing import TypeVar
 import mujoco
 import numpy as np
 
-from quad3dof.twin import calibration, variants
+from quad3dof.twin import calibration, rotors, variants
 from quad3dof.core.errors import InputError
 
 MODEL_PATH = variants.MODEL_PATH
@@ -78,12 +78,12 @@ class RotorConstants:
     drag_exponent: float
 
     def ctrl(self, omega_rad_s: float) -> float:
-        """The thrust actuators' ctrl for a commanded speed: (W / W0)^n [-]."""
-        return (omega_rad_s / self.ref_speed_rad_s) ** self.thrust_exponent
+        """The thrust actuators' ctrl for a commanded speed: (W / W0)^n [-] (`rotors.actuator_ctrl`)."""
+        return rotors.actuator_ctrl(omega_rad_s / self.ref_speed_rad_s, self.thrust_exponent, self.drag_exponent)[0]
 
     def drag_ctrl(self, omega_rad_s: float) -> float:
-        """The drag actuators' ctrl for a commanded speed: (W / W0)^n_d [-]."""
-        return (omega_rad_s / self.ref_speed_rad_s) ** self.drag_exponent
+        """The drag actuators' ctrl for a commanded speed: (W / W0)^n_d [-] (`rotors.actuator_ctrl`)."""
+        return rotors.actuator_ctrl(omega_rad_s / self.ref_speed_rad_s, self.thrust_exponent, self.drag_exponent)[1]
 
     @property
     def drag_arm_m(self) -> tuple[float, float, float, float]:
@@ -93,7 +93,7 @@ class RotorConstants:
     def thrust_n(self, omega_rad_s) -> np.ndarray:
         """Steady thrust of each rotor (4,) [N] at commanded speeds (4,) [rad/s]."""
         w = np.asarray(omega_rad_s, dtype=float) / self.ref_speed_rad_s
-        return np.asarray(self.thrust_at_ref_n) * w ** self.thrust_exponent
+        return np.asarray(self.thrust_at_ref_n) * rotors.actuator_ctrl(w, self.thrust_exponent, self.drag_exponent)[0]
 
     def __post_init__(self) -> None:
         for name in ("b", "d", "d_cg", "inertia", "omega_mean_rpm", "omega_max_rpm"):

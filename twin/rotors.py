@@ -21,6 +21,14 @@ import math
 import numpy as np
 
 
+def actuator_ctrl(speed_w0, thrust_exponent: float, drag_exponent: float):
+    """The thrust and drag actuators' controls at a rotor speed in units of the reference speed
+    W0 (a float or an array): ((Omega / W0)^n, (Omega / W0)^n_d); the actuators' gains are the
+    thrust [N] and drag torque [N m] at W0.  The one statement of the curves: the loop, the
+    steady state (`model.RotorConstants`) and the replays call it."""
+    return speed_w0 ** thrust_exponent, speed_w0 ** drag_exponent
+
+
 def keep_factor(tau_s: float, timestep_s: float) -> float:
     """The share of the speed's distance to its command kept over one step: e^(-h / tau) (MuJoCo's
     implicit velocity servo with the gain of `twin.calibration.set_motor_tau`), 0 without a lag."""
