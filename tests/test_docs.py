@@ -148,3 +148,36 @@ def test_the_verified_model_figures_are_what_model_prints(capsys):
     g3_mgh = figures["handbook"]["A_analytic"][0][1]
     g8_mgh = figures["handbook"]["A_analytic"][2][3]
     assert f"{g3_mgh:.2f}, {g8_mgh:.2f} 1/s^2" in _row("verified.md", "Hand-set (`handbook`) pendulum"), (g3_mgh, g8_mgh)
+
+
+def test_the_cli_synopsis_lists_every_option_and_variant_the_parser_has():
+    """docs/cli.md's synopsis names each command's every option (from the parser itself), and
+    the variants line names every variant."""
+    import argparse
+
+    from quad3dof.cli import build_parser
+    from quad3dof.twin import variants
+
+    text = (REPO / "docs" / "cli.md").read_text()
+    synopsis = text.split("## Synopsis", 1)[1].split("```", 2)[1]
+    blocks: dict[str, str] = {}
+    current = ""
+    for line in synopsis.splitlines():
+        if not line.strip():
+            continue
+        if line.startswith("quad3dof "):
+            current = line.split()[1]
+            blocks[current] = ""
+        blocks[current] += line + "\n"
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, parser in sub.choices.items():
+        assert name in blocks, f"no synopsis line for {name}"
+        for action in parser._actions:
+            for opt in action.option_strings:
+                if opt.startswith("--") and opt != "--help" and not re.search(rf"\[{re.escape(opt)}\b|{re.escape(opt)}\b",
+                                                                              blocks[name]):
+                    missing.append(f"{name} {opt}")
+    assert not missing, missing
+    variants_line = text.split("Variants (`--variant`):", 1)[1].split("(", 1)[0]
+    assert [v for v in variants.NAMES if f"`{v}`" not in variants_line] == []
