@@ -47,7 +47,7 @@ def _run(manifest: str, out: Path) -> tuple[float, float, dict[str, float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--manifest", default=str(paths.shared_manifest()))
+    ap.add_argument("--manifest", default=str(paths.shared_manifest(Path(__file__).resolve().parent.parent)))
     args = ap.parse_args()
     if not Path(args.manifest).is_file():
         raise SystemExit(f"{args.manifest}: no such manifest")

@@ -15,6 +15,7 @@ windows shorter than that are the same).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import dataclasses
 import time
 
@@ -23,7 +24,7 @@ import numpy as np
 from quad3dof.core import paths
 from quad3dof.identification import fit, scores, workflow
 
-MANIFEST = str(paths.shared_manifest())  # $QUAD3DOF_SHARED, else ../shared beside the checkout
+MANIFEST = str(paths.shared_manifest(Path(__file__).resolve().parent.parent))  # $QUAD3DOF_SHARED, else ../shared beside the checkout
 #: the reference's truncated windows [s]
 TRUNCATE_S = 1.0
 

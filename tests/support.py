@@ -9,7 +9,7 @@ from quad3dof.core import paths
 from quad3dof.twin import model
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED = paths.shared_folder()  # $QUAD3DOF_SHARED, else ../shared beside the checkout
+SHARED = paths.shared_folder(REPO)  # $QUAD3DOF_SHARED, else ../shared beside this checkout
 
 
 @functools.cache

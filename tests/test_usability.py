@@ -122,4 +122,4 @@ def test_the_shared_data_folder_is_named_by_an_environment_variable(tmp_path, mo
     with pytest.raises(InputError, match="QUAD3DOF_SHARED names the shared data folder"):
         identify_cli._default_manifest(None)
     monkeypatch.delenv(paths.SHARED_ENV)
-    assert paths.shared_folder() == REPO.parent / "shared"
+    assert paths.shared_folder(REPO) == REPO.parent.resolve() / "shared"
