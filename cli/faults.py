@@ -50,6 +50,8 @@ def faults(args) -> int:
 
         with outputs.atomic_path(out / "faults.png") as tmp:
             tmp.write_bytes(plots.fault_matrix_png(rows))
+    else:  # no cell finished: no picture, and not an earlier run's beside these tables
+        (out / "faults.png").unlink(missing_ok=True)
     settings = faultmatrix.settings(controllers, kinds, severities, args.duration, args.seed, args.model_path)
     outputs.write_json(out / "faults.json", {"settings": settings, "versions": versions(), "cells": rows,
                                             "complete": stop.signum is None and lost is None, "cells_done": len(rows),

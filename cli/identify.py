@@ -12,8 +12,6 @@ from quad3dof.identification import fit, manifest, rigfile, scores, workflow
 from quad3dof.core import outputs, paths, tomlfile
 from quad3dof.core.errors import InputError
 
-#: the shared real-rig manifest beside a checkout (shared/ next to the repository)
-
 
 def _logs(args) -> list:
     """The logs LOG... and --manifest/--kind/--match name."""

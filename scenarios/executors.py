@@ -204,10 +204,13 @@ def check_versions(here: dict[str, str], workers: dict[str, Any]) -> None:
                              f"of quad3dof {here['quad3dof']})")
 
 
-def probe(address: str, deadline_s: float) -> None:
+def probe(address: str, deadline_s: float) -> float:
     """Refuse, within deadline_s, an address where no Dask scheduler answers: nothing listens, it
     does not accept, or what accepts sends no Dask handshake (a web server, say) - the cases in
     which distributed's own connect retries for longer than its timeout or waits forever.
+
+    Returns:
+        What is left of the deadline [s] (at least 0.1 s), for distributed's own connect.
 
     Raises:
         InputError: field "scheduler", naming the address, the deadline and what happened.
@@ -217,7 +220,7 @@ def probe(address: str, deadline_s: float) -> None:
 
     parts = urllib.parse.urlsplit(address if "://" in address else f"tcp://{address}")
     if parts.scheme != "tcp":  # tls://, ws://: distributed's own connect
-        return
+        return deadline_s
     expected = f"a Dask scheduler answering at {address} within {deadline_s:g} s"
     try:
         host, port = parts.hostname or "", parts.port
@@ -227,7 +230,13 @@ def probe(address: str, deadline_s: float) -> None:
         raise InputError("scheduler", "an address tcp://HOST:PORT with a port number", address)
     end = time.monotonic() + deadline_s
     try:
-        with socket.create_connection((host, port), timeout=deadline_s) as sock:
+        sock = socket.create_connection((host, port), timeout=deadline_s)
+    except TimeoutError:
+        raise InputError("scheduler", expected, "no answer to the connection (a host that drops it?)") from None
+    except OSError as exc:
+        raise InputError("scheduler", expected, f"{type(exc).__name__}: {exc.strerror or exc}") from None
+    try:
+        with sock:
             got = b""
             while DASK_HANDSHAKE_KEY not in got:
                 left = end - time.monotonic()
@@ -247,6 +256,7 @@ def probe(address: str, deadline_s: float) -> None:
                          "scheduler?)") from None
     except OSError as exc:
         raise InputError("scheduler", expected, f"{type(exc).__name__}: {exc.strerror or exc}") from None
+    return max(0.1, end - time.monotonic())
 
 
 @contextlib.contextmanager
@@ -321,8 +331,8 @@ class DaskExecutor(_Closing):
         else:
             address = spec
             try:
-                probe(address, connect_timeout_s)
-                client = distributed.Client(address, timeout=connect_timeout_s, set_as_default=False)
+                left_s = probe(address, connect_timeout_s)  # one deadline: the handshake, then distributed's connect
+                client = distributed.Client(address, timeout=left_s, set_as_default=False)
             except InputError:
                 quiet.restore()
                 raise

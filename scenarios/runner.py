@@ -29,7 +29,7 @@ class RunSummary:
     Attributes:
         settings: what ran (scenario, variant, controller, preset, rate, duration, seed, ...).
         versions: the software that made it.
-        design: the controller design's report (gains, poles, spectral radius, margins).
+        design: the controller design's report (gains, poles, spectral radius; `quad3dof gains` adds the margins).
         metrics: the run's metrics.
         status: "passed", "failed", "diverged" or "interrupted".
         complete: the run reached its end (False after a stop request).

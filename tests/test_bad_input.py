@@ -440,6 +440,11 @@ GAINS_CASES = [
 MODEL_CASES = [
     ("model-negative-inertia", mjcf(('fullinertia="0.027871604 ', 'fullinertia="-0.027871604 '), variant="handbook"),
      ["rig.xml", "compiles", "inertia must have positive eigenvalues"]),
+    ("model-no-rotor-radius", mjcf(('<numeric name="rotor_radius_m" data="0.1016"/>', '')),
+     ["model <custom> numeric 'rotor_radius_m'", "present", "missing"]),
+    ("model-one-ring-radius", mjcf(('<numeric name="ring_radius_m" data="0.30 0.26"/>',
+                                    '<numeric name="ring_radius_m" data="0.30"/>'), command="model"),
+     ["'ring_radius_m'", "2 finite positive values"]),
     ("model-zero-mass", mjcf(('mass="1.074"', 'mass="0"'), command="model"), ["rig.xml", "compiles", "mass and inertia"]),
     ("model-zero-inertia", mjcf(('diaginertia="2e-4 3e-4 2e-4"', 'diaginertia="0 0 0"')), ["rig.xml", "compiles"]),
     ("model-truncated", mjcf(MJCF[:3000], command="model"), ["rig.xml", "readable MJCF", "XML parse error"]),

@@ -122,7 +122,7 @@ def test_compiled_design_matches_the_scipy_designs(controller):
 
 
 def test_what_the_fast_model_lacks_is_refused_and_scenario_errors_are_not_refusals(tmp_path, capsys):
-    """scenarios/faults.toml has faults: --model fast is bad input naming --model, the default
+    """scenarios/faults.toml has faults: --simulator fast is bad input naming --simulator, the default
     falls back to MuJoCo; a duration that ends before the faults is the user's error (exit 2),
     not a search whose every candidate costs infinity."""
     out = str(tmp_path / "g.toml")

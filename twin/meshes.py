@@ -13,6 +13,8 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from quad3dof.core.errors import InputError
+
 _GREY = (0.55, 0.57, 0.6, 1.0)
 _DARK = (0.2, 0.2, 0.22, 1.0)
 _CCW = (0.85, 0.35, 0.2, 0.55)  # rotor discs turning CCW seen from above
@@ -20,10 +22,32 @@ _CW = (0.2, 0.45, 0.85, 0.55)
 _RING = (0.65, 0.62, 0.5, 1.0)
 
 
-def _numeric(model: mujoco.MjModel, name: str) -> np.ndarray:
-    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
-    adr, size = model.numeric_adr[nid], model.numeric_size[nid]
-    return np.array(model.numeric_data[adr:adr + size], dtype=float)
+#: the MJCF's <custom> numerics the meshes are drawn from, and how many values each holds
+DIMENSIONS = {"rotor_radius_m": 1, "arm_width_m": 1, "pod_radius_m": 1, "ring_radius_m": 2, "ring_tube_m": 1,
+              "pivot_height_m": 1}
+
+
+def dimensions(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """The drawing's dimensions [m] from the model's numerics, each checked present, long enough,
+    finite and positive (`twin.model` checks them when it compiles a rig, so that a model the
+    recording cannot draw is refused before a run, not after it).
+
+    Raises:
+        InputError: field "model <custom> numeric NAME".
+    """
+    out = {}
+    for name, count in DIMENSIONS.items():
+        nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+        if nid < 0:
+            raise InputError(f"model <custom> numeric {name!r}", f"present ({count} value{'s' * (count > 1)} [m])",
+                             "missing")
+        adr, size = model.numeric_adr[nid], model.numeric_size[nid]
+        v = np.array(model.numeric_data[adr:adr + size], dtype=float)
+        if size < count or not (np.all(np.isfinite(v[:count])) and np.all(v[:count] > 0)):
+            raise InputError(f"model <custom> numeric {name!r}", f"{count} finite positive value{'s' * (count > 1)} "
+                             "[m]", v.tolist())
+        out[name] = v[:count]
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,12 +80,9 @@ def rig_meshes(model: mujoco.MjModel) -> list[BodyMesh]:
         out.append(BodyMesh(body=body, name=name, vertices=np.asarray(mesh.vertices, dtype=float),
                             faces=np.asarray(mesh.faces, dtype=np.int32), rgba=rgba))
 
-    rotor_r = float(_numeric(model, "rotor_radius_m")[0])
-    arm_w = float(_numeric(model, "arm_width_m")[0])
-    pod_r = float(_numeric(model, "pod_radius_m")[0])
-    ring_r = _numeric(model, "ring_radius_m")
-    tube = float(_numeric(model, "ring_tube_m")[0])
-    height = float(_numeric(model, "pivot_height_m")[0])
+    dims = dimensions(model)
+    rotor_r, arm_w, pod_r = (float(dims[k][0]) for k in ("rotor_radius_m", "arm_width_m", "pod_radius_m"))
+    ring_r, tube, height = dims["ring_radius_m"], float(dims["ring_tube_m"][0]), float(dims["pivot_height_m"][0])
     for i in range(1, 5):
         pos = np.array(model.site(f"rotor{i}").pos, dtype=float)  # in the quad body's frame
         arm_len = float(np.hypot(pos[0], pos[1]))

@@ -16,7 +16,7 @@ from typing import TypeVar
 import mujoco
 import numpy as np
 
-from quad3dof.twin import calibration, rotors, variants
+from quad3dof.twin import calibration, meshes, rotors, variants
 from quad3dof.core.errors import InputError
 
 MODEL_PATH = variants.MODEL_PATH
@@ -450,6 +450,7 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
                                  f"the {what} at the reference speed > 0 [{unit}]", float(model.actuator_gainprm[a, 0]))
     if max(arms) - min(arms) > 1e-9:
         raise InputError("model rotor bodies", "all four rotors at the same arm length", arms)
+    meshes.dimensions(model)  # what a recording draws the rig from: refused here, before any run
     for ta in thrust_act + drag_act:  # the lag is the rotor speed's (twin.rotors), not the actuators'
         if model.actuator_dyntype[ta] != mujoco.mjtDyn.mjDYN_NONE:
             raise InputError(f"model actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ta)} dyntype",

@@ -24,8 +24,9 @@ import numpy as np
 def actuator_ctrl(speed_w0, thrust_exponent: float, drag_exponent: float):
     """The thrust and drag actuators' controls at a rotor speed in units of the reference speed
     W0 (a float or an array): ((Omega / W0)^n, (Omega / W0)^n_d); the actuators' gains are the
-    thrust [N] and drag torque [N m] at W0.  The one statement of the curves: the loop, the
-    steady state (`model.RotorConstants`) and the replays call it."""
+    thrust [N] and drag torque [N m] at W0.  The loop, the steady state (`model.RotorConstants`)
+    and the replays call it; the tuner's compiled fast model (`tuning/fastloop.py`) states it
+    again in numba, held to MuJoCo by tests/test_tune.py."""
     return speed_w0 ** thrust_exponent, speed_w0 ** drag_exponent
 
 

@@ -145,10 +145,14 @@ def rotor_series(rec: rr.RecordingStream, path: str, times: rr.TimeColumn, t_s: 
     scalars(rec, path, times, values)
     if chatters(values) and len(t_s) > 2:
         n = max(1, int(round(CHATTER_MEAN_S / float(np.median(np.diff(t_s))))))
-        v = np.nan_to_num(np.asarray(values, dtype=float), nan=0.0)
-        csum = np.concatenate([[0.0], np.cumsum(v)])
-        lo = np.maximum(np.arange(len(v)) - n + 1, 0)
-        mean = (csum[np.arange(len(v)) + 1] - csum[lo]) / (np.arange(len(v)) + 1 - lo)
+        v = np.asarray(values, dtype=float)
+        ok = np.isfinite(v)
+        csum = np.concatenate([[0.0], np.cumsum(np.where(ok, v, 0.0))])  # a gap adds nothing ...
+        cnum = np.concatenate([[0], np.cumsum(ok)])  # ... and is not counted
+        k = np.arange(len(v))
+        lo = np.maximum(k - n + 1, 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = (csum[k + 1] - csum[lo]) / (cnum[k + 1] - cnum[lo])  # NaN where the window holds no sample
         series_style(rec, f"{path}_mean", tuple(rgb), width + 1.0, f"{name} ({CHATTER_MEAN_S:g} s mean)")
         scalars(rec, f"{path}_mean", times, mean)
 
