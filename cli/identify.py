@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -52,7 +53,8 @@ def identify(args) -> int:
     fams = doc["scores"]["families"]
     for title, fam in (("training", fams["train"]), ("validation", fams["validate"])):
         for f, axes in fam.items():
-            print(f"  {title} {f}: " + ", ".join(f"{a} {v:.1f} %" for a, v in axes.items()))
+            print(f"  {title} {f}: " + ", ".join(f"{a} {v:.1f} %" if math.isfinite(v) else f"{a} n/a (a window's fit is not finite: a flat log or a failed replay)"
+                                                 for a, v in axes.items()))
     for title, windows_, scored in (("training", result.train, result.scores_train),
                                     ("validation", result.validate, result.scores_validate)):
         if windows_:
