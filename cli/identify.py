@@ -53,8 +53,9 @@ def identify(args) -> int:
     fams = doc["scores"]["families"]
     for title, fam in (("training", fams["train"]), ("validation", fams["validate"])):
         for f, axes in fam.items():
-            print(f"  {title} {f}: " + ", ".join(f"{a} {v:.1f} %" if math.isfinite(v) else f"{a} n/a (a window's fit is not finite: a flat log or a failed replay)"
-                                                 for a, v in axes.items()))
+            print(f"  {title} {f}: " + ", ".join(
+                f"{a} {v:.1f} %" if math.isfinite(v) else f"{a} n/a (a window's fit is not finite: a flat log or a "
+                "failed replay)" for a, v in axes.items()))
     for title, windows_, scored in (("training", result.train, result.scores_train),
                                     ("validation", result.validate, result.scores_validate)):
         if windows_:

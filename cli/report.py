@@ -60,7 +60,8 @@ def _window_plot(w: Window, predicted: np.ndarray, fit_percent: dict[str, float]
 def _family_table(title: str, fams: dict[str, dict[str, float]]) -> str:
     rows = "".join(f"<tr><td class='l'>{html.escape(f)}</td>" + "".join(
         f"<td>{fams[f][a]:.1f}</td>" if a in fams[f] and math.isfinite(fams[f][a]) else
-        "<td title='a window fit that is not finite: a flat log or a failed replay'>n/a</td>" if a in fams[f] else "<td></td>" for a in AXES)
+        "<td title='a window fit that is not finite: a flat log or a failed replay'>n/a</td>" if a in fams[f] else
+        "<td></td>" for a in AXES)
         + "</tr>" for f in fams)
     return (f"<h3>{html.escape(title)}</h3><table><tr><th>family</th>" + "".join(f"<th>{a} [%]</th>" for a in AXES)
             + f"</tr>{rows}</table>")
