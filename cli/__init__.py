@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from pathlib import Path
 
 from quad3dof import __version__, scenarios
-from quad3dof.cli.common import (EXIT_BAD_INPUT, Parser, as_option, existing_file, finite_float, integer, seed)
+from quad3dof.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, Parser, as_option, existing_file, finite_float,
+                                 integer, seed)
 from quad3dof.control import registry
 from quad3dof.twin import faultkinds, variants
 from quad3dof.core.errors import InputError
@@ -298,6 +300,10 @@ def main(argv: list[str] | None = None) -> int:
             registry.check_rate(variants.timestep_s(getattr(args, "model_path", variants.MODEL_PATH)), args.rate)
         module = importlib.import_module(f"quad3dof.cli.{args.command_module}")
         return int(getattr(module, args.command)(args))
+    except BrokenPipeError:  # the reader went away (`quad3dof list | head -1`): no traceback
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # what is still buffered goes nowhere at exit
+        return EXIT_FAILED
     except InputError as exc:
         sys.stderr.write(f"quad3dof: error: {as_option(exc, fields)}\n")
         return EXIT_BAD_INPUT

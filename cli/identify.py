@@ -66,7 +66,10 @@ def identify(args) -> int:
 
 
 def _row(e) -> str:
-    return ", ".join(f"{a} {e.fit_percent[a]:.1f} % / {e.rmse_deg[a]:.2f} deg" for a in e.fit_percent)
+    """Each free axis's NRMSE fit and RMSE; the fit is n/a where the log does not move (its
+    denominator is 0) or the replay failed."""
+    return ", ".join((f"{a} {e.fit_percent[a]:.1f} %" if math.isfinite(e.fit_percent[a]) else f"{a} fit n/a")
+                     + f" / {e.rmse_deg[a]:.2f} deg" for a in e.fit_percent)
 
 
 def compare(args) -> int:
@@ -93,6 +96,14 @@ def compare(args) -> int:
         out = Path(args.out)
         shown = traces.traces(ol.windows if ol is not None else (), ol.predictions if ol is not None else (),
                               ol.scores if ol is not None else (), cmp.runs, cmp.closed_loop)
+        # the folder is this compare's: an earlier one's pages and recording are not left beside it
+        stale = sorted((out / "png").glob("*.png")) if (out / "png").is_dir() else []
+        stale += [out / "compare.rrd"] if args.no_record and (out / "compare.rrd").exists() else []
+        for p in stale:
+            p.unlink()
+        if stale:
+            sys.stderr.write(f"quad3dof: {out}/ held an earlier compare: removed {len(stale)} file(s) "
+                             f"({', '.join(p.name for p in stale[:3])}{', ...' if len(stale) > 3 else ''})\n")
         # the PNGs and the recording first: the JSON on disk means all are written
         result["png"] = {}
         for tr in shown:
@@ -107,6 +118,23 @@ def compare(args) -> int:
     if args.json:
         print(json.dumps(result, indent=2, sort_keys=True))
         return EXIT_FAILED if over else EXIT_OK
+    _print_compare(cmp, args, hook, figures, over)
+    if args.out:
+        print(f"-> {args.out}/")
+    return EXIT_FAILED if over else EXIT_OK
+
+
+def _print_compare(cmp, args, hook, figures: dict, over: list) -> None:
+    """The scores as text: the open-loop windows under their header, then the closed-loop re-runs."""
+    ol = cmp.open_loop
+    if ol is not None:
+        for sk in ol.skipped:
+            print(f"  left out: {sk.path}: {sk.reason}")
+        print(f"open-loop replay on the twin of {cmp.rig}, each window from its start (identification/windows.py):")
+        print(f"  synchronised to each log: {SYNC}")
+        for w, e in zip(ol.windows, ol.scores):
+            print(f"    {e.path} ({e.window_s[0]:.2f}-{e.window_s[1]:.2f} s, ended by {w.ended_by}): {_row(e)}")
+        print(f"  {scores.moving_score(ol.scores).text()}")
     refused = dict(hook.refused) if hook is not None else {}
     chain = "" if hook is None else f" through its exported chain ({args.impl})"
     for c in cmp.closed_loop:
@@ -123,16 +151,6 @@ def compare(args) -> int:
             print(f"  not re-run: {sk.path}: {sk.reason}")
     for line in over:
         print(f"  worst step longer than the log's period: {line}")
-    if ol is None:
-        return EXIT_FAILED if over else EXIT_OK
-    for sk in ol.skipped:
-        print(f"  left out: {sk.path}: {sk.reason}")
-    print(f"open-loop replay on the twin of {cmp.rig}, each window from its start (identification/windows.py):")
-    print(f"  synchronised to each log: {SYNC}")
-    for w, e in zip(ol.windows, ol.scores):
-        print(f"    {e.path} ({e.window_s[0]:.2f}-{e.window_s[1]:.2f} s, ended by {w.ended_by}): {_row(e)}")
-    print(f"  {scores.moving_score(ol.scores).text()}")
-    return EXIT_FAILED if over else EXIT_OK
 
 
 def _summary(cmp: workflow.Comparison) -> dict:
@@ -191,7 +209,9 @@ def _default_manifest(log: str | None) -> Path:
 def convert(args) -> int:
     """Write described .mat logs in the CSV rig-log schema."""
     if not args.all and (not args.log or not args.out):
-        raise InputError("convert", "LOG.mat --describe MANIFEST.toml --out LOG.csv (or --all)", "missing arguments")
+        missing = " and ".join(x for x, given in (("LOG.mat", args.log or args.all), ("--out", args.out)) if not given)
+        raise InputError("convert", "LOG.mat --out LOG.csv ([--describe MANIFEST.toml]), or --all --out DIR",
+                         f"no {missing}")
     describe = Path(args.describe) if args.describe else _default_manifest(args.log)
     if args.all:
         out_dir = Path(args.out or "runs/converted")

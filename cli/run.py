@@ -249,9 +249,10 @@ def replay(args) -> int:
     print(f"{name}: replay {res.status} on {args.variant} (free {','.join(res.rig.free)}, {res.rate_hz:g} Hz, "
           f"{n} rows); "
           f"RMSE twin vs log deg: " + ", ".join(f"{a} {v:.3f}" for a, v in res.rmse_deg.items()) + f" -> {out}/")
-    print(f"  open loop: nothing holds the attitude, so the replay departs from the log as its errors grow (on the "
-          f"nominal twin, whose CG sits above the pivot, within a second or two) and an RMSE over all {n} rows "
-          f"says mostly how long the log is; `quad3dof compare {args.log}` scores the windows identification fits")
+    print(f"  open loop: nothing holds the attitude, so a replay departs from its log as its errors grow (an "
+          f"unstable rig, such as the nominal twin with its CG above the pivot, within a second or two) and an RMSE "
+          f"over all {n} rows grows with the log's length; `quad3dof compare {args.log}` scores the windows "
+          "identification fits")
     if stop() and res.status == "interrupted":
         return stop.exit_code
     if stop():

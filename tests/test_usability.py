@@ -123,3 +123,33 @@ def test_the_shared_data_folder_is_named_by_an_environment_variable(tmp_path, mo
         identify_cli._default_manifest(None)
     monkeypatch.delenv(paths.SHARED_ENV)
     assert paths.shared_folder(REPO) == REPO.parent.resolve() / "shared"
+
+
+def test_a_reader_that_goes_away_is_no_traceback():
+    """`quad3dof list | head -1` with unbuffered output: the closed pipe ends the command quietly."""
+    probe = ("import os, subprocess, sys; r, w = os.pipe(); os.close(r); "
+             "p = subprocess.run([sys.executable, '-m', 'quad3dof', 'list'], stdout=w, stderr=subprocess.PIPE, "
+             "text=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'}); print(p.returncode); print(p.stderr)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60).stdout
+    assert "Traceback" not in out and "BrokenPipeError" not in out, out
+    assert out.splitlines()[0] == "1", out
+
+
+@pytest.mark.skipif(not (REPO.parent / "shared" / "logs" / "sample").is_dir(), reason="needs ../shared/logs/sample")
+def test_a_compare_owns_its_folder(tmp_path, capsys):
+    sample = REPO.parent / "shared" / "logs" / "sample"
+    out = tmp_path / "cmp"
+    main(["compare", str(sample / "I_roll.csv"), "--out", str(out)])
+    assert (out / "png" / "I_roll.png").exists() and (out / "compare.rrd").exists()
+    capsys.readouterr()
+    main(["compare", str(sample / "I_pitch.csv"), "--out", str(out), "--no-record"])
+    captured = capsys.readouterr()
+    assert sorted(p.name for p in (out / "png").iterdir()) == ["I_pitch.png"] and not (out / "compare.rrd").exists()
+    assert "held an earlier compare: removed 2 file(s)" in captured.err and f"-> {out}/" in captured.out
+    assert "pitch" in json.loads((out / "compare.json").read_text())["png"][str(sample / "I_pitch.csv")]
+
+
+def test_convert_names_what_is_missing(tmp_path, capsys):
+    (tmp_path / "x.mat").write_bytes(b"")
+    assert main(["convert", str(tmp_path / "x.mat")]) == 2  # refused before the file is read
+    assert "found 'no --out'" in capsys.readouterr().err
