@@ -44,6 +44,34 @@ class Export:
     ram_bytes: int | None
 
 
+#: `make sketch`: the Arduino core's build of the sketch, with the board's flags of its platform.txt
+#: (Arduino Mega 2560: atmega2560 at 16 MHz) minus -flto.  WString.cpp is left out: under Debian's
+#: avr-gcc 5.4 its DOUBLE_BUF_SIZE is not a constant expression, and the sketch uses no String.
+_SKETCH_RULES = [
+    "ARDUINO_AVR ?= /usr/share/arduino/hardware/arduino/avr",
+    "CORE = $(ARDUINO_AVR)/cores/arduino",
+    "SKETCH_FLAGS = -mmcu=atmega2560 -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_MEGA2560 -DARDUINO_ARCH_AVR "
+    "-Os -ffunction-sections -fdata-sections -I$(CORE) -I$(ARDUINO_AVR)/variants/mega -Iquad3dof",
+    "SKETCH_CXX = -std=gnu++11 -fpermissive -fno-exceptions -fno-threadsafe-statics -Wno-error=narrowing",
+    "CORE_C = $(wildcard $(CORE)/*.c)", "CORE_CXX = $(filter-out $(CORE)/WString.cpp,$(wildcard $(CORE)/*.cpp))",
+    "CORE_S = $(wildcard $(CORE)/*.S)",
+    "CORE_O = $(patsubst $(CORE)/%,sketch-build/core/%.o,$(CORE_C) $(CORE_CXX) $(CORE_S))", "",
+    "sketch: sketch-build/quad3dof.elf", "\tavr-size -A sketch-build/quad3dof.elf", "",
+    "sketch-build/core/%.c.o: $(CORE)/%.c", "\t@mkdir -p $(@D)", "\tavr-gcc -c $(SKETCH_FLAGS) -std=gnu11 $< -o $@", "",
+    "sketch-build/core/%.cpp.o: $(CORE)/%.cpp", "\t@mkdir -p $(@D)",
+    "\tavr-g++ -c $(SKETCH_FLAGS) $(SKETCH_CXX) $< -o $@", "",
+    "sketch-build/core/%.S.o: $(CORE)/%.S", "\t@mkdir -p $(@D)",
+    "\tavr-gcc -c $(SKETCH_FLAGS) -x assembler-with-cpp $< -o $@", "",
+    "sketch-build/core.a: $(CORE_O)", "\tavr-ar rcs $@ $^", "",
+    "sketch-build/quad3dof.elf: quad3dof/quad3dof.ino quad3dof/quad3dof_controller.c quad3dof/quad3dof_controller.h "
+    "sketch-build/core.a",
+    "\tavr-g++ -c $(SKETCH_FLAGS) $(SKETCH_CXX) -x c++ -include Arduino.h quad3dof/quad3dof.ino "
+    "-o sketch-build/sketch.o",
+    "\tavr-gcc -c $(SKETCH_FLAGS) -std=gnu11 quad3dof/quad3dof_controller.c -o sketch-build/controller.o",
+    "\tavr-gcc -mmcu=atmega2560 -Os -Wl,--gc-sections -o $@ sketch-build/sketch.o sketch-build/controller.o "
+    "sketch-build/core.a -lm", ""]
+
+
 def makefile(target: str) -> str:
     """The Makefile: the firmware with avr-gcc (atmega2560) or the shared library (host)."""
     avr = " ".join(pil.AVR_FLAGS)
@@ -51,7 +79,10 @@ def makefile(target: str) -> str:
     lines = ["# quad3dof export: `make` builds " + ("the PIL firmware quad3dof_pil.elf with avr-gcc (the controller "
              "behind the UART frame loop that `quad3dof run --impl pil` runs) and prints its size;"
              if target == "atmega2560" else "the host shared library (what `quad3dof run --impl sil` calls);"),
-             "# the Arduino sketch quad3dof/ builds in the Arduino IDE or with arduino-cli (board arduino:avr:mega).",
+             "# the Arduino sketch quad3dof/ builds in the Arduino IDE, with arduino-cli (board arduino:avr:mega), or",
+             "# here: `make sketch` compiles it with the Arduino AVR core (Debian's arduino-core-avr, or",
+             "# ARDUINO_AVR=DIR)",
+             "# into sketch-build/quad3dof.elf, the firmware a lab flashes, and prints its size.",
              f"AVR_CFLAGS = {avr}", f"HOST_CFLAGS = {host}", "",
              f"all: {'quad3dof_pil.elf size' if target == 'atmega2560' else 'libquad3dof_controller.so'}", "",
              "quad3dof_pil.elf: quad3dof_pil_main.c quad3dof_controller.c quad3dof_controller.h",
@@ -59,7 +90,9 @@ def makefile(target: str) -> str:
              "size: quad3dof_pil.elf", "\tavr-size -A quad3dof_pil.elf", "",
              "libquad3dof_controller.so: quad3dof_controller.c quad3dof_controller.h",
              "\tcc $(HOST_CFLAGS) quad3dof_controller.c -o $@ -lm", "",
-             "clean:", "\trm -f quad3dof_pil.elf libquad3dof_controller.so", "", ".PHONY: all size clean", ""]
+             *(_SKETCH_RULES if target == "atmega2560" else []),
+             "clean:", "\trm -rf quad3dof_pil.elf libquad3dof_controller.so sketch-build", "",
+             ".PHONY: all size clean sketch", ""]
     return "\n".join(lines)
 
 
@@ -69,7 +102,7 @@ def check_folder(out: Path) -> None:
         raise InputError("out", "a folder for the export (or a new path)", f"{out} is a file")
     if out.is_dir():
         mine = {MANIFEST, SKETCH, codegen.HEADER, codegen.SOURCE, pil.FIRMWARE_MAIN, "Makefile", "quad3dof_pil.elf",
-                "libquad3dof_controller.so"}
+                "libquad3dof_controller.so", "sketch-build"}
         other = sorted(p.name for p in out.iterdir() if p.name not in mine)
         if other or (any(out.iterdir()) and not (out / MANIFEST).is_file()):
             raise InputError("out", "a new or empty folder, or an earlier export", f"{out} holds "

@@ -14,7 +14,7 @@ extern "C" {
 
 static const uint8_t ESC_PIN[4] = {2, 3, 5, 6};   // rotors 1..4 (490 Hz PWM pins of the Mega)
 static const float SETPOINT_RAD[3] = {0.0f, 0.0f, 0.0f};  // (roll, pitch, yaw) set-point [rad]
-static const float DEG_TO_RAD = 0.0174532925f;
+static const float RAD_PER_DEG = 0.0174532925f;  // (not DEG_TO_RAD: Arduino.h #defines that name)
 static const float UM7_ANGLE_DEG = 0.0109863f;    // [deg per count] (UM7 datasheet)
 static const float UM7_RATE_DEG_S = 1.0f / 16.0f; // [deg/s per count]
 static const uint8_t UM7_EULER_ADDR = 0x70;       // DREG_EULER_PHI_THETA, batch of 5 registers
@@ -48,12 +48,12 @@ static void um7_packet(void) {
   uint8_t n = (pt & 0x40) ? ((pt >> 2) & 0x0F) : 1;
   if (!(pt & 0x80) || pkt[4] != UM7_EULER_ADDR || n < 4) return;
   const uint8_t *d = pkt + 5;
-  y[0] = be16(d + 0) * UM7_ANGLE_DEG * DEG_TO_RAD;
-  y[1] = be16(d + 2) * UM7_ANGLE_DEG * DEG_TO_RAD;
-  y[2] = be16(d + 4) * UM7_ANGLE_DEG * DEG_TO_RAD;
-  y[3] = be16(d + 8) * UM7_RATE_DEG_S * DEG_TO_RAD;
-  y[4] = be16(d + 10) * UM7_RATE_DEG_S * DEG_TO_RAD;
-  y[5] = be16(d + 12) * UM7_RATE_DEG_S * DEG_TO_RAD;
+  y[0] = be16(d + 0) * UM7_ANGLE_DEG * RAD_PER_DEG;
+  y[1] = be16(d + 2) * UM7_ANGLE_DEG * RAD_PER_DEG;
+  y[2] = be16(d + 4) * UM7_ANGLE_DEG * RAD_PER_DEG;
+  y[3] = be16(d + 8) * UM7_RATE_DEG_S * RAD_PER_DEG;
+  y[4] = be16(d + 10) * UM7_RATE_DEG_S * RAD_PER_DEG;
+  y[5] = be16(d + 12) * UM7_RATE_DEG_S * RAD_PER_DEG;
 }
 
 static void um7_poll(void) {

@@ -67,6 +67,20 @@ def avr() -> AvrToolchain:
     return AvrToolchain(gcc, size)
 
 
+#: where Debian's arduino-core-avr puts the Arduino AVR core ($ARDUINO_AVR names another)
+ARDUINO_AVR = Path("/usr/share/arduino/hardware/arduino/avr")
+ARDUINO_PACKAGE = "arduino-core-avr"
+
+
+def arduino_core() -> Path:
+    """The Arduino AVR core the exported sketch builds against: $ARDUINO_AVR, else Debian's
+    arduino-core-avr (the folder with cores/arduino/Arduino.h and variants/mega)."""
+    root = Path(os.environ.get("ARDUINO_AVR") or ARDUINO_AVR)
+    if not (root / "cores" / "arduino" / "Arduino.h").is_file() or not (root / "variants" / "mega").is_dir():
+        raise MissingTool(f"the Arduino AVR core ({root}/cores/arduino/Arduino.h)", ARDUINO_PACKAGE)
+    return root
+
+
 def simavr_headers() -> Path:
     """The folder that holds simavr/sim_avr.h (libsimavr-dev)."""
     if not SIMAVR_HEADER.is_file():

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import subprocess
 import sys
 
@@ -290,7 +291,6 @@ def test_run_impl_pil_names_the_missing_tool(tmp_path, capsys, monkeypatch):
 
 @needs_pil
 def test_export_atmega2560_folder_builds_with_its_makefile(tmp_path):
-    import shutil
     out = tmp_path / "fw"
     assert main(["export", "--controller", "lqir-dg", "--target", "atmega2560", "--out", str(out)]) == 0
     for name in ("quad3dof_controller.h", "quad3dof_controller.c", "quad3dof_pil_main.c", "quad3dof_pil.elf",
@@ -302,3 +302,35 @@ def test_export_atmega2560_folder_builds_with_its_makefile(tmp_path):
         (out / "quad3dof_pil.elf").unlink()
         proc = subprocess.run(["make", "-s"], cwd=out, capture_output=True, text=True)
         assert proc.returncode == 0 and (out / "quad3dof_pil.elf").is_file() and ".text" in proc.stdout, proc.stderr
+
+
+def _arduino_missing() -> str | None:
+    from quad3dof.embedded import toolchain
+
+    try:
+        toolchain.avr()
+        toolchain.arduino_core()
+    except toolchain.MissingTool as exc:
+        return str(exc)
+    return None if shutil.which("make") and shutil.which("avr-g++") else "make and avr-g++"
+
+
+@pytest.mark.skipif(_arduino_missing() is not None, reason=f"needs the Arduino AVR core ({_arduino_missing()})")
+def test_the_exported_sketch_builds_with_the_arduino_core(tmp_path):
+    """`make sketch` in an export folder compiles the .ino against the real Arduino core (its
+    Arduino.h #defines DEG_TO_RAD, which the sketch once declared too) into an ELF for the
+    Mega2560; the figures make prints are avr-size's of that ELF."""
+    from quad3dof.embedded import pil, toolchain
+
+    out = tmp_path / "fw"
+    assert main(["export", "--controller", "lqir-dg", "--target", "atmega2560", "--out", str(out)]) == 0
+    proc = subprocess.run(["make", "-C", str(out), "sketch"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    elf = out / "sketch-build" / "quad3dof.elf"
+    flash, ram = pil.sizes(toolchain.avr().size, elf)
+    text = dict(line.split()[:2] for line in proc.stdout.splitlines() if line.startswith((".text", ".data", ".bss")))
+    assert flash == int(text[".text"]) + int(text[".data"]) and ram == int(text[".data"]) + int(text[".bss"])
+    assert 6000 < flash < pil.FLASH_BYTES and 200 < ram < pil.RAM_BYTES, (flash, ram)  # core + UM7 parser + chain
+    nm = subprocess.run(["avr-nm", "-C", str(elf)], capture_output=True, text=True).stdout
+    for symbol in ("quad3dof_step", "__vector_17", "setup", "loop"):  # the chain, Timer1 COMPA ISR, the sketch
+        assert symbol in nm, symbol
