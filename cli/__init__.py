@@ -23,7 +23,7 @@ from quad3dof.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, Parser, as_option,
                                  integer, seed)
 from quad3dof.control import registry
 from quad3dof.twin import faultkinds, variants
-from quad3dof.core.errors import InputError
+from quad3dof.core.errors import InputError, RunFailure
 
 #: library fields set by options common to several commands
 COMMON_FIELDS = {"rate_hz": "--rate", "duration_s": "--duration", "controller": "--controller", "preset": "--preset",
@@ -307,3 +307,6 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         sys.stderr.write(f"quad3dof: error: {as_option(exc, fields)}\n")
         return EXIT_BAD_INPUT
+    except RunFailure as exc:  # a part of the run failed while it ran (an exported chain's harness): one line
+        sys.stderr.write(f"quad3dof: {args.command}: {exc}\n")
+        return EXIT_FAILED

@@ -188,11 +188,18 @@ def run(args) -> int:
         from quad3dof.cli import recording  # live streaming needs Rerun from the first tick
     with stop.installed(), (recording.LiveStream(args.connect) if args.connect else contextlib.nullcontext()) as live:
         # SIGINT/SIGTERM: stop at the next tick, write the partial run, exit 128 + signal
-        res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
-                                  gammas=gammas, plan_changes=changes, model_path=args.model_path,
-                                  versions=versions(), units=args.units, weights=weights, should_stop=stop,
-                                  observer=None if live is None else live.observe, calibration=rig_file,
-                                  commander=hook)
+        try:
+            res = runner.run_scenario(sc, variant=args.variant, controller=controller, preset=args.preset,
+                                      gammas=gammas, plan_changes=changes, model_path=args.model_path,
+                                      versions=versions(), units=args.units, weights=weights, should_stop=stop,
+                                      observer=None if live is None else live.observe, calibration=rig_file,
+                                      commander=hook)
+        except BaseException:  # the exported chain's harness (simavr) stops with the run, also on failure
+            for cmd in made:
+                close = getattr(cmd, "close", None)
+                if close is not None:
+                    close()
+            raise
         summary = outputs.json_ready(res.summary)  # the JSON result: settings say what was loaded by name
         if made:
             summary["embedded"] = _embedded(made[0])

@@ -45,6 +45,21 @@ class UnknownKey(InputError):
         super().__init__(where, f"{what} ({', '.join(known)}{f'; the nearest is {near[0]}' if near else ''})", str(key))
 
 
+class RunFailure(RuntimeError):
+    """A part a run depends on failed while it ran (an exported chain's harness that stopped,
+    a firmware that did not start or answer): the CLI prints it as one line and exits 1.
+
+    Args:
+        part: what failed (e.g. "pil", "sil").
+        what: what happened, with what the part said last.
+    """
+
+    def __init__(self, part: str, what: str) -> None:
+        self.part = part
+        self.what = " ".join(what.split())  # one line, whatever the harness printed
+        super().__init__(f"{part}: {self.what}")
+
+
 class DivergenceError(RuntimeError):
     """A run that diverged.
 

@@ -26,7 +26,7 @@ import numpy as np
 from quad3dof.embedded import codegen, toolchain
 from quad3dof.embedded.chain import Chain
 from quad3dof.embedded.reference import StepOutput
-from quad3dof.core.errors import InputError
+from quad3dof.core.errors import InputError, RunFailure
 
 MCU = "atmega2560"
 F_CPU_HZ = 16_000_000  # the Mega2560's crystal [Hz]
@@ -127,9 +127,14 @@ class PilCommander:
         self._log = tempfile.TemporaryFile()
         self._proc = subprocess.Popen([str(exe), str(self.elf)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                       stderr=self._log)
-        status, ready, _ = self._answer(1)
-        if status != 0 or ready != b"R":
-            raise RuntimeError(f"PIL firmware did not start (status {status}, {ready!r}): {self._stderr()}")
+        try:
+            status, ready, _ = self._answer(1)
+            if status != 0 or ready != b"R":
+                raise RunFailure("pil", f"the firmware did not start (expected the ready byte b'R', found {ready!r}, "
+                                 f"status {status}); the harness said: {self._stderr() or 'nothing'}")
+        except BaseException:
+            self.close()
+            raise
         self.cycles: list[int] = []
 
     def _stderr(self) -> str:
@@ -140,7 +145,12 @@ class PilCommander:
         assert self._proc.stdout is not None
         raw = self._proc.stdout.read(1 + n + 8)
         if len(raw) != 1 + n + 8:
-            raise RuntimeError(f"PIL harness stopped: {self._stderr()}")
+            try:  # the answer ended: the harness is on its way out, its exit status says how
+                code = self._proc.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                code = None
+            raise RunFailure("pil", f"the harness stopped (expected {1 + n + 8} bytes of answer, found {len(raw)}; "
+                             f"exit {code}); it said: {self._stderr() or 'nothing'}")
         return raw[0], raw[1:1 + n], struct.unpack("<Q", raw[1 + n:])[0]
 
     def _request(self, frame: bytes, n: int) -> tuple[bytes, int]:
@@ -149,15 +159,15 @@ class PilCommander:
         self._proc.stdin.flush()
         status, data, cycles = self._answer(n)
         if status != 0:
-            raise RuntimeError("PIL firmware " + ("gave no answer within 10 s of chip time" if status == 1 else
-                                                  "stopped or crashed"))
+            raise RunFailure("pil", "the firmware " + ("gave no answer within 10 s of chip time" if status == 1 else
+                                                        "stopped or crashed") + f" (harness status {status})")
         return data, cycles
 
     def reset(self) -> None:
         """quad3dof_reset on the chip."""
         data, _ = self._request(b"Z", 1)
         if data != b"z":
-            raise RuntimeError(f"PIL firmware answered {data!r} to a reset")
+            raise RunFailure("pil", f"the firmware answered {data!r} to a reset (expected b'z')")
 
     def step(self, y, ref) -> StepOutput:
         """One quad3dof_step on the chip (inputs rounded to float32)."""

@@ -334,3 +334,82 @@ def test_the_exported_sketch_builds_with_the_arduino_core(tmp_path):
     nm = subprocess.run(["avr-nm", "-C", str(elf)], capture_output=True, text=True).stdout
     for symbol in ("quad3dof_step", "__vector_17", "setup", "loop"):  # the chain, Timer1 COMPA ISR, the sketch
         assert symbol in nm, symbol
+
+
+@needs_pil
+def test_a_sabotaged_firmware_changes_the_result(monkeypatch):
+    """PIL runs the firmware it built: an offset of 1 rpm added on the chip after the step shows
+    in every answer (a 'PIL' that called SIL, or replayed it, would not see it)."""
+    from quad3dof.embedded import pil
+
+    real = pil.package_text
+
+    def sabotaged(name: str) -> str:
+        text = real(name)
+        if name == "firmware_pil.c":
+            step = "quad3dof_step(&state, in.f, in.f + 6, &out);"
+            assert step in text
+            text = text.replace(step, step + " for (uint8_t i = 0; i < 4; i++) out.rpm_unclipped[i] += 1.0f;")
+        return text
+
+    monkeypatch.setattr(pil, "package_text", sabotaged)
+    sc, changes = _scenario("regulation")
+    tees: list[PilTee] = []
+
+    def hook(design, mixer):
+        tees.append(PilTee(design, mixer, "lqir-dg"))
+        return tees[-1]
+
+    try:
+        runner.run_scenario(sc, controller="lqir-dg", plan_changes={**changes, "duration_s": 0.2}, commander=hook,
+                            warn=None)
+    finally:
+        for t in tees:
+            t.pil.close()
+    assert tees[0].ticks == 10 and tees[0].mismatches == tees[0].ticks
+
+
+FAKE_HARNESS = """#!{python}
+import os, struct, sys
+mode = os.environ["FAKE_HARNESS"]
+out, inp = sys.stdout.buffer, sys.stdin.buffer
+if mode == "crash":
+    sys.stderr.write("simavr: core dumped\\n")
+    sys.exit(3)
+out.write(b"\\x00" + (b"X" if mode == "ready" else b"R") + bytes(8))
+out.flush()
+while True:
+    head = inp.read(2)
+    if len(head) < 2:
+        sys.exit(0)
+    frame = inp.read(head[0])
+    out.write(bytes([1]) + bytes(head[1]) + bytes(8))  # status 1: no answer within the chip-time limit
+    out.flush()
+"""
+
+
+@needs_pil
+@pytest.mark.parametrize("mode,expected", [
+    ("ready", "the firmware did not start (expected the ready byte b'R', found b'X'"),
+    ("crash", "the harness stopped (expected 10 bytes of answer, found 0; exit 3)"),
+    ("timeout", "the firmware gave no answer within 10 s of chip time"),
+])
+def test_a_failing_harness_is_one_line_and_leaves_nothing_running(tmp_path, monkeypatch, capsys, mode, expected):
+    import psutil
+
+    from quad3dof.embedded import pil
+
+    exe = tmp_path / "harness"
+    exe.write_text(FAKE_HARNESS.format(python=sys.executable))
+    exe.chmod(0o755)
+    monkeypatch.setattr(pil, "harness", lambda: exe)
+    monkeypatch.setenv("FAKE_HARNESS", mode)
+    capsys.readouterr()
+    code = main(["run", "regulation", "--impl", "pil", "--duration", "0.1", "--no-record", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and err[0].startswith("quad3dof: run: pil: ") and expected in err[0], err
+    assert "Traceback" not in "\n".join(err)
+    if mode == "crash":
+        assert "simavr: core dumped" in err[0] and "exit 3" in err[0]
+    left = [p for p in psutil.Process().children(recursive=True) if str(exe) in " ".join(p.cmdline())]
+    assert left == [], left
