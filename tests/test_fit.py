@@ -134,6 +134,7 @@ def test_default_identify_recovers_the_rigs_terms(synthetic_rig):
     assert abs(doc["terms"]["motor_tau"]["value"] - truth.tau_s) < 0.01
 
 
+@pytest.mark.slow  # on the synthetic rig's 21 s default identification (the fixture)
 def test_identify_prints_its_stages_and_progress(synthetic_rig):
     """Progress on stderr, not a terminal here: each stage named, with evaluations and the best cost."""
     lines = synthetic_rig[3].strip().splitlines()
@@ -142,6 +143,7 @@ def test_identify_prints_its_stages_and_progress(synthetic_rig):
     assert any("best cost" in line for line in lines)
 
 
+@pytest.mark.slow  # on the synthetic rig's 21 s default identification (the fixture)
 def test_the_rig_file_is_accepted_by_compare_gains_run_and_export(synthetic_rig, tmp_path, capsys):
     """Every file identify writes is input to the commands that read it: compare (its twin), gains
     and run (its [gamma] and the twin's pendulum), run --params (the twin)."""
@@ -160,6 +162,7 @@ def test_the_rig_file_is_accepted_by_compare_gains_run_and_export(synthetic_rig,
         in (0, 1)
 
 
+@pytest.mark.slow  # on the synthetic rig's 21 s default identification (the fixture)
 def test_the_gamma_method_writes_a_physical_twin_every_command_accepts(synthetic_rig, tmp_path, capsys):
     """The paper's NLS-TRR of the reduced model, on the same windows: its file carries the fitted
     Gamma (G4^2 < G3 G11 whatever the fit: G4 is fitted as rho sqrt(G3 G11), |rho| < 1) and a twin
@@ -244,6 +247,7 @@ def test_the_gamma_methods_twin_has_the_reduced_models_input_rows(yaw_scale):
         assert back["G4"] == pytest.approx(vals["G4"], rel=0.02)
 
 
+@pytest.mark.slow  # on the synthetic rig's 21 s default identification (the fixture)
 def test_the_report_renders_with_a_panel_per_axis(synthetic_rig, tmp_path):
     """The HTML report holds the tables and one plot per window, and headless Chromium renders it."""
     import shutil
