@@ -155,8 +155,13 @@ class PilCommander:
 
     def _request(self, frame: bytes, n: int) -> tuple[bytes, int]:
         assert self._proc.stdin is not None
-        self._proc.stdin.write(bytes((len(frame), n)) + frame)
-        self._proc.stdin.flush()
+        try:
+            self._proc.stdin.write(bytes((len(frame), n)) + frame)
+            self._proc.stdin.flush()
+        except BrokenPipeError:  # the harness is gone: say so here, not as the CLI's own closed stdout
+            code = self._proc.wait(timeout=5.0)
+            raise RunFailure("pil", f"the harness stopped before a request (exit {code}); it said: "
+                             f"{self._stderr() or 'nothing'}") from None
         status, data, cycles = self._answer(n)
         if status != 0:
             raise RunFailure("pil", "the firmware " + ("gave no answer within 10 s of chip time" if status == 1 else

@@ -378,6 +378,8 @@ if mode == "crash":
     sys.exit(3)
 out.write(b"\\x00" + (b"X" if mode == "ready" else b"R") + bytes(8))
 out.flush()
+if mode == "gone":
+    sys.exit(4)
 while True:
     head = inp.read(2)
     if len(head) < 2:
@@ -393,6 +395,7 @@ while True:
     ("ready", "the firmware did not start (expected the ready byte b'R', found b'X'"),
     ("crash", "the harness stopped (expected 10 bytes of answer, found 0; exit 3)"),
     ("timeout", "the firmware gave no answer within 10 s of chip time"),
+    ("gone", "the harness stopped"),  # after its ready byte: a request meets a closed pipe or no answer
 ])
 def test_a_failing_harness_is_one_line_and_leaves_nothing_running(tmp_path, monkeypatch, capsys, mode, expected):
     import psutil
