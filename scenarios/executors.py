@@ -32,6 +32,8 @@ DASK_HANDSHAKE_KEY = b"pickle-protocol"
 WORKER_WAIT_S = 60.0
 #: between looks at the cluster's finished items while none came in [s]
 POLL_S = 0.02
+#: how often an item whose result was lost with its worker is run again before the batch gives up
+LOST_RETRIES = 3
 #: at least this long between two counts of the busy workers (a scheduler round trip) [s]
 BUSY_EVERY_S = 1.0
 #: the software whose version a worker must share with this machine (its result bytes depend on them)
@@ -397,6 +399,7 @@ class DaskExecutor(_Closing):
         pending = set(futures)
         finished = distributed.as_completed(futures, loop=self._client.loop)
         note, noted = "", float("-inf")
+        resubmitted: dict[int, int] = {}
 
         def ordered() -> list:
             return [results[i] for i in sorted(results)]
@@ -431,10 +434,22 @@ class DaskExecutor(_Closing):
                         progress(len(results), total, note)
                 if bad:
                     bad[0].result()  # raises the item's own exception, as the local pool does
-                if gone:
-                    raise Lost(self._lost() if self._client.status != "running" else
-                               f"the Dask scheduler at {self.address} dropped {len(gone)} item(s) ({gone[0].status})",
-                               ordered())
+                if gone and self._client.status == "running":
+                    # a result lost with the worker that held it (killed after it finished, before it
+                    # was gathered): the item runs again, the same bytes, up to LOST_RETRIES times
+                    for f in gone:
+                        i = index.pop(f.key)
+                        pending.discard(f)
+                        resubmitted[i] = resubmitted.get(i, 0) + 1
+                        if resubmitted[i] > LOST_RETRIES:
+                            raise Lost(f"the Dask scheduler at {self.address} dropped item {i} "
+                                       f"{resubmitted[i]} times ({f.status})", ordered())
+                        again = self._client.submit(fn, items[i], pure=False)
+                        index[again.key] = i
+                        pending.add(again)
+                        finished.add(again)
+                elif gone:
+                    raise Lost(self._lost(), ordered())
                 if pending and stop():
                     break
         finally:
