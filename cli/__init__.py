@@ -109,9 +109,15 @@ def _add_run(sub) -> None:
     r.add_argument("--params", type=existing_file("--params", "an identified rig file"), metavar="RIG.toml",
                    help="run on the rig identified in this file (quad3dof identify --out RIG.toml): its thrust "
                         "curve, CG, friction on the variant")
-    r.add_argument("--impl", choices=("python", "sil", "pil"), default="python",
-                   help="the controller that runs: the Python one, its exported C compiled for this machine (sil) or "
-                        "for the ATmega2560 on simavr at 16 MHz (pil)")
+    r.add_argument("--impl", choices=("python", "sil", "pil", "fil", "hil"), default="python",
+                   help="the controller that runs: the Python one, its exported C compiled for this machine (sil), "
+                        "for the ATmega2560 on simavr at 16 MHz (pil), the exported Arduino sketch on simavr with "
+                        "the UM7 on its serial port and the ESCs on its PWM (fil), or a board on --port running the "
+                        "PIL firmware (hil)")
+    r.add_argument("--port", metavar="DEV", help="the board's serial port for --impl hil (e.g. /dev/ttyACM0, or the "
+                   "pty `quad3dof emulate DIR --pty` prints)")
+    r.add_argument("--baud", type=integer("--baud", 1), help="the serial port's rate for --impl hil [bit/s] (default: "
+                   "1000000, the PIL firmware's UART0)")
     _model_option(r)
     r.set_defaults(command_module="run", command="run", fields={})
     rp = sub.add_parser("replay", help="drive the twin open loop with a log's rotor commands",

@@ -11,12 +11,13 @@ from collections.abc import Callable
 
 from quad3dof.control.designs import Design
 from quad3dof.embedded import chain as chainlib, pil, toolchain
+from quad3dof.embedded.fil import FilCommander
 from quad3dof.embedded.pil import PilCommander
 from quad3dof.embedded.sil import SilCommander
 from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
-IMPLS = ("python", "sil", "pil")
+IMPLS = ("python", "sil", "pil", "fil")
 
 
 def require_tools(impl: str) -> None:
@@ -27,25 +28,31 @@ def require_tools(impl: str) -> None:
         toolchain.MissingTool: the tool and the package that brings it.
     """
     toolchain.host_compiler()
-    if impl == "pil":
+    if impl in ("pil", "fil"):
         toolchain.avr()
         pil.harness()
+    if impl == "fil":
+        toolchain.arduino_core()
 
 
-def make(impl: str, design: Design, mixer: Mixer, source: tuple[str, ...] = ()) -> SilCommander | PilCommander:
+def make(impl: str, design: Design, mixer: Mixer, source: tuple[str, ...] = ()) -> SilCommander | PilCommander | \
+        FilCommander:
     """The design's exported chain on the mixer, compiled for the host (sil) or run on simavr (pil)."""
     rate = float(design.report["rate_hz"])
     return compiled(impl, chainlib.from_design(str(design.report["controller"]), design.controller, mixer, 1.0 / rate,
                                                source))
 
 
-def compiled(impl: str, ch: chainlib.Chain) -> SilCommander | PilCommander:
-    """An exported chain compiled for the host (sil) or run on simavr (pil)."""
+def compiled(impl: str, ch: chainlib.Chain) -> SilCommander | PilCommander | FilCommander:
+    """An exported chain compiled for the host (sil), run on simavr (pil), or its sketch built with the
+    Arduino core and run on simavr (fil)."""
     if impl == "sil":
         return SilCommander(ch)
     if impl == "pil":
         return PilCommander(ch)
-    raise InputError("impl", "sil or pil (python runs the Python controller)", impl)
+    if impl == "fil":
+        return FilCommander(ch)
+    raise InputError("impl", "sil, pil or fil (python runs the Python controller)", impl)
 
 
 def factory(impl: str, made: list, source: tuple[str, ...] = ()) -> Callable[[Design, Mixer], object]:

@@ -12,6 +12,7 @@ harness between the firmware's start- and end-of-step markers.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -94,6 +95,71 @@ def sizes(avr_size: str, elf: Path) -> tuple[int, int]:
     return sec.get(".text", 0) + sec.get(".data", 0), sec.get(".data", 0) + sec.get(".bss", 0)
 
 
+class Harness:
+    """The harness (`harness MODE ELF ARGS...`) as a child process, its protocol on a pipe.
+
+    Args:
+        impl: the run's --impl, named in errors ("pil", "fil").
+        mode: the harness's mode ("pil", "fil").
+        elf: the firmware.
+        args: the mode's further arguments.
+
+    Raises:
+        MissingTool: no libsimavr or host compiler (the harness is built on first use).
+    """
+
+    def __init__(self, impl: str, mode: str, elf: Path, args: tuple[str, ...] = ()) -> None:
+        self.impl = impl
+        exe = harness()
+        self._log = tempfile.TemporaryFile()
+        self._proc = subprocess.Popen([str(exe), mode, str(elf), *args], stdin=subprocess.PIPE,
+                                      stdout=subprocess.PIPE, stderr=self._log)
+
+    def said(self) -> str:
+        """The last of what the harness wrote on stderr, or 'nothing'."""
+        self._log.seek(0)
+        return self._log.read().decode(errors="replace").strip()[-400:] or "nothing"
+
+    def read(self, n: int) -> bytes:
+        """Exactly n bytes of answer (RunFailure when the harness stopped before)."""
+        assert self._proc.stdout is not None
+        raw = self._proc.stdout.read(n)
+        if len(raw) != n:
+            try:  # the answer ended: the harness is on its way out, its exit status says how
+                code = self._proc.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                code = None
+            raise RunFailure(self.impl, f"the harness stopped (expected {n} bytes of answer, found {len(raw)}; "
+                             f"exit {code}); it said: {self.said()}")
+        return raw
+
+    def write(self, data: bytes) -> None:
+        """Send a request (RunFailure when the harness is gone)."""
+        assert self._proc.stdin is not None
+        try:
+            self._proc.stdin.write(data)
+            self._proc.stdin.flush()
+        except BrokenPipeError:  # the harness is gone: say so here, not as the CLI's own closed stdout
+            code = self._proc.wait(timeout=5.0)
+            raise RunFailure(self.impl, f"the harness stopped before a request (exit {code}); it said: "
+                             f"{self.said()}") from None
+
+    def close(self) -> None:
+        """Stop the harness (its stdin closed, then killed after 5 s) and wait for it."""
+        if self._proc.poll() is None:
+            assert self._proc.stdin is not None
+            with contextlib.suppress(BrokenPipeError):
+                self._proc.stdin.close()
+            try:
+                self._proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        if self._proc.stdout is not None:
+            self._proc.stdout.close()
+        self._log.close()
+
+
 class PilCommander:
     """The firmware on simavr as the loop's commander (twin.loop.Commander).
 
@@ -110,7 +176,7 @@ class PilCommander:
 
     def __init__(self, chain: Chain, folder: Path | None = None) -> None:
         self.chain = chain
-        exe = harness()
+        harness()
         self._tmp = None if folder is not None else tempfile.TemporaryDirectory(prefix="quad3dof-pil-")
         where = folder if folder is not None else Path(self._tmp.name)  # type: ignore[union-attr]
         try:
@@ -124,44 +190,23 @@ class PilCommander:
         if self.flash_bytes > FLASH_BYTES or self.ram_bytes > RAM_BYTES:
             raise InputError("firmware", f"at most {FLASH_BYTES} B flash and {RAM_BYTES} B RAM ({MCU})",
                              f"{self.flash_bytes} B flash, {self.ram_bytes} B RAM")
-        self._log = tempfile.TemporaryFile()
-        self._proc = subprocess.Popen([str(exe), str(self.elf)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                      stderr=self._log)
+        self._harness = Harness("pil", "pil", self.elf)
         try:
             status, ready, _ = self._answer(1)
             if status != 0 or ready != b"R":
                 raise RunFailure("pil", f"the firmware did not start (expected the ready byte b'R', found {ready!r}, "
-                                 f"status {status}); the harness said: {self._stderr() or 'nothing'}")
+                                 f"status {status}); the harness said: {self._harness.said()}")
         except BaseException:
             self.close()
             raise
         self.cycles: list[int] = []
 
-    def _stderr(self) -> str:
-        self._log.seek(0)
-        return self._log.read().decode(errors="replace").strip()[-400:]
-
     def _answer(self, n: int) -> tuple[int, bytes, int]:
-        assert self._proc.stdout is not None
-        raw = self._proc.stdout.read(1 + n + 8)
-        if len(raw) != 1 + n + 8:
-            try:  # the answer ended: the harness is on its way out, its exit status says how
-                code = self._proc.wait(timeout=1.0)
-            except subprocess.TimeoutExpired:
-                code = None
-            raise RunFailure("pil", f"the harness stopped (expected {1 + n + 8} bytes of answer, found {len(raw)}; "
-                             f"exit {code}); it said: {self._stderr() or 'nothing'}")
+        raw = self._harness.read(1 + n + 8)
         return raw[0], raw[1:1 + n], struct.unpack("<Q", raw[1 + n:])[0]
 
     def _request(self, frame: bytes, n: int) -> tuple[bytes, int]:
-        assert self._proc.stdin is not None
-        try:
-            self._proc.stdin.write(bytes((len(frame), n)) + frame)
-            self._proc.stdin.flush()
-        except BrokenPipeError:  # the harness is gone: say so here, not as the CLI's own closed stdout
-            code = self._proc.wait(timeout=5.0)
-            raise RunFailure("pil", f"the harness stopped before a request (exit {code}); it said: "
-                             f"{self._stderr() or 'nothing'}") from None
+        self._harness.write(bytes((len(frame), n)) + frame)
         status, data, cycles = self._answer(n)
         if status != 0:
             raise RunFailure("pil", "the firmware " + ("gave no answer within 10 s of chip time" if status == 1 else
@@ -203,17 +248,7 @@ class PilCommander:
 
     def close(self) -> None:
         """Stop the harness and remove the temporary folder."""
-        if self._proc.poll() is None:
-            assert self._proc.stdin is not None
-            self._proc.stdin.close()
-            try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
-        self._log.close()
+        self._harness.close()
         if self._tmp is not None:
             self._tmp.cleanup()
 

@@ -42,6 +42,8 @@ KINDS: dict[str, KindInfo] = {
     "ahrs-frozen": KindInfo("1 (no magnitude: the AHRS repeats its output of the window's first tick)", ""),
     "ahrs-dropout": KindInfo("fraction of samples dropped in the window, 0 < s <= 1 (a dropped sample repeats "
                              "the previous output)", ""),
+    "ahrs-corrupt": KindInfo("fraction of the sensor's packets in the window corrupted on the wire, 0 < s <= 1 (its "
+                             "checksum drops a corrupted packet: the previous output repeats)", ""),
     "ahrs-slow": KindInfo("the AHRS updates every s ticks, integer >= 2 (the others repeat the previous output)",
                           "", True),
     "gyro-bias": KindInfo("rate bias step [deg/s], non-zero", "axis?"),

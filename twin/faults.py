@@ -13,7 +13,9 @@ extra friction on a frictionless joint) is an error, `IneffectiveFault`, not a s
 Where each kind acts (the loop's order per tick):
 
 - AHRS stage (the sample the controller gets): ahrs-noise-burst, gyro-bias, gyro-scale are
-  added to the sample; ahrs-frozen, ahrs-slow, ahrs-dropout repeat the previous output;
+  added to the sample; ahrs-frozen, ahrs-slow, ahrs-dropout, ahrs-corrupt repeat the previous output
+  (on the sensor's wire, `FaultSchedule.wire`: dropout and slow send no packet, corrupt sends one
+  whose bytes are damaged, so that its checksum fails);
   ahrs-nan replaces one channel by NaN, +-Inf or 1e6.  The loop's sample guard rejects any
   non-finite or out-of-range sample (angles beyond +-pi, rates beyond the UM7 gyro's
   +-2000 deg/s) and hands the controller the last good sample; rejections are recorded.
@@ -46,7 +48,9 @@ RATE_RANGE_RAD_S = 2000.0 / DEG_PER_RAD
 #: the values ahrs-nan writes into a channel, in turn.
 GARBAGE_VALUES = (math.nan, math.inf, -math.inf, 1e6)
 
-_AHRS_HOLD_KINDS = ("ahrs-frozen", "ahrs-dropout", "ahrs-slow")
+_AHRS_HOLD_KINDS = ("ahrs-frozen", "ahrs-dropout", "ahrs-slow", "ahrs-corrupt")
+#: the sensor's packet at a tick, on the wire (`FaultSchedule.wire`)
+WIRE_PACKET, WIRE_SILENT, WIRE_CORRUPT = 0, 1, 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +99,7 @@ class Fault:
             raise InputError(f"{where}: severity", "a whole number of ticks", s)
         ok = {"rotor-thrust-loss": 0 < s <= 1, "rotor-stuck": s > 0, "rotor-saturation": s > 0,
               "latency": 1 <= s <= 1000, "jitter": 1 <= s <= 1000, "ahrs-noise-burst": s > 0, "ahrs-frozen": s == 1,
-              "ahrs-dropout": 0 < s <= 1, "ahrs-slow": 2 <= s <= 100000, "gyro-bias": s != 0,
+              "ahrs-dropout": 0 < s <= 1, "ahrs-corrupt": 0 < s <= 1, "ahrs-slow": 2 <= s <= 100000, "gyro-bias": s != 0,
               "gyro-scale": s > -1 and s != 0, "ahrs-nan": 0 < s <= 1, "torque-pulse": s != 0,
               "friction-change": s >= 0 and s != 1, "added-mass": s > 0}[self.kind]
         if not ok:
@@ -221,6 +225,8 @@ class FaultSchedule:
         noise_add: (n, 6) added to the AHRS noise (bursts, gyro bias) [rad, rad/s].
         rate_scale: (n, 3) s of gyro-scale per tick: the sample's rates gain s times the true rate.
         hold: (n,) the AHRS repeats its previous output at these ticks.
+        wire: (n,) uint8, the sensor's packet at each tick as a commander that reads the wire sees it:
+            WIRE_PACKET, WIRE_SILENT (ahrs-dropout, ahrs-slow: none sent) or WIRE_CORRUPT.
         garbage_chan: (n,) channel 0..5 replaced by garbage, -1 for none.
         garbage_val: (n,) the garbage value.
         delay: (n,) total command delay per tick [ticks] (plan delay plus latency/jitter).
@@ -236,6 +242,7 @@ class FaultSchedule:
     noise_add: np.ndarray | None = None
     rate_scale: np.ndarray | None = None
     hold: np.ndarray | None = None
+    wire: np.ndarray | None = None
     garbage_chan: np.ndarray | None = None
     garbage_val: np.ndarray | None = None
     delay: np.ndarray | None = None
@@ -345,6 +352,13 @@ def compile_faults(faults, rig: Rig, model: mujoco.MjModel, t_s: np.ndarray, see
                     hold[idx[_rng(seed, i).random(idx.size) < s]] = True
             sch.hold = hold if sch.hold is None else sch.hold | hold
             info["hold"] = hold
+            if f.kind != "ahrs-frozen":
+                if sch.wire is None:
+                    sch.wire = np.zeros(n, dtype=np.uint8)
+                if f.kind == "ahrs-corrupt":  # a packet no other fault silenced arrives damaged
+                    sch.wire[hold & (sch.wire == WIRE_PACKET)] = WIRE_CORRUPT
+                else:
+                    sch.wire[hold] = WIRE_SILENT
         elif f.kind == "ahrs-nan":
             if sch.garbage_chan is None or sch.garbage_val is None:  # (always set together)
                 sch.garbage_chan = np.full(n, -1, dtype=np.int64)

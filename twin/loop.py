@@ -57,7 +57,15 @@ RECORDED_BODIES = ("yaw_ring", "pitch_ring", "quad", "rotor1", "rotor2", "rotor3
 
 
 class Commander(Protocol):
-    """What the loop closes around: measurement and set-point in, rotor commands out."""
+    """What the loop closes around: measurement and set-point in, rotor commands out.
+
+    Two optional hooks, for a commander that reads the sensor's wire and drives the ESCs itself
+    (the sketch on an emulated board, `embedded.fil`): a method `sensor_wire(events)`, called once
+    before the first tick with the (n,) uint8 per-tick packet events of the plan's AHRS faults
+    (`twin.faults.FaultSchedule.wire`: packet, silent, corrupt); and an attribute
+    `rotor_range_rpm` (lo, hi), the range the loop clips its commands to instead of the rig's
+    ESC range (0 is a stopped motor).
+    """
 
     def reset(self) -> None:
         """Forget all internal state (integrators, filters, delays)."""
@@ -323,7 +331,10 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     omega_act, torque_cmd = rec.omega_act, rec.torque_cmd
     saturated, clip_rpm, pose_pos, pose_quat = rec.saturated, rec.clip_rpm, rec.pose_pos, rec.pose_quat
     xpos, xquat = rec.xpos_view, rec.xquat_view  # views when the bodies are contiguous, else None
-    lo, hi = rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm
+    lo, hi = getattr(commander, "rotor_range_rpm", (rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm))
+    wire = getattr(commander, "sensor_wire", None)
+    if wire is not None:
+        wire(np.zeros(n, dtype=np.uint8) if hooks is None or hooks.schedule.wire is None else hooks.schedule.wire)
     rotor_dof, quad, pitch_limit = np.asarray(rig.rotor_dof_adr), rig.quad_body, math.radians(PITCH_LIMIT_DEG)
     rotor_qvel = _contiguous_view(data.qvel, rig.rotor_dof_adr)  # rotor speeds [rad/s], or None
     ctrl, thrust_act, drag_act, spin_act = data.ctrl, rig.thrust_act, rig.drag_act, rig.spin_act

@@ -1,0 +1,245 @@
+"""Firmware in the loop: the exported Arduino sketch itself, built against the Arduino AVR core
+(`make sketch` in an export folder), on simavr's ATmega2560 at 16 MHz, paced by the chip's clock.
+
+Per tick k of the loop (the sketch's Timer1 period P, 20 ms at 50 Hz, from the tick at which its
+starter ended):
+
+- the twin's AHRS sample goes into UART1 as the UM7's Euler batch packet (`um7`), 27 bytes at the
+  sketch's 115200 baud, put on the wire LEAD_S before the sketch's tick so that it has arrived
+  (a silent or corrupted packet where the plan's AHRS faults say so: `twin.faults.FaultSchedule.wire`);
+- the chip runs one period, its ISR, parser, step and analogWrite as they come, sleeping between;
+- the ESC duty is read from the PWM timers' compare registers (or the pin, when analogWrite set it
+  fully low or high) and mapped through the rig's ESC table (`chain.esc_rpm`) to the rotor commands
+  the twin holds for the tick.
+
+The harness reports the cycles the CPU was awake in each period (ISR, UART interrupts, parser,
+step, PWM: `cycles_per_tick_max`), the step's own cycles, and the sketch's counters (overruns,
+dropped packets, the failsafe) read from its RAM at their symbols' addresses (avr-nm).
+"""
+
+from __future__ import annotations
+
+import shutil
+import struct
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from quad3dof.core.errors import InputError, RunFailure
+from quad3dof.embedded import package, pil, toolchain, um7
+from quad3dof.embedded.chain import DUTY_FULL_SCALE, Chain, esc_rpm
+from quad3dof.twin.faults import WIRE_CORRUPT, WIRE_SILENT
+
+TIMER1_HZ = pil.F_CPU_HZ / 64  # the sketch's Timer1: prescaler 64 [Hz]
+TIMER1_MAX_COUNTS = 65_536  # 16-bit OCR1A
+#: the packet's last byte is due (27 bytes x 10 bits at 115200 baud =) 2.3 ms after it is put on the
+#: wire, so 4 ms before the tick leaves the parser 1.7 ms [s]
+LEAD_S = 0.004
+SETPOINT_RAD = (0.0, 0.0, 0.0)  # the sketch's SETPOINT_RAD
+#: the sketch's ESC pins (ESC_PIN = 2, 3, 5, 6 for rotors 1..4) on the Mega: (timer control register,
+#: its COMnx1 bit, compare register, port register, port bit), data-space addresses (ATmega2560 datasheet)
+ESC_PINS = ((0x90, 5, 0x9A, 0x2E, 4),   # D2 = PE4, OC3B
+            (0x90, 3, 0x9C, 0x2E, 5),   # D3 = PE5, OC3C
+            (0x90, 7, 0x98, 0x2E, 3),   # D5 = PE3, OC3A
+            (0xA0, 7, 0xA8, 0x102, 3))  # D6 = PH3, OC4A
+_REGISTERS = ((0x90, 1), (0xA0, 1), (0x98, 2), (0x9A, 2), (0x9C, 2), (0xA8, 2), (0x2E, 1), (0x102, 1))
+STATUS_SYMBOL, OUT_SYMBOL = "quad3dof_status", "quad3dof_out"
+_STATUS = struct.Struct("<HHHHB")  # overruns, dropped, packets, stale_ticks, failsafe
+_OUT = struct.Struct("<4f4f3f4BB")  # rpm, rpm_unclipped, torque_nm, duty, clipped
+DATA_SPACE = 0x800000  # avr-nm's offset of the data space
+
+
+def symbols(elf: Path) -> dict[str, tuple[int, int]]:
+    """The sketch's data symbols: name -> (data-space address, size [B]), from avr-nm -S."""
+    nm = shutil.which("avr-nm")
+    if nm is None:
+        raise toolchain.MissingTool("avr-nm", "binutils-avr")
+    out = subprocess.run([nm, "-S", str(elf)], capture_output=True, text=True, check=True).stdout
+    found = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and int(parts[0], 16) >= DATA_SPACE:
+            found[parts[3]] = (int(parts[0], 16) - DATA_SPACE, int(parts[1], 16))
+    return found
+
+
+def timer_counts(period_s: float) -> int:
+    """Timer1 counts per tick; InputError unless the period is a whole number of them."""
+    counts = TIMER1_HZ * period_s
+    if abs(counts - round(counts)) > 1e-6 or not 1 <= round(counts) <= TIMER1_MAX_COUNTS:
+        raise InputError("rate_hz", f"a rate whose period is a whole number of the sketch's 4 us Timer1 counts, "
+                         f"at most {TIMER1_MAX_COUNTS} (e.g. 50, 100, 125 Hz)", f"{1.0 / period_s:g} Hz")
+    return int(round(counts))
+
+
+def duty_counts(regs: bytes) -> list[int]:
+    """The four ESC duties [0..255] from the dumped registers (_REGISTERS' order)."""
+    val: dict[int, int] = {}
+    i = 0
+    for addr, n in _REGISTERS:
+        val[addr] = int.from_bytes(regs[i:i + n], "little")
+        i += n
+    out = []
+    for tccr, com, ocr, port, bit in ESC_PINS:
+        if val[tccr] >> com & 1:  # the compare output drives the pin: 8-bit phase-correct PWM
+            out.append(min(val[ocr], DUTY_FULL_SCALE))
+        else:  # analogWrite(0) / (255): a plain low / high pin
+            out.append(DUTY_FULL_SCALE if val[port] >> bit & 1 else 0)
+    return out
+
+
+def build_sketch(chain: Chain, folder: Path) -> tuple[Path, int, int]:
+    """Export the chain into `folder` and build its sketch with the Arduino core (`make sketch`):
+    the ELF, its flash and RAM [B]."""
+    tools = toolchain.avr()
+    core = toolchain.arduino_core()
+    make = shutil.which("make")
+    if make is None:
+        raise toolchain.MissingTool("make", "make")
+    package.write(chain, folder, "atmega2560")
+    res = subprocess.run([make, "-s", "-C", str(folder), "sketch", f"ARDUINO_AVR={core}"], capture_output=True,
+                         text=True)
+    if res.returncode != 0:
+        lines = [ln for ln in (res.stderr or res.stdout).splitlines() if ln.strip()]
+        first = next((ln for ln in lines if "error" in ln), lines[-1] if lines else f"exit {res.returncode}")
+        raise toolchain.CompileError("make sketch", first.strip(), folder / package.SKETCH / f"{package.SKETCH}.ino")
+    elf = folder / "sketch-build" / "quad3dof.elf"
+    flash, ram = pil.sizes(tools.size, elf)
+    return elf, flash, ram
+
+
+class FilCommander:
+    """The sketch on simavr as the loop's commander (twin.loop.Commander, with its sensor_wire and
+    rotor_range_rpm hooks).
+
+    Args:
+        chain: the exported chain.
+        folder: where the export is written and built (default: a temporary folder, removed on close).
+
+    Raises:
+        MissingTool: no avr-gcc, Arduino core, make, libsimavr or host compiler.
+        InputError: a rate the sketch's timer cannot keep ("rate_hz"), a sketch larger than the chip.
+    """
+
+    impl = "fil"
+
+    def __init__(self, chain: Chain, folder: Path | None = None) -> None:
+        self.chain = chain
+        self.period_cycles = timer_counts(chain.period_s) * (pil.F_CPU_HZ // int(TIMER1_HZ))
+        pil.harness()
+        self._tmp = None if folder is not None else tempfile.TemporaryDirectory(prefix="quad3dof-fil-")
+        where = (folder if folder is not None else Path(self._tmp.name)) / "export"  # type: ignore[union-attr]
+        try:
+            self.elf, self.flash_bytes, self.ram_bytes = build_sketch(chain, where)
+        except toolchain.CompileError as exc:
+            if self._tmp is not None:
+                exc = toolchain.kept_copy(exc, where)
+                self._tmp.cleanup()
+            raise exc from None
+        if self.flash_bytes > pil.FLASH_BYTES or self.ram_bytes > pil.RAM_BYTES:
+            raise InputError("firmware", f"at most {pil.FLASH_BYTES} B flash and {pil.RAM_BYTES} B RAM ({pil.MCU})",
+                             f"{self.flash_bytes} B flash, {self.ram_bytes} B RAM")
+        syms = symbols(self.elf)
+        for name, st in ((STATUS_SYMBOL, _STATUS), (OUT_SYMBOL, _OUT)):
+            if syms.get(name, (0, 0))[1] != st.size:
+                raise RunFailure("fil", f"the sketch has no {name} of {st.size} B (found {syms.get(name)})")
+        dump = [*_REGISTERS, (syms[STATUS_SYMBOL][0], _STATUS.size), (syms[OUT_SYMBOL][0], _OUT.size)]
+        self._dump_bytes = sum(n for _, n in dump)
+        self.rotor_range_rpm = (0.0, float(chain.value("RPM_MAX")))
+        self._wire: np.ndarray | None = None
+        self._k = 0
+        self._harness = pil.Harness("fil", "fil", self.elf, tuple(f"{a:x}:{n}" for a, n in dump))
+        try:
+            raw = self._harness.read(17)
+            if raw[0] != 0:
+                raise RunFailure("fil", "the sketch did not finish its ESC starter within 10 s of chip time "
+                                 f"(harness status {raw[0]}); the harness said: {self._harness.said()}")
+            tick_cycle, _now = struct.unpack("<QQ", raw[1:])
+        except BaseException:
+            self.close()
+            raise
+        self._origin = tick_cycle + self.period_cycles  # the sketch's first controller tick: the loop's tick 0
+        self._lead = int(round(LEAD_S * pil.F_CPU_HZ))
+        self.busy: list[int] = []
+        self.steps: list[int] = []
+        self.status = (0, 0, 0, 0, 0)
+        self.failsafe_tick: int | None = None
+
+    def sensor_wire(self, events: np.ndarray) -> None:
+        """The per-tick packet events of the plan's AHRS faults (the loop's hook)."""
+        self._wire = np.asarray(events, dtype=np.uint8)
+
+    def reset(self) -> None:
+        """The sketch resets its controller when its starter ends; a second loop on one board is refused."""
+        if self._k:
+            raise RunFailure("fil", "the sketch runs one loop per board (it resets only with the board)")
+
+    def command(self, k: int, y: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One tick of the sketch: the rotor speeds its PWM gives through the ESC table [rpm], and the
+        torques its step computed (read from its RAM) [N m]."""
+        if k != self._k:
+            raise RunFailure("fil", f"tick {k} out of order (the sketch is at tick {self._k})")
+        if np.any(np.abs(np.asarray(ref, dtype=float) - SETPOINT_RAD) > 1e-12):
+            raise InputError("setpoint", "a constant set-point of (0, 0, 0) deg under --impl fil (the sketch's "
+                             "SETPOINT_RAD; --impl pil takes any)", f"{np.degrees(ref).round(3).tolist()} deg")
+        event = 0 if self._wire is None or k >= self._wire.size else int(self._wire[k])
+        tick = self._origin + k * self.period_cycles
+        if event != WIRE_SILENT:
+            pkt = um7.euler_packet(y, k * self.chain.period_s)
+            if event == WIRE_CORRUPT:
+                pkt = um7.corrupted(pkt)
+            self._harness.write(b"U" + struct.pack("<QB", tick - self._lead, len(pkt)) + pkt)
+        self._harness.write(b"R" + struct.pack("<Q", tick + self.period_cycles - self._lead))
+        raw = self._harness.read(1 + 16 + 4 + self._dump_bytes)
+        if raw[0] != 0:
+            raise RunFailure("fil", f"the sketch stopped or crashed at tick {k} (harness status {raw[0]}); "
+                             f"the harness said: {self._harness.said()}")
+        busy, step = struct.unpack("<QQ", raw[1:17])
+        ticks = struct.unpack("<I", raw[17:21])[0]
+        if ticks != 1:
+            raise RunFailure("fil", f"the sketch's Timer1 ticked {ticks} times in tick {k}'s period (expected 1)")
+        regs_n = sum(n for _, n in _REGISTERS)
+        regs, status, out = raw[21:21 + regs_n], raw[21 + regs_n:21 + regs_n + _STATUS.size], \
+            raw[21 + regs_n + _STATUS.size:]
+        self.status = _STATUS.unpack(status)
+        if self.status[4] and self.failsafe_tick is None:
+            self.failsafe_tick = k
+        self.busy.append(busy)
+        if step:
+            self.steps.append(step)
+        self._k += 1
+        rpm = np.array([esc_rpm(c) for c in duty_counts(regs)])
+        return rpm, np.array(_OUT.unpack(out)[8:11], dtype=float)
+
+    def figures(self) -> dict:
+        """Busy cycles per tick, the step's cycles, the sketch's counters, flash and RAM."""
+        b, c = np.array(self.busy, dtype=float), np.array(self.steps, dtype=float)
+        cmax = int(c.max()) if c.size else None
+        bmax = int(b.max()) if b.size else None
+        overruns, dropped, packets, stale, failsafe = self.status
+        return {"impl": "fil", "cycles_per_tick_max": bmax, "cycles_per_tick_mean": float(b.mean()) if b.size else None,
+                "cycles_per_step_max": cmax, "cycles_per_step_mean": float(c.mean()) if c.size else None,
+                "cycles_per_step_min": int(c.min()) if c.size else None,
+                "step_ms_at_16mhz": None if cmax is None else cmax / pil.F_CPU_HZ * 1e3,
+                "period_ms": self.chain.period_s * 1e3,
+                "period_share": None if bmax is None else bmax / self.period_cycles,
+                "overruns": overruns, "packets": packets, "packets_dropped": dropped, "stale_ticks": stale,
+                "failsafe": bool(failsafe),
+                "failsafe_t_s": None if self.failsafe_tick is None else self.failsafe_tick * self.chain.period_s,
+                "flash_bytes": self.flash_bytes, "ram_bytes": self.ram_bytes}
+
+    def close(self) -> None:
+        """Stop the harness and remove the temporary folder."""
+        harness = getattr(self, "_harness", None)
+        if harness is not None:
+            harness.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+    def __enter__(self) -> FilCommander:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
