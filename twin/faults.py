@@ -99,8 +99,8 @@ class Fault:
             raise InputError(f"{where}: severity", "a whole number of ticks", s)
         ok = {"rotor-thrust-loss": 0 < s <= 1, "rotor-stuck": s > 0, "rotor-saturation": s > 0,
               "latency": 1 <= s <= 1000, "jitter": 1 <= s <= 1000, "ahrs-noise-burst": s > 0, "ahrs-frozen": s == 1,
-              "ahrs-dropout": 0 < s <= 1, "ahrs-corrupt": 0 < s <= 1, "ahrs-slow": 2 <= s <= 100000, "gyro-bias": s != 0,
-              "gyro-scale": s > -1 and s != 0, "ahrs-nan": 0 < s <= 1, "torque-pulse": s != 0,
+              "ahrs-dropout": 0 < s <= 1, "ahrs-corrupt": 0 < s <= 1, "ahrs-slow": 2 <= s <= 100000,
+              "gyro-bias": s != 0, "gyro-scale": s > -1 and s != 0, "ahrs-nan": 0 < s <= 1, "torque-pulse": s != 0,
               "friction-change": s >= 0 and s != 1, "added-mass": s > 0}[self.kind]
         if not ok:
             raise InputError(f"{where}: severity", info.severity, s)
