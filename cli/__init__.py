@@ -119,7 +119,7 @@ def _add_run(sub) -> None:
     r.add_argument("--baud", type=integer("--baud", 1), help="the serial port's rate for --impl hil [bit/s] (default: "
                    "1000000, the PIL firmware's UART0)")
     _model_option(r)
-    r.set_defaults(command_module="run", command="run", fields={})
+    r.set_defaults(command_module="run", command="run", fields={"port": "--port"})
     rp = sub.add_parser("replay", help="drive the twin open loop with a log's rotor commands",
                         description="Replay a CSV rig log's rotor commands on the twin from the log's first row.")
     rp.add_argument("log", type=existing_file("LOG", "a CSV rig log"), help="a CSV rig log (conventions.md schema)")
@@ -278,6 +278,17 @@ def _add_export(sub) -> None:
                                                                        "params": "--params"})
 
 
+def _add_emulate(sub) -> None:
+    em = sub.add_parser("emulate", help="run an export folder's PIL firmware on simavr with its UART0 on a pty "
+                        "(a board for run --impl hil)", description="Emulate the board: the export folder's "
+                        "quad3dof_pil.elf on simavr's ATmega2560 at 16 MHz; prints the pty's path and runs until "
+                        "SIGINT or SIGTERM.")
+    em.add_argument("folder", metavar="DIR", help="an export folder (quad3dof export --target atmega2560 --out DIR)")
+    em.add_argument("--pty", action="store_true", required=True,
+                    help="put UART0 on a new pseudo-terminal and print its path (the one transport)")
+    em.set_defaults(command_module="emulate", command="emulate", fields={"folder": "DIR"})
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line (light: no simulation imports)."""
     p = Parser(prog="quad3dof", description="MuJoCo digital twin of a 3-DoF gimballed quadrotor rig")
@@ -289,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tune(sub)
     _add_faults(sub)
     _add_export(sub)
+    _add_emulate(sub)
     ls = sub.add_parser("list", help="scenarios, controllers, variants, fault kinds")
     ls.set_defaults(command_module="catalog", command="list_all", fields={})
     return p

@@ -60,7 +60,7 @@ def write_outputs(out: Path, name: str, rig, traj, summary: dict, record: bool, 
 
 
 def default_out(name: str, impl: str = "python") -> Path:
-    """runs/NAME/, or runs/NAME-IMPL/ for an exported chain (sil, pil), so that the Python run and
+    """runs/NAME/, or runs/NAME-IMPL/ for an exported chain (sil, pil, fil, hil), so that the Python run and
     the chain's run of one scenario sit side by side."""
     return Path("runs") / (name if impl == "python" else f"{name}-{impl}")
 
@@ -123,13 +123,14 @@ def _comparison(comp: comparison.Comparison, args) -> int:
     return EXIT_OK
 
 
-def _impl_hook(impl: str, made: list):
-    """The runner's commander hook for --impl sil/pil; the tools are looked up (exit 2 naming a
-    missing one) and the PIL harness built before anything is simulated."""
+def _impl_hook(args, made: list):
+    """The runner's commander hook for --impl sil/pil/fil/hil; the tools are looked up (exit 2 naming
+    a missing one) and the simavr harness built before anything is simulated."""
     from quad3dof.embedded import commander
 
-    commander.require_tools(impl)
-    return commander.factory(impl, made, (f"quad3dof run --impl {impl}",))
+    commander.require_tools(args.impl)
+    return commander.factory(args.impl, made, (f"quad3dof run --impl {args.impl}",), args.port,
+                             args.baud or commander.DEFAULT_BAUD)
 
 
 def _embedded(cmd) -> dict:
@@ -178,8 +179,14 @@ def run(args) -> int:
         raise InputError("--params", "an identified rig on the nominal variant or its locked-axis variants "
                          f"(not {args.variant or sc.variant}, whose own edits it would undo)", str(args.params))
     out = Path(args.out) if args.out else default_out(sc.name, args.impl)
-    made: list = []  # the exported chain's commander, when --impl sil or pil
-    hook = None if args.impl == "python" else _impl_hook(args.impl, made)
+    made: list = []  # the exported chain's commander, when --impl is not python
+    if args.impl == "hil" and not args.port:
+        raise InputError("--port", "the board's serial port with --impl hil (or the pty of quad3dof emulate DIR "
+                         "--pty)", "none")
+    for flag, given in (("--port", args.port), ("--baud", args.baud)):
+        if given is not None and args.impl != "hil":
+            raise InputError(flag, f"{flag} only with --impl hil", f"--impl {args.impl}")
+    hook = None if args.impl == "python" else _impl_hook(args, made)
     duration = changes.get("duration_s", sc.plan.duration_s)
     stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "
                        f"the run so far to {out}/" if duration >= LONG_RUN_S else None)

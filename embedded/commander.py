@@ -12,12 +12,14 @@ from collections.abc import Callable
 from quad3dof.control.designs import Design
 from quad3dof.embedded import chain as chainlib, pil, toolchain
 from quad3dof.embedded.fil import FilCommander
+from quad3dof.embedded.hil import DEFAULT_BAUD, HilCommander
 from quad3dof.embedded.pil import PilCommander
 from quad3dof.embedded.sil import SilCommander
 from quad3dof.core.errors import InputError
 from quad3dof.twin.mixer import Mixer
 
-IMPLS = ("python", "sil", "pil", "fil")
+IMPLS = ("python", "sil", "pil", "fil", "hil")
+Commanders = SilCommander | PilCommander | FilCommander | HilCommander
 
 
 def require_tools(impl: str) -> None:
@@ -27,6 +29,8 @@ def require_tools(impl: str) -> None:
     Raises:
         toolchain.MissingTool: the tool and the package that brings it.
     """
+    if impl == "hil":  # the board computes; the probe step's reference is numpy
+        return
     toolchain.host_compiler()
     if impl in ("pil", "fil"):
         toolchain.avr()
@@ -35,30 +39,35 @@ def require_tools(impl: str) -> None:
         toolchain.arduino_core()
 
 
-def make(impl: str, design: Design, mixer: Mixer, source: tuple[str, ...] = ()) -> SilCommander | PilCommander | \
-        FilCommander:
-    """The design's exported chain on the mixer, compiled for the host (sil) or run on simavr (pil)."""
+def make(impl: str, design: Design, mixer: Mixer, source: tuple[str, ...] = (), port: str | None = None,
+         baud: int = DEFAULT_BAUD) -> Commanders:
+    """The design's exported chain on the mixer, as `compiled` runs it."""
     rate = float(design.report["rate_hz"])
     return compiled(impl, chainlib.from_design(str(design.report["controller"]), design.controller, mixer, 1.0 / rate,
-                                               source))
+                                               source), port, baud)
 
 
-def compiled(impl: str, ch: chainlib.Chain) -> SilCommander | PilCommander | FilCommander:
-    """An exported chain compiled for the host (sil), run on simavr (pil), or its sketch built with the
-    Arduino core and run on simavr (fil)."""
+def compiled(impl: str, ch: chainlib.Chain, port: str | None = None, baud: int = DEFAULT_BAUD) -> Commanders:
+    """An exported chain compiled for the host (sil), run on simavr (pil), its sketch built with the
+    Arduino core and run on simavr (fil), or on a board at `port` running its PIL firmware (hil)."""
     if impl == "sil":
         return SilCommander(ch)
     if impl == "pil":
         return PilCommander(ch)
     if impl == "fil":
         return FilCommander(ch)
-    raise InputError("impl", "sil, pil or fil (python runs the Python controller)", impl)
+    if impl == "hil":
+        if port is None:
+            raise InputError("port", "the board's serial port for hil", "none")
+        return HilCommander(ch, port, baud)
+    raise InputError("impl", "sil, pil, fil or hil (python runs the Python controller)", impl)
 
 
-def factory(impl: str, made: list, source: tuple[str, ...] = ()) -> Callable[[Design, Mixer], object]:
+def factory(impl: str, made: list, source: tuple[str, ...] = (), port: str | None = None,
+            baud: int = DEFAULT_BAUD) -> Callable[[Design, Mixer], object]:
     """A runner hook that makes the commander and appends it to `made` (for its figures)."""
     def build(design: Design, mixer: Mixer):
-        cmd = make(impl, design, mixer, source)
+        cmd = make(impl, design, mixer, source, port, baud)
         made.append(cmd)
         return cmd
     return build

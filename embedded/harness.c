@@ -4,8 +4,7 @@
  *   harness fil FIRMWARE.elf ADDR:LEN.. the Arduino sketch, paced by the chip's clock (run --impl fil)
  *   harness pty FIRMWARE.elf            the firmware's UART0 on a new pseudo-terminal (quad3dof emulate --pty)
  *
- * simavr prints on stdout, so in pil and fil modes the protocol's stdout is moved to a private fd
- * first.  Every answer starts with a status byte: 0 ok, 1 no answer within the cycle budget (10 s of
+ * simavr prints on stdout, so the protocol's stdout is moved to a private fd first.  Every answer starts with a status byte: 0 ok, 1 no answer within the cycle budget (10 s of
  * chip time), 2 the firmware stopped or crashed.
  *
  * pil: on start the chip runs until the firmware sent its one "ready" byte:  status ready(1) cycles(8)
@@ -239,7 +238,7 @@ static int fil(avr_t *avr, int proto, int n_dump, uint16_t *addr, uint8_t *len)
 static volatile sig_atomic_t stopping;
 static void on_signal(int sig) { (void)sig; stopping = 1; }
 
-static int pty(avr_t *avr)
+static int pty(avr_t *avr, int proto)
 {
     int master = posix_openpt(O_RDWR | O_NOCTTY);
     if (master < 0 || grantpt(master) != 0 || unlockpt(master) != 0) { perror("posix_openpt"); return 2; }
@@ -259,8 +258,7 @@ static int pty(avr_t *avr)
     prctl(PR_SET_PDEATHSIG, SIGTERM);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, NULL);
     avr_irq_t *in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
-    printf("%s\n", name);
-    fflush(stdout);
+    dprintf(proto, "%s\n", name);
     uint8_t inq[4096];
     size_t in_len = 0, in_done = 0;
     unsigned quiet = 0;  /* slices without a byte either way */
@@ -298,9 +296,9 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: harness pil|fil|pty FIRMWARE.elf [ADDR:LEN ...]\n");
         return 2;
     }
-    if (!strcmp(argv[1], "pty")) return pty(make_chip(argv[2], '0'));
     int proto = dup(1);
     dup2(2, 1);  /* simavr's own messages go to stderr */
+    if (!strcmp(argv[1], "pty")) return pty(make_chip(argv[2], '0'), proto);
     if (!strcmp(argv[1], "pil")) return pil(make_chip(argv[2], '0'), proto);
     uint16_t addr[MAX_DUMP];
     uint8_t len[MAX_DUMP];

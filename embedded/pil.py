@@ -37,6 +37,24 @@ AVR_FLAGS = ("-mmcu=atmega2560", "-DF_CPU=16000000UL", "-Os", "-std=c99", "-Wall
 FIRMWARE_MAIN = "quad3dof_pil_main.c"
 HARNESS_SOURCE = "harness.c"
 _ANSWER = struct.Struct("<4f3f4BB")  # rpm_unclipped, torque_nm, duty, clipped
+#: the PIL firmware's frames (firmware_pil.c): a step request, its answer's length, a reset and its echo
+STEP_REQUEST_BYTES = 1 + 9 * 4
+ANSWER_BYTES = _ANSWER.size
+RESET, RESET_ECHO, READY = b"Z", b"z", b"R"
+
+
+def step_frame(y, ref) -> bytes:
+    """The step request: 'S' and (y, ref) as 9 little-endian float32."""
+    vals = np.concatenate([np.asarray(y, dtype=float), np.asarray(ref, dtype=float)]).astype("<f4")
+    return b"S" + vals.tobytes()
+
+
+def step_answer(chain: Chain, data: bytes) -> StepOutput:
+    """A step's answer as the chain's output (the clip applied as the chain does)."""
+    v = _ANSWER.unpack(data)
+    un = np.array(v[0:4], dtype=np.float32)
+    rpm = np.clip(un, np.float32(chain.value("RPM_MIN")), np.float32(chain.value("RPM_MAX")))
+    return StepOutput(rpm, un, np.array(v[4:7], dtype=np.float32), np.array(v[7:11], dtype=np.uint8))
 
 
 def package_text(name: str) -> str:
@@ -193,7 +211,7 @@ class PilCommander:
         self._harness = Harness("pil", "pil", self.elf)
         try:
             status, ready, _ = self._answer(1)
-            if status != 0 or ready != b"R":
+            if status != 0 or ready != READY:
                 raise RunFailure("pil", f"the firmware did not start (expected the ready byte b'R', found {ready!r}, "
                                  f"status {status}); the harness said: {self._harness.said()}")
         except BaseException:
@@ -215,19 +233,15 @@ class PilCommander:
 
     def reset(self) -> None:
         """quad3dof_reset on the chip."""
-        data, _ = self._request(b"Z", 1)
-        if data != b"z":
+        data, _ = self._request(RESET, 1)
+        if data != RESET_ECHO:
             raise RunFailure("pil", f"the firmware answered {data!r} to a reset (expected b'z')")
 
     def step(self, y, ref) -> StepOutput:
         """One quad3dof_step on the chip (inputs rounded to float32)."""
-        vals = np.concatenate([np.asarray(y, dtype=float), np.asarray(ref, dtype=float)]).astype("<f4")
-        data, cycles = self._request(b"S" + vals.tobytes(), _ANSWER.size)
+        data, cycles = self._request(step_frame(y, ref), ANSWER_BYTES)
         self.cycles.append(cycles)
-        v = _ANSWER.unpack(data)
-        un = np.array(v[0:4], dtype=np.float32)
-        rpm = np.clip(un, np.float32(self.chain.value("RPM_MIN")), np.float32(self.chain.value("RPM_MAX")))
-        return StepOutput(rpm, un, np.array(v[4:7], dtype=np.float32), np.array(v[7:11], dtype=np.uint8))
+        return step_answer(self.chain, data)
 
     def command(self, k: int, y: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotor commands before the clip [rpm] and torques [N m] (float64 of the chip's floats)."""

@@ -28,7 +28,6 @@ import numpy as np
 
 from quad3dof.embedded import chain as chainlib
 from quad3dof.embedded.commander import compiled
-from quad3dof.embedded.fil import FilCommander
 from quad3dof.embedded.pil import PilCommander
 from quad3dof.embedded.reference import StepOutput
 from quad3dof.embedded.sil import SilCommander
@@ -184,7 +183,7 @@ class Factory:
         name = str(((log.description or {}).get("controller") or {}).get("name", "rig"))
         ch = chain_of(name, rig, self.esc_rpm, self.source + (f"log {log.source} ([log.controller] of its manifest)",))
         inner = compiled(self.impl, ch)
-        assert not isinstance(inner, FilCommander), "compare re-runs logs with sil or pil (the sketch has no inputs)"
+        assert isinstance(inner, (SilCommander, PilCommander)), "compare re-runs logs with sil or pil"
         cmd = RigLogCommander(inner, rig.s.inputs, rig.period_s, rig.motors_on_s)
         self.made.append((log.source, cmd))
         return cmd
