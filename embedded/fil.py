@@ -19,6 +19,8 @@ dropped packets, the failsafe) read from its RAM at their symbols' addresses (av
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
 import struct
 import subprocess
@@ -99,15 +101,38 @@ def build_sketch(chain: Chain, folder: Path) -> tuple[Path, int, int]:
     if make is None:
         raise toolchain.MissingTool("make", "make")
     package.write(chain, folder, "atmega2560")
+    cached = _core_cache(core, tools.gcc)
+    build = folder / "sketch-build"
+    if cached.is_dir():  # the core's objects, newer than its sources: make compiles only the sketch
+        shutil.copytree(cached, build)
     res = subprocess.run([make, "-s", "-C", str(folder), "sketch", f"ARDUINO_AVR={core}"], capture_output=True,
                          text=True)
     if res.returncode != 0:
         lines = [ln for ln in (res.stderr or res.stdout).splitlines() if ln.strip()]
         first = next((ln for ln in lines if "error" in ln), lines[-1] if lines else f"exit {res.returncode}")
         raise toolchain.CompileError("make sketch", first.strip(), folder / package.SKETCH / f"{package.SKETCH}.ino")
-    elf = folder / "sketch-build" / "quad3dof.elf"
+    elf = build / "quad3dof.elf"
+    if not cached.is_dir():
+        tmp = Path(tempfile.mkdtemp(prefix=".core.", dir=cached.parent))
+        shutil.copytree(build / "core", tmp / "core")
+        shutil.copy2(build / "core.a", tmp / "core.a")
+        try:
+            os.rename(tmp, cached)
+        except OSError:  # another run cached it first
+            shutil.rmtree(tmp, ignore_errors=True)
     flash, ram = pil.sizes(tools.size, elf)
     return elf, flash, ram
+
+
+def _core_cache(core: Path, gcc: str) -> Path:
+    """Where the Arduino core's objects are kept between builds: keyed by the sketch's rules, the
+    core's folder and file stamps, and the compiler."""
+    stamps = sorted(f"{p}:{p.stat().st_mtime_ns}:{p.stat().st_size}" for p in (core / "cores" / "arduino").iterdir())
+    version = subprocess.run([gcc, "--version"], capture_output=True, text=True).stdout
+    key = hashlib.sha256("\0".join([*package.SKETCH_RULES, str(core), *stamps, version]).encode()).hexdigest()[:16]
+    root = pil.cache_root()
+    root.mkdir(parents=True, exist_ok=True)
+    return root / f"arduino-core-{key}"
 
 
 class FilCommander:

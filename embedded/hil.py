@@ -1,5 +1,5 @@
 """Hardware in the loop: a board running the PIL firmware (`quad3dof_pil.elf` of an export folder,
-flashed), on a serial port (pyserial), with the PIL frames: 'S' + (y, ref) -> 27 bytes, 'Z' -> 'z'.
+flashed), on a serial port (pyserial), with the PIL frames: 'S' + (y, ref) -> 33 bytes, 'Z' -> 'z'.
 
 Opening the port: the input is flushed and a reset must be echoed within SYNC_S; if not (a board
 that the port's DTR just reset, in its bootloader, or a firmware in the middle of a frame), the
@@ -68,7 +68,8 @@ class HilCommander:
             self.close()
             raise
 
-    def _read(self, n: int, what: str, timeout_s: float = TIMEOUT_S) -> bytes:
+    def _read(self, n: int, what: str) -> bytes:
+        timeout_s = TIMEOUT_S
         self._ser.timeout = timeout_s
         data = self._ser.read(n)
         if len(data) != n:

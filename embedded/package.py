@@ -47,7 +47,7 @@ class Export:
 #: `make sketch`: the Arduino core's build of the sketch, with the board's flags of its platform.txt
 #: (Arduino Mega 2560: atmega2560 at 16 MHz) minus -flto.  WString.cpp is left out: under Debian's
 #: avr-gcc 5.4 its DOUBLE_BUF_SIZE is not a constant expression, and the sketch uses no String.
-_SKETCH_RULES = [
+SKETCH_RULES = [
     "ARDUINO_AVR ?= /usr/share/arduino/hardware/arduino/avr",
     "CORE = $(ARDUINO_AVR)/cores/arduino",
     "SKETCH_FLAGS = -mmcu=atmega2560 -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_MEGA2560 -DARDUINO_ARCH_AVR "
@@ -90,7 +90,7 @@ def makefile(target: str) -> str:
              "size: quad3dof_pil.elf", "\tavr-size -A quad3dof_pil.elf", "",
              "libquad3dof_controller.so: quad3dof_controller.c quad3dof_controller.h",
              "\tcc $(HOST_CFLAGS) quad3dof_controller.c -o $@ -lm", "",
-             *(_SKETCH_RULES if target == "atmega2560" else []),
+             *(SKETCH_RULES if target == "atmega2560" else []),
              "clean:", "\trm -rf quad3dof_pil.elf libquad3dof_controller.so sketch-build", "",
              ".PHONY: all size clean sketch", ""]
     return "\n".join(lines)

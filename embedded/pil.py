@@ -16,9 +16,11 @@ import contextlib
 import hashlib
 import os
 import re
+import select
 import struct
 import subprocess
 import tempfile
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -37,6 +39,9 @@ AVR_FLAGS = ("-mmcu=atmega2560", "-DF_CPU=16000000UL", "-Os", "-std=c99", "-Wall
 FIRMWARE_MAIN = "quad3dof_pil_main.c"
 HARNESS_SOURCE = "harness.c"
 _ANSWER = struct.Struct("<4f3f4BB")  # rpm_unclipped, torque_nm, duty, clipped
+#: the longest wall time the harness may take for one answer [s]: the chip's own limit is 10 s of chip
+#: time, simavr runs the chip at many times its speed, and the 5 s starter of fil comes first
+ANSWER_WALL_S = 60.0
 #: the PIL firmware's frames (firmware_pil.c): a step request, its answer's length, a reset and its echo
 STEP_REQUEST_BYTES = 1 + 9 * 4
 ANSWER_BYTES = _ANSWER.size
@@ -131,7 +136,7 @@ class Harness:
         exe = harness()
         self._log = tempfile.TemporaryFile()
         self._proc = subprocess.Popen([str(exe), mode, str(elf), *args], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE, stderr=self._log)
+                                      stdout=subprocess.PIPE, stderr=self._log, bufsize=0)
 
     def said(self) -> str:
         """The last of what the harness wrote on stderr, or 'nothing'."""
@@ -139,9 +144,19 @@ class Harness:
         return self._log.read().decode(errors="replace").strip()[-400:] or "nothing"
 
     def read(self, n: int) -> bytes:
-        """Exactly n bytes of answer (RunFailure when the harness stopped before)."""
+        """Exactly n bytes of answer (RunFailure when the harness stopped before, or gave none within
+        ANSWER_WALL_S of wall time: its own limit is chip time, this one catches a harness that hangs)."""
         assert self._proc.stdout is not None
-        raw = self._proc.stdout.read(n)
+        fd, raw, deadline = self._proc.stdout.fileno(), b"", time.monotonic() + ANSWER_WALL_S
+        while len(raw) < n:
+            ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                raise RunFailure(self.impl, f"the harness gave {len(raw)} of {n} bytes of answer within "
+                                 f"{ANSWER_WALL_S:g} s (it hangs); it said: {self.said()}")
+            chunk = os.read(fd, n - len(raw))
+            if not chunk:
+                break
+            raw += chunk
         if len(raw) != n:
             try:  # the answer ended: the harness is on its way out, its exit status says how
                 code = self._proc.wait(timeout=1.0)

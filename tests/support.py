@@ -38,6 +38,25 @@ def pil_missing() -> str | None:
 needs_pil = pytest.mark.skipif(pil_missing() is not None, reason=pil_missing() or "")
 
 
+def fil_missing() -> str | None:
+    """Why the sketch cannot be built and run here (PIL's tools, the Arduino core, make), or None."""
+    import shutil
+
+    from quad3dof.embedded import toolchain
+    why = pil_missing()
+    if why is not None:
+        return why
+    try:
+        toolchain.arduino_core()
+    except toolchain.MissingTool as exc:
+        return f"FIL needs {exc.tool}"
+    return None if shutil.which("make") and shutil.which("avr-g++") else "FIL needs make and avr-g++"
+
+
+#: skips a test that builds the sketch with the Arduino core (and runs it on simavr)
+needs_fil = pytest.mark.skipif(fil_missing() is not None, reason=fil_missing() or "")
+
+
 STEP_OUTPUTS = ("rpm", "rpm_unclipped", "torque_nm", "duty")
 
 
