@@ -101,7 +101,7 @@ def test_the_architecture_page_lists_every_module_in_its_room():
     for room in rooms:
         m = re.search(rf"^### `{room}/`.*?(?=^### |^## )", text, re.S | re.M)
         assert m, f"no section for {room}/"
-        named = set(re.findall(r"`([a-z_/]+)`", m.group(0)))
+        named = set(re.findall(r"`([a-z0-9_/]+)`", m.group(0)))
         for f in sorted((REPO / room).rglob("*.py")):
             stem = f.relative_to(REPO / room).with_suffix("").as_posix().removesuffix("/__init__")
             if stem != "__init__" and stem not in named and stem.split("/")[-1] not in named:

@@ -257,13 +257,16 @@ def test_sigint_ends_a_tune_with_the_best_point_so_far(tmp_path, children):
 
 
 def test_sigterm_stops_the_fault_matrix_and_keeps_the_finished_cells(tmp_path, children):
+    from quad3dof.scenarios import faultmatrix
+
     out = tmp_path / "out"
-    err = _sigterm_after_start(children, tmp_path, "276 cells in 2 processes", "faults", "--jobs", "2",
+    total = (3 * len(faultmatrix.MATRIX) + 1) * len(faultmatrix.MAIN_CONTROLLERS)  # 3 levels + the baseline
+    err = _sigterm_after_start(children, tmp_path, f"{total} cells in 2 processes", "faults", "--jobs", "2",
                                "--out", str(out))
     assert "interrupted by SIGTERM" in err
     summary = json.loads((out / "faults.json").read_text())
-    assert summary["complete"] is False and summary["cells_total"] == 276
-    assert summary["cells_done"] == len(summary["cells"]) < 276
+    assert summary["complete"] is False and summary["cells_total"] == total
+    assert summary["cells_done"] == len(summary["cells"]) < total
     assert len((out / "faults.csv").read_text().splitlines()) == 1 + summary["cells_done"]
     assert (out / "faults.md").read_text().startswith("**Incomplete: stopped by SIGTERM")
     assert not list(out.glob(".*.part"))
