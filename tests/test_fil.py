@@ -331,3 +331,32 @@ def test_emulate_refuses_a_folder_that_is_no_atmega2560_export(tmp_path, capsys)
         code = main(["emulate", str(folder), "--pty"])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and err[0].startswith("quad3dof: error: DIR") and found in err[0], err
+
+
+@needs_fil
+def test_a_sabotaged_sketch_changes_the_result(tmp_path, monkeypatch):
+    """FIL runs the sketch it built: one PWM count added to rotor 1's duty after the step is rotor
+    1's next speed of the ESC table at the first tick, the other rotors are untouched there, and
+    the run differs from then on (a 'FIL' that ran the PIL firmware, or the chain in Python,
+    would not see it)."""
+    from quad3dof.embedded import pil
+
+    real = pil.package_text
+
+    def sabotaged(name: str) -> str:
+        text = real(name)
+        if name == "sketch.ino":
+            text = text.replace("      motors(quad3dof_out.duty);", "      quad3dof_out.duty[0] += 1;\n"
+                                "      motors(quad3dof_out.duty);")
+            assert "duty[0] += 1" in text
+        return text
+
+    args = ("regulation", "--impl", "fil", "--duration", "0.4")
+    _run(tmp_path, "fair", *args)
+    monkeypatch.setattr(pil, "package_text", sabotaged)
+    _run(tmp_path, "bent", *args)
+    a, b = _csv(tmp_path / "fair" / "regulation.csv"), _csv(tmp_path / "bent" / "regulation.csv")
+    count = [c for c in range(256) if abs(chainlib.esc_rpm(c) - a["omega1_rpm"][0]) < 1e-3]
+    assert len(count) == 1 and abs(b["omega1_rpm"][0] - chainlib.esc_rpm(count[0] + 1)) < 1e-3
+    assert all(a[f"omega{i}_rpm"][0] == b[f"omega{i}_rpm"][0] for i in (2, 3, 4))
+    assert np.count_nonzero(b["omega1_rpm"] != a["omega1_rpm"]) > len(a) // 2
