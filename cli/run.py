@@ -186,6 +186,13 @@ def run(args) -> int:
     for flag, given in (("--port", args.port), ("--baud", args.baud)):
         if given is not None and args.impl != "hil":
             raise InputError(flag, f"{flag} only with --impl hil", f"--impl {args.impl}")
+    if args.impl == "fil":  # the sketch's set-point is fixed: refused before anything is built
+        from quad3dof.embedded import fil
+
+        try:
+            fil.check_setpoint(sc.plan.setpoint)
+        except InputError as exc:
+            raise InputError(f"{sc.source}: [setpoint]", exc.expected, exc.found) from None
     hook = None if args.impl == "python" else _impl_hook(args, made)
     duration = changes.get("duration_s", sc.plan.duration_s)
     stop = StopRequest(f"{sc.name}: simulating {duration:g} s; SIGINT (Ctrl-C) or SIGTERM stops it and writes "

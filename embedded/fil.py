@@ -20,6 +20,7 @@ dropped packets, the failsafe) read from its RAM at their symbols' addresses (av
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import shutil
 import struct
@@ -34,11 +35,13 @@ from quad3dof.embedded import package, pil, toolchain, um7
 from quad3dof.embedded.chain import DUTY_FULL_SCALE, Chain, esc_rpm
 from quad3dof.twin.faults import WIRE_CORRUPT, WIRE_SILENT
 
-TIMER1_HZ = pil.F_CPU_HZ / 64  # the sketch's Timer1: prescaler 64 [Hz]
-TIMER1_MAX_COUNTS = 65_536  # 16-bit OCR1A
-#: the packet's last byte is due (27 bytes x 10 bits at 115200 baud =) 2.3 ms after it is put on the
-#: wire, so 4 ms before the tick leaves the parser 1.7 ms [s]
-LEAD_S = 0.004
+#: the UM7 packet on the wire: 27 bytes x 10 bits at 115200 baud = 2.3 ms [s]
+WIRE_S = um7.packet_bytes() * um7.BITS_PER_BYTE / um7.BAUD
+LEAD_S = 0.004  # the packet goes on the wire this long before the tick [s] ...
+PARSE_MARGIN_S = LEAD_S - WIRE_S  # ... which leaves the parser 1.7 ms after its last byte [s]
+#: after the tick, the step and analogWrite must be done before the duties are read, LEAD_S before the
+#: next tick: the worst step is 1.28 ms (dobc, docs/embedded.md), so a period of at least LEAD_S plus this
+STEP_BUDGET_S = 0.002
 SETPOINT_RAD = (0.0, 0.0, 0.0)  # the sketch's SETPOINT_RAD
 #: the sketch's ESC pins (ESC_PIN = 2, 3, 5, 6 for rotors 1..4) on the Mega: (timer control register,
 #: its COMnx1 bit, compare register, port register, port bit), data-space addresses (ATmega2560 datasheet)
@@ -46,7 +49,9 @@ ESC_PINS = ((0x90, 5, 0x9A, 0x2E, 4),   # D2 = PE4, OC3B
             (0x90, 3, 0x9C, 0x2E, 5),   # D3 = PE5, OC3C
             (0x90, 7, 0x98, 0x2E, 3),   # D5 = PE3, OC3A
             (0xA0, 7, 0xA8, 0x102, 3))  # D6 = PH3, OC4A
-_REGISTERS = ((0x90, 1), (0xA0, 1), (0x98, 2), (0x9A, 2), (0x9C, 2), (0xA8, 2), (0x2E, 1), (0x102, 1))
+#: the registers dumped each tick: (data-space address, bytes); the compare registers are 16-bit
+_REGISTERS = tuple(sorted({(tccr, 1) for tccr, _, _, _, _ in ESC_PINS} | {(ocr, 2) for _, _, ocr, _, _ in ESC_PINS}
+                          | {(port, 1) for _, _, _, port, _ in ESC_PINS}))
 STATUS_SYMBOL, OUT_SYMBOL = "quad3dof_status", "quad3dof_out"
 _STATUS = struct.Struct("<HHHHB")  # overruns, dropped, packets, stale_ticks, failsafe
 _OUT = struct.Struct("<4f4f3f4BB")  # rpm, rpm_unclipped, torque_nm, duty, clipped
@@ -58,7 +63,10 @@ def symbols(elf: Path) -> dict[str, tuple[int, int]]:
     nm = shutil.which("avr-nm")
     if nm is None:
         raise toolchain.MissingTool("avr-nm", "binutils-avr")
-    out = subprocess.run([nm, "-S", str(elf)], capture_output=True, text=True, check=True).stdout
+    res = subprocess.run([nm, "-S", str(elf)], capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RunFailure("fil", f"avr-nm could not read {elf}: {res.stderr.strip()[-300:] or res.returncode}")
+    out = res.stdout
     found = {}
     for line in out.splitlines():
         parts = line.split()
@@ -67,13 +75,24 @@ def symbols(elf: Path) -> dict[str, tuple[int, int]]:
     return found
 
 
-def timer_counts(period_s: float) -> int:
-    """Timer1 counts per tick; InputError unless the period is a whole number of them."""
-    counts = TIMER1_HZ * period_s
-    if abs(counts - round(counts)) > 1e-6 or not 1 <= round(counts) <= TIMER1_MAX_COUNTS:
-        raise InputError("rate_hz", f"a rate whose period is a whole number of the sketch's 4 us Timer1 counts, "
-                         f"at most {TIMER1_MAX_COUNTS} (e.g. 50, 100, 125 Hz)", f"{1.0 / period_s:g} Hz")
-    return int(round(counts))
+def period_cycles(period_s: float) -> int:
+    """Chip cycles per tick of the sketch; InputError ("rate_hz") for a period Timer1 cannot keep or
+    too short for the packet before the tick and the step after it."""
+    counts = package.timer1_counts(period_s)
+    if period_s < LEAD_S + STEP_BUDGET_S - 1e-12:
+        raise InputError("rate_hz", f"a period of at least {(LEAD_S + STEP_BUDGET_S) * 1e3:.1f} ms under fil (the "
+                         f"UM7 packet goes on the wire {LEAD_S * 1e3:.1f} ms before the tick, and the step needs up to "
+                         f"{STEP_BUDGET_S * 1e3:g} ms after it)", f"{1.0 / period_s:g} Hz")
+    return counts * int(round(pil.F_CPU_HZ / package.TIMER1_HZ))
+
+
+def check_setpoint(setpoint) -> None:
+    """InputError ("setpoint") unless the scenario's set-point (a twin.schedule.Setpoint) is the
+    sketch's constant SETPOINT_RAD."""
+    if setpoint.type != "constant" or any(abs(math.radians(v) - r) > 1e-12
+                                          for v, r in zip(setpoint.attitude_deg, SETPOINT_RAD)):
+        raise InputError("setpoint", "a constant set-point of (0, 0, 0) deg under --impl fil (the sketch's "
+                         "SETPOINT_RAD; --impl pil takes any)", f"{setpoint.type} {list(setpoint.attitude_deg)} deg")
 
 
 def duty_counts(regs: bytes) -> list[int]:
@@ -104,7 +123,7 @@ def build_sketch(chain: Chain, folder: Path) -> tuple[Path, int, int]:
     cached = _core_cache(core, tools.gcc)
     build = folder / "sketch-build"
     if cached.is_dir():  # the core's objects, newer than its sources: make compiles only the sketch
-        shutil.copytree(cached, build)
+        shutil.copytree(cached, build, dirs_exist_ok=True)
     res = subprocess.run([make, "-s", "-C", str(folder), "sketch", f"ARDUINO_AVR={core}"], capture_output=True,
                          text=True)
     if res.returncode != 0:
@@ -152,8 +171,9 @@ class FilCommander:
 
     def __init__(self, chain: Chain, folder: Path | None = None) -> None:
         self.chain = chain
-        self.period_cycles = timer_counts(chain.period_s) * (pil.F_CPU_HZ // int(TIMER1_HZ))
+        self.period_cycles = period_cycles(chain.period_s)
         pil.harness()
+        self._harness: pil.Harness | None = None
         self._tmp = None if folder is not None else tempfile.TemporaryDirectory(prefix="quad3dof-fil-")
         where = (folder if folder is not None else Path(self._tmp.name)) / "export"  # type: ignore[union-attr]
         try:
@@ -163,16 +183,25 @@ class FilCommander:
                 exc = toolchain.kept_copy(exc, where)
                 self._tmp.cleanup()
             raise exc from None
-        if self.flash_bytes > pil.FLASH_BYTES or self.ram_bytes > pil.RAM_BYTES:
-            raise InputError("firmware", f"at most {pil.FLASH_BYTES} B flash and {pil.RAM_BYTES} B RAM ({pil.MCU})",
-                             f"{self.flash_bytes} B flash, {self.ram_bytes} B RAM")
-        syms = symbols(self.elf)
-        for name, st in ((STATUS_SYMBOL, _STATUS), (OUT_SYMBOL, _OUT)):
-            if syms.get(name, (0, 0))[1] != st.size:
-                raise RunFailure("fil", f"the sketch has no {name} of {st.size} B (found {syms.get(name)})")
+        except BaseException:
+            self.close()
+            raise
+        try:
+            if self.flash_bytes > pil.FLASH_BYTES or self.ram_bytes > pil.RAM_BYTES:
+                raise InputError("firmware", f"at most {pil.FLASH_BYTES} B flash and {pil.RAM_BYTES} B RAM "
+                                 f"({pil.MCU})", f"{self.flash_bytes} B flash, {self.ram_bytes} B RAM")
+            syms = symbols(self.elf)
+            for name, st in ((STATUS_SYMBOL, _STATUS), (OUT_SYMBOL, _OUT)):
+                if syms.get(name, (0, 0))[1] != st.size:
+                    raise RunFailure("fil", f"the sketch has no {name} of {st.size} B (found {syms.get(name)})")
+        except BaseException:
+            self.close()
+            raise
         dump = [*_REGISTERS, (syms[STATUS_SYMBOL][0], _STATUS.size), (syms[OUT_SYMBOL][0], _OUT.size)]
         self._dump_bytes = sum(n for _, n in dump)
-        self.rotor_range_rpm = (0.0, float(chain.value("RPM_MAX")))
+        self._rpm_clip = (float(chain.value("RPM_MIN")), float(chain.value("RPM_MAX")))
+        self.rotor_range_rpm = (0.0, self._rpm_clip[1])
+        self.clip_rpm = 0.0
         self._wire: np.ndarray | None = None
         self._k = 0
         self._harness = pil.Harness("fil", "fil", self.elf, tuple(f"{a:x}:{n}" for a, n in dump))
@@ -206,9 +235,10 @@ class FilCommander:
         torques its step computed (read from its RAM) [N m]."""
         if k != self._k:
             raise RunFailure("fil", f"tick {k} out of order (the sketch is at tick {self._k})")
-        if np.any(np.abs(np.asarray(ref, dtype=float) - SETPOINT_RAD) > 1e-12):
+        if np.any(np.abs(np.asarray(ref, dtype=float) - SETPOINT_RAD) > 1e-12):  # check_setpoint comes first
             raise InputError("setpoint", "a constant set-point of (0, 0, 0) deg under --impl fil (the sketch's "
                              "SETPOINT_RAD; --impl pil takes any)", f"{np.degrees(ref).round(3).tolist()} deg")
+        assert self._harness is not None
         event = 0 if self._wire is None or k >= self._wire.size else int(self._wire[k])
         tick = self._origin + k * self.period_cycles
         if event != WIRE_SILENT:
@@ -231,12 +261,18 @@ class FilCommander:
         self.status = _STATUS.unpack(status)
         if self.status[4] and self.failsafe_tick is None:
             self.failsafe_tick = k
+        if not step and not self.status[4]:
+            raise RunFailure("fil", f"the sketch's step of tick {k} did not end before its duties were read, "
+                             f"{LEAD_S * 1e3:.1f} ms before the next tick (a step longer than the period allows)")
         self.busy.append(busy)
         if step:
             self.steps.append(step)
         self._k += 1
+        fields = _OUT.unpack(out)
+        lo, hi = self._rpm_clip  # the chain's ESC clip, as the loop records it for the other impls
+        self.clip_rpm = 0.0 if self.status[4] else max(max(lo - v, v - hi, 0.0) for v in fields[4:8])
         rpm = np.array([esc_rpm(c) for c in duty_counts(regs)])
-        return rpm, np.array(_OUT.unpack(out)[8:11], dtype=float)
+        return rpm, np.array(fields[8:11], dtype=float)
 
     def figures(self) -> dict:
         """Busy cycles per tick, the step's cycles, the sketch's counters, flash and RAM."""
@@ -257,9 +293,8 @@ class FilCommander:
 
     def close(self) -> None:
         """Stop the harness and remove the temporary folder."""
-        harness = getattr(self, "_harness", None)
-        if harness is not None:
-            harness.close()
+        if self._harness is not None:
+            self._harness.close()
         if self._tmp is not None:
             self._tmp.cleanup()
 

@@ -18,7 +18,8 @@
  *   busy: the cycles the CPU was awake since the last 'R'; step: the longest GPIOR0 3 -> 4 interval in
  *   it; ticks: the GPIOR0 = 1 marks in it; dump: the LEN bytes at each data address ADDR, in order.
  * pty: prints the pty's path on stdout and moves bytes between it and UART0 until SIGINT, SIGTERM or
- *   its parent's exit; the chip's time runs while bytes move and pauses while the line is idle.
+ *   its parent's exit; the chip's time runs at full speed while bytes move, and slows to one slice
+ *   (0.32 ms of chip time) per 20 ms wait on the pty while the line is idle.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -42,8 +43,15 @@
 #define F_CPU_HZ 16000000
 #define GPIOR0_ADDR 0x3E              /* GPIOR0: I/O 0x1E, data space 0x3E (ATmega2560 datasheet) */
 #define CYCLE_BUDGET 160000000ULL     /* 10 s at 16 MHz without an answer: the firmware is stuck */
-#define MAX_DUMP 32
-#define MAX_PENDING 16
+#define MAX_DUMP 32                 /* ADDR:LEN arguments */
+#define MAX_DUMP_LEN 64             /* bytes of one ADDR:LEN */
+#define DATA_SPACE_END 0x2200       /* ATmega2560: registers, I/O and 8 KiB SRAM from 0x200 */
+#define MAX_PENDING 16              /* UART packets scheduled and not yet injected */
+#define PTY_BURST 16                /* bytes into the 64-byte receive FIFO per slice */
+#define CYCLES_PER_BYTE_1MBAUD 160  /* 10 bits at 1 Mbaud, 16 MHz */
+#define PTY_SLICE_CYCLES (PTY_BURST * CYCLES_PER_BYTE_1MBAUD * 2)  /* twice the burst's time on the wire */
+#define PTY_QUIET_SLICES 200        /* slices without a byte before the emulator waits on the pty */
+#define PTY_WAIT_MS 20              /* that wait [ms]: the chip then runs one slice per wait */
 
 static uint8_t out_buf[512];
 static unsigned out_count;
@@ -201,16 +209,11 @@ static int fil(avr_t *avr, int proto, int n_dump, uint16_t *addr, uint8_t *len)
         if (cmd == 'U') {
             packet_t *p = NULL;
             for (int i = 0; i < MAX_PENDING && !p; i++) if (!pending[i].used) p = &pending[i];
-            uint8_t n;
-            if (full_read(0, &n, 1) != 0) break;
-            packet_t spare;
-            if (!p) p = &spare;  /* more than MAX_PENDING in flight: the request is a bug, drop it */
-            p->n = n;
-            if (n && full_read(0, p->b, n) != 0) break;
-            if (p != &spare) {
-                p->used = 1;
-                avr_cycle_timer_register(avr, at > avr->cycle ? at - avr->cycle : 1, inject, p);
-            }
+            if (!p) { fprintf(stderr, "more than %d UART packets scheduled at once\n", MAX_PENDING); return 2; }
+            if (full_read(0, &p->n, 1) != 0) break;
+            if (p->n && full_read(0, p->b, p->n) != 0) break;
+            p->used = 1;
+            avr_cycle_timer_register(avr, at > avr->cycle ? at - avr->cycle : 1, inject, p);
             continue;
         }
         if (cmd != 'R') { fprintf(stderr, "unknown request %d\n", cmd); return 2; }
@@ -220,7 +223,7 @@ static int fil(avr_t *avr, int proto, int n_dump, uint16_t *addr, uint8_t *len)
         status = run_to(avr, at, &busy);
         uint64_t nums[2] = {busy, step_max};
         uint32_t t = ticks;
-        uint8_t dump[MAX_DUMP * 64];
+        uint8_t dump[MAX_DUMP * MAX_DUMP_LEN];
         unsigned k = 0;
         for (int i = 0; i < n_dump; i++)
             for (unsigned j = 0; j < len[i]; j++) dump[k++] = avr->data[addr[i] + j];
@@ -264,15 +267,15 @@ static int pty(avr_t *avr, int proto)
     unsigned quiet = 0;  /* slices without a byte either way */
     while (!stopping) {
         struct pollfd pfd = {master, POLLIN, 0};
-        int wait_ms = (in_done < in_len || quiet < 200) ? 0 : 20;
+        int wait_ms = (in_done < in_len || quiet < PTY_QUIET_SLICES) ? 0 : PTY_WAIT_MS;
+        if (in_done == in_len) in_len = in_done = 0;  /* all of it went in: the buffer starts over */
         if (poll(&pfd, 1, wait_ms) > 0 && (pfd.revents & POLLIN) && in_len < sizeof inq) {
-            if (in_done == in_len) in_len = in_done = 0;
             ssize_t r = read(master, inq + in_len, sizeof inq - in_len);
             if (r > 0) { in_len += (size_t)r; quiet = 0; }
         }
-        /* at most 16 bytes into the receiver's 64-byte FIFO per slice of 16 byte-times at 1 Mbaud */
-        for (int i = 0; i < 16 && in_done < in_len; i++) avr_raise_irq(in, inq[in_done++]);
-        avr_cycle_count_t until = avr->cycle + 16 * 160 * 2;
+        /* at most PTY_BURST bytes into simavr's 64-byte receive FIFO per slice: the firmware keeps up */
+        for (int i = 0; i < PTY_BURST && in_done < in_len; i++) avr_raise_irq(in, inq[in_done++]);
+        avr_cycle_count_t until = avr->cycle + PTY_SLICE_CYCLES;
         while (avr->cycle < until) {
             int st = avr_run(avr);
             if (st == cpu_Done || st == cpu_Crashed) { fprintf(stderr, "the firmware stopped (state %d)\n", st); return 1; }
@@ -281,7 +284,7 @@ static int pty(avr_t *avr, int proto)
             if (write(master, out_buf, out_count) < 0 && errno != EAGAIN) { perror("pty write"); return 1; }
             out_count = 0;
             quiet = 0;
-        } else if (in_done == in_len && quiet < 1000) {
+        } else if (in_done == in_len && quiet < PTY_QUIET_SLICES) {
             quiet++;
         }
     }
@@ -303,9 +306,10 @@ int main(int argc, char **argv)
     uint16_t addr[MAX_DUMP];
     uint8_t len[MAX_DUMP];
     int n = 0;
-    for (int i = 3; i < argc && n < MAX_DUMP; i++, n++) {
+    if (argc - 3 > MAX_DUMP) { fprintf(stderr, "at most %d ADDR:LEN\n", MAX_DUMP); return 2; }
+    for (int i = 3; i < argc; i++, n++) {
         unsigned a, l;
-        if (sscanf(argv[i], "%x:%u", &a, &l) != 2 || l > 64 || a + l > 0x2200) {
+        if (sscanf(argv[i], "%x:%u", &a, &l) != 2 || l > MAX_DUMP_LEN || a + l > DATA_SPACE_END) {
             fprintf(stderr, "bad ADDR:LEN %s\n", argv[i]);
             return 2;
         }

@@ -29,7 +29,7 @@ SYNC_S = 0.3  # first wait for a reset's echo [s]
 BOOT_S = 3.0  # a board reset by opening its port: the Mega's bootloader waits ~1-2 s [s]
 #: the probe step's input (phi, theta, psi, p, q, r) [rad, rad/s]: every channel non-zero
 PROBE_Y = (0.05, -0.04, 0.1, 0.2, -0.15, 0.05)
-PROBE_TOLERANCE_RPM = 0.5  # the firmware's and the reference's float32 steps agree to the bit
+PROBE_TOLERANCE_RPM = 0.5  # another controller is off by far more; PIL and the reference agree to the bit
 
 
 class HilCommander:
@@ -55,7 +55,7 @@ class HilCommander:
         self.chain, self.port, self.baud = chain, port, baud
         try:
             self._ser = serial.Serial(port, baud, timeout=TIMEOUT_S, write_timeout=TIMEOUT_S)
-        except (serial.SerialException, ValueError, OSError) as exc:
+        except (serial.SerialException, ValueError, OverflowError, OSError) as exc:
             raise InputError("port", "a serial device with a board running the PIL firmware", f"{port} ({exc})") \
                 from None
         self.round_trips_s: list[float] = []
@@ -68,36 +68,56 @@ class HilCommander:
             self.close()
             raise
 
-    def _read(self, n: int, what: str) -> bytes:
-        timeout_s = TIMEOUT_S
-        self._ser.timeout = timeout_s
-        data = self._ser.read(n)
+    def _port(self, action, what: str):
+        """action() on the port; RunFailure naming the port when it went away (pyserial's
+        SerialException, termios.error and OSError)."""
+        try:
+            return action()
+        except Exception as exc:
+            raise RunFailure("hil", f"{self.port}: the port failed while {what} ({type(exc).__name__}: {exc})") \
+                from None
+
+    def _read(self, n: int, what: str, timeout_s: float | None = None) -> bytes:
+        timeout_s = TIMEOUT_S if timeout_s is None else timeout_s
+
+        def read() -> bytes:
+            self._ser.timeout = timeout_s
+            return self._ser.read(n)
+        data = self._port(read, f"reading {what}")
         if len(data) != n:
             raise RunFailure("hil", f"{self.port}: {len(data)} of the {n} bytes of {what} within {timeout_s:g} s "
                              "(a board that stopped, another firmware, or another baud rate)")
         return data
 
     def _write(self, data: bytes) -> None:
-        try:
+        def write() -> None:
             self._ser.write(data)
             self._ser.flush()
-        except Exception as exc:  # pyserial's SerialTimeoutException, SerialException, OSError
-            raise RunFailure("hil", f"{self.port}: the write failed ({exc})") from None
+        self._port(write, "writing")
 
     def _echoed(self, timeout_s: float) -> bytes:
         self._write(pil.RESET)
-        self._ser.timeout = timeout_s
-        return self._ser.read(1)
+
+        def read() -> bytes:
+            self._ser.timeout = timeout_s
+            return self._ser.read(1)
+        return self._port(read, "waiting for a reset's echo")
+
+    def _flush_input(self) -> None:
+        self._port(self._ser.reset_input_buffer, "flushing its input")
 
     def _sync(self) -> None:
-        self._ser.reset_input_buffer()
+        self._flush_input()
         if self._echoed(SYNC_S) == pil.RESET_ECHO:
             return
-        self._ser.timeout = BOOT_S  # the bootloader's time, then the firmware's ready byte (or nothing)
-        self._ser.read(1)
+
+        def settle() -> None:  # the bootloader's time, then the firmware's ready byte (or nothing)
+            self._ser.timeout = BOOT_S
+            self._ser.read(1)
+        self._port(settle, "waiting for the board to boot")
         self._write(pil.RESET * pil.STEP_REQUEST_BYTES)  # completes a partial frame; the rest are resets
         time.sleep(SYNC_S)
-        self._ser.reset_input_buffer()
+        self._flush_input()
         got = self._echoed(TIMEOUT_S)
         if got != pil.RESET_ECHO:
             raise RunFailure("hil", f"{self.port}: no PIL firmware answers (a reset {pil.RESET!r} should be echoed "

@@ -24,6 +24,9 @@ from quad3dof.embedded.chain import Chain
 from quad3dof.core.errors import InputError
 
 TARGETS = ("atmega2560", "host")
+#: the sketch's Timer1: the Mega's 16 MHz crystal over its prescaler of 64 [Hz], and its 16-bit compare register
+TIMER1_HZ = 16_000_000 / 64
+TIMER1_MAX_COUNTS = 65_536
 SKETCH = "quad3dof"
 MANIFEST = "export.json"
 
@@ -70,6 +73,16 @@ SKETCH_RULES = [
     "\tavr-gcc -c $(SKETCH_FLAGS) -std=gnu11 quad3dof/quad3dof_controller.c -o sketch-build/controller.o",
     "\tavr-gcc -mmcu=atmega2560 -Os -Wl,--gc-sections -o $@ sketch-build/sketch.o sketch-build/controller.o "
     "sketch-build/core.a -lm", ""]
+
+
+def timer1_counts(period_s: float) -> int:
+    """Timer1 counts per tick of the sketch; InputError ("rate_hz") unless the period is a whole
+    number of them that the 16-bit compare register holds."""
+    counts = TIMER1_HZ * period_s
+    if abs(counts - round(counts)) > 1e-6 or not 1 <= round(counts) <= TIMER1_MAX_COUNTS:
+        raise InputError("rate_hz", f"a rate whose period is a whole number of the sketch's 4 us Timer1 counts, "
+                         f"at most {TIMER1_MAX_COUNTS} (e.g. 50, 100, 125 Hz)", f"{1.0 / period_s:g} Hz")
+    return int(round(counts))
 
 
 def makefile(target: str) -> str:
@@ -130,6 +143,7 @@ def write(chain: Chain, out: Path, target: str) -> Export:
             sketch = work / SKETCH
             sketch.mkdir()
             text = pil.package_text("sketch.ino").replace("@CONTROLLER@", chain.controller)
+            text = text.replace("@TIMER1_COUNTS@", str(timer1_counts(chain.period_s)))
             (sketch / f"{SKETCH}.ino").write_text(text.replace("@RATE_HZ@", f"{1.0 / chain.period_s:.9g}"),
                                                   encoding="utf-8")
             for name in (codegen.HEADER, codegen.SOURCE):

@@ -60,7 +60,8 @@ static void timer1_start(void) {
   TCCR1A = 0;
   TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10);  // CTC, prescaler 64: 250 kHz
   TCNT1 = 0;
-  OCR1A = (uint16_t)(250000.0f / @RATE_HZ@ - 1.0f);
+  OCR1A = @TIMER1_COUNTS@u - 1u;  // 250 kHz / @RATE_HZ@ Hz counts per tick
+  TIFR1 = _BV(OCF1A);   // a compare flag the core's PWM setup left is no tick
   TIMSK1 = _BV(OCIE1A);
   interrupts();
 }
@@ -153,7 +154,7 @@ void loop() {
     if (fresh) {
       fresh = 0;
       quad3dof_status.stale_ticks = 0;
-    } else if (++quad3dof_status.stale_ticks > SENSOR_TIMEOUT_TICKS) {
+    } else if (++quad3dof_status.stale_ticks >= SENSOR_TIMEOUT_TICKS) {
       static const uint8_t off[4] = {0, 0, 0, 0};
       quad3dof_status.failsafe = 1;
       motors(off);

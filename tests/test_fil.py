@@ -70,12 +70,17 @@ def test_the_esc_table_reads_the_duty_map_backwards():
 
 
 def test_the_sketchs_timer_refuses_a_rate_it_cannot_keep():
+    """50 Hz is 5000 Timer1 counts (320 000 cycles); a period that is no whole number of counts, or
+    one too short for the packet before the tick and the step after it (250 Hz: 4 ms), is refused."""
     from quad3dof.core.errors import InputError
-    from quad3dof.embedded import fil
+    from quad3dof.embedded import fil, package
 
-    assert fil.timer_counts(0.02) == 5000
+    assert package.timer1_counts(0.02) == 5000 and fil.period_cycles(0.02) == 320_000
     with pytest.raises(InputError, match="whole number"):
-        fil.timer_counts(1.0 / 33.0)
+        package.timer1_counts(1.0 / 33.0)
+    with pytest.raises(InputError, match="a period of at least 6.0 ms under fil"):
+        fil.period_cycles(0.004)
+    assert fil.period_cycles(0.01) == 160_000
 
 
 @pytest.mark.slow
@@ -108,15 +113,15 @@ def test_fil_regulation_passes_with_no_overruns_within_half_a_degree_of_pil(tmp_
 
 @needs_fil
 def test_an_ahrs_dropout_under_fil_trips_the_sketchs_failsafe(tmp_path):
-    """The sensor goes silent at 3 s: the sketch holds the last sample for its 0.1 s timeout,
-    then stops every motor (duty 0: the ESC table's 0 rpm) and keeps them stopped after the
+    """The sensor goes silent at 3 s: the sketch holds the last sample (of the tick at 2.98 s) for
+    its 0.1 s timeout, then stops every motor at the tick of 3.08 s (duty 0: the ESC table's 0 rpm) and keeps them stopped after the
     sensor is back; the run fails its criteria."""
     path = _scenario(tmp_path, "silent", 6.0, '[[fault]]\nkind = "ahrs-dropout"\nstart_s = 3.0\n'
                                                 'duration_s = 1.0\nseverity = 1.0\n')
     code, res = _run(tmp_path, "fil", path, "--impl", "fil")
     e = res["embedded"]
     assert code == 1 and res["status"] in ("failed", "diverged")
-    assert e["failsafe"] and e["failsafe_t_s"] == pytest.approx(3.0 + 0.1, abs=0.021), e
+    assert e["failsafe"] and e["failsafe_t_s"] == pytest.approx(2.98 + 0.1, abs=1e-9), e
     rows = _csv(tmp_path / "fil" / "silent.csv")
     after = rows["t_s"] >= e["failsafe_t_s"] - 1e-9  # the tick that tripped it reads the stopped PWM
     for i in range(1, 5):
@@ -129,18 +134,18 @@ def test_an_ahrs_dropout_under_fil_trips_the_sketchs_failsafe(tmp_path):
 @pytest.mark.slow
 @needs_fil
 def test_corrupted_packets_are_dropped_by_the_sketchs_checksum(tmp_path):
-    """Half the packets of a 2 s window arrive damaged: the sketch drops exactly the ones the loop
+    """A third of the packets of a 2 s window arrive damaged (none 5 in a row): the sketch drops exactly the ones the loop
     held (counted in the CSV as rows that repeat the previous measurement), no failsafe, and the
     run stays within 0.5 deg RMS of PIL's under the same fault (PIL gets the loop's held samples)."""
     path = _scenario(tmp_path, "noisy", 10.0, '[[fault]]\nkind = "ahrs-corrupt"\nstart_s = 2.0\n'
-                                               'duration_s = 2.0\nseverity = 0.5\n')
+                                               'duration_s = 2.0\nseverity = 0.3\n')
     code, res = _run(tmp_path, "fil", path, "--impl", "fil")
     e = res["embedded"]
     rows = _csv(tmp_path / "fil" / "noisy.csv")
     cols = ("phi_deg", "theta_deg", "psi_deg", "p_dps", "q_dps", "r_dps")
     m = np.stack([rows[c] for c in cols], axis=1)
     held = int(np.count_nonzero(np.all(m[1:] == m[:-1], axis=1)))
-    assert 30 < held < 70 and e["packets_dropped"] == held and e["packets"] == 500 - held, (held, e)
+    assert 15 < held < 45 and e["packets_dropped"] == held and e["packets"] == 500 - held, (held, e)
     assert not e["failsafe"] and e["overruns"] == 0
     _run(tmp_path, "pil", path, "--impl", "pil")
     b = _csv(tmp_path / "pil" / "noisy.csv")
@@ -322,6 +327,14 @@ def test_the_board_options_are_refused_in_one_line(tmp_path, capsys, args, expec
     code = main(["run", "regulation", *args, "--duration", "0.1", "--no-record", "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and expected in err[0], err
+    assert not (tmp_path / "r").exists()
+
+
+def test_fil_refuses_a_setpoint_the_sketch_does_not_have_before_building(tmp_path, capsys):
+    code = main(["run", "tracking", "--impl", "fil", "--no-record", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "tracking.toml: [setpoint]: expected a constant set-point of (0, 0, 0)" \
+        in err[0], err
     assert not (tmp_path / "r").exists()
 
 

@@ -62,9 +62,10 @@ class Commander(Protocol):
     Two optional hooks, for a commander that reads the sensor's wire and drives the ESCs itself
     (the sketch on an emulated board, `embedded.fil`): a method `sensor_wire(events)`, called once
     before the first tick with the (n,) uint8 per-tick packet events of the plan's AHRS faults
-    (`twin.faults.FaultSchedule.wire`: packet, silent, corrupt); and an attribute
+    (`twin.faults.FaultSchedule.wire`: packet, silent, corrupt); and two attributes,
     `rotor_range_rpm` (lo, hi), the range the loop clips its commands to instead of the rig's
-    ESC range (0 is a stopped motor).
+    ESC range (0 is a stopped motor), and `clip_rpm`, read after each command: how far the
+    commander's own ESC clip cut it [rpm] (0: not at all), recorded as the loop's clip is.
     """
 
     def reset(self) -> None:
@@ -331,6 +332,7 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
     omega_act, torque_cmd = rec.omega_act, rec.torque_cmd
     saturated, clip_rpm, pose_pos, pose_quat = rec.saturated, rec.clip_rpm, rec.pose_pos, rec.pose_quat
     xpos, xquat = rec.xpos_view, rec.xquat_view  # views when the bodies are contiguous, else None
+    own_clip = hasattr(commander, "rotor_range_rpm")  # the commander clips and drives the ESCs itself
     lo, hi = getattr(commander, "rotor_range_rpm", (rig.rotors.omega_min_rpm, rig.rotors.omega_max_rpm))
     wire = getattr(commander, "sensor_wire", None)
     if wire is not None:
@@ -393,6 +395,9 @@ def simulate(rig: Rig, plan: RunPlan, commander: Commander, hover_rpm: float | N
         if clipped != cmd:
             saturated[k] = True
             clip_rpm[k] = max(abs(a - b) for a, b in zip(cmd, clipped))
+        if own_clip and commander.clip_rpm > 0.0:  # type: ignore[attr-defined]
+            saturated[k] = True
+            clip_rpm[k] = max(clip_rpm[k], commander.clip_rpm)  # type: ignore[attr-defined]
         if command_hook is not None:  # fault stage 3: delay, tighter ESC range, stuck rotor
             held, cut = command_hook(k, clipped)
             if cut is not None:
