@@ -95,7 +95,6 @@ class Chain:
         return dict(self.flags).get(name, 0)
 
 
-
 def esc_rpm(counts: int) -> float:
     """The rotor speed an ESC runs at for a PWM duty of `counts` / DUTY_FULL_SCALE [rpm]: the rig's
     rpm2duty_Emax read backwards, linear between its breakpoints; 0 (stopped) below its lowest duty
@@ -105,6 +104,7 @@ def esc_rpm(counts: int) -> float:
     if d < duty[0]:
         return 0.0
     return float(np.interp(d, duty, rpm))
+
 
 def _c(name: str, value, unit: str, doc: str) -> Constant:
     return Constant(name, float(value), unit, doc)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import pty
 import signal
 import subprocess
@@ -59,6 +60,23 @@ def test_the_um7_packet_is_what_the_datasheet_frames():
     assert not um7.checksum_ok(um7.corrupted(pkt))
 
 
+def test_the_sketch_and_the_emulation_agree_on_pins_scales_and_set_point():
+    """What fil assumes of the sketch is what the sketch's text says: the ESC pins (in the PWM table's
+    order), the UM7's scales and baud, the set-point, the status record's fields."""
+    from quad3dof.embedded import fil, pil
+
+    text = pil.package_text("sketch.ino")
+    assert "ESC_PIN[4] = {2, 3, 5, 6};" in text and len(fil.ESC_PINS) == 4
+    assert f"UM7_ANGLE_DEG = {um7.ANGLE_DEG_PER_COUNT}f;" in text and "UM7_RATE_DEG_S = 1.0f / 16.0f;" in text
+    assert um7.RATE_DEG_S_PER_COUNT == 1.0 / 16.0 and f"Serial1.begin({um7.BAUD});" in text
+    assert f"UM7_EULER_ADDR = 0x{um7.EULER_ADDR:02X};" in text
+    assert "SETPOINT_RAD[3] = {0.0f, 0.0f, 0.0f};" in text and fil.SETPOINT_RAD == (0.0, 0.0, 0.0)
+    fields = re.findall(r"^  uint(\d+)_t (\w+);", text.split("struct quad3dof_status_t {")[1].split("};")[0], re.M)
+    assert [(int(b), n) for b, n in fields] == [(16, "overruns"), (16, "dropped"), (16, "packets"),
+                                                (16, "stale_ticks"), (8, "failsafe")]
+    assert fil._STATUS.format == "<HHHHB"
+
+
 def test_the_esc_table_reads_the_duty_map_backwards():
     """Each breakpoint of rpm2duty_Emax comes back from its duty; a duty below the map's lowest
     is a stopped motor; between breakpoints it is linear."""
@@ -101,6 +119,8 @@ def test_fil_regulation_passes_with_no_overruns_within_half_a_degree_of_pil(tmp_
     assert code == 0
     p = pil["embedded"]
     assert abs(e["cycles_per_step_mean"] / p["cycles_per_step_mean"] - 1) < 0.1, (e, p)
+    sat = fil["metrics"]["saturation_time_s"], pil["metrics"]["saturation_time_s"]
+    assert sat[1] > 0 and abs(sat[0] - sat[1]) <= 0.04, sat  # the chip's clip, seen as the loop sees PIL's
     assert e["cycles_per_step_max"] < e["cycles_per_tick_max"] < 320_000 * 0.5, e
     a, b = _csv(tmp_path / "fil" / "regulation.csv"), _csv(tmp_path / "pil" / "regulation.csv")
     rms = [float(np.sqrt(np.mean((a[c] - b[c]) ** 2))) for c in TRUE_ANGLES]
