@@ -297,7 +297,7 @@ def test_export_atmega2560_folder_builds_with_its_makefile(tmp_path):
                  "Makefile", "quad3dof/quad3dof.ino", "quad3dof/quad3dof_controller.c"):
         assert (out / name).is_file(), name
     ino = (out / "quad3dof" / "quad3dof.ino").read_text()
-    assert "@" not in ino and "quad3dof_step(&ctl" in ino and "250000.0f / 50" in ino
+    assert "@" not in ino and "quad3dof_step(&ctl" in ino and "OCR1A = 5000u - 1u;" in ino  # Timer1: 250 kHz / 50 Hz
     if shutil.which("make"):
         (out / "quad3dof_pil.elf").unlink()
         proc = subprocess.run(["make", "-s"], cwd=out, capture_output=True, text=True)
