@@ -94,8 +94,8 @@ def _add_run(sub) -> None:
     r.add_argument("--duration", type=finite_float("--duration", 0.0), help="simulated time [s] (default: the "
                    "scenario's)")
     r.add_argument("--seed", type=seed, help="seed of the AHRS noise (default: the scenario's)")
-    r.add_argument("--out", help="output folder, its NAME.* replaced (default: runs/NAME/; runs/NAME-sil/, "
-                   "runs/NAME-pil/ with --impl)")
+    r.add_argument("--out", help="output folder, its NAME.* replaced (default: runs/NAME/; runs/NAME-IMPL/ with "
+                   "--impl sil|pil|fil|hil)")
     r.add_argument("--no-record", action="store_true", help="skip the .rrd recording")
     r.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, metavar="URL",
                    help="also stream the run to a running Rerun viewer while it goes (default URL: "
@@ -114,8 +114,8 @@ def _add_run(sub) -> None:
                         "for the ATmega2560 on simavr at 16 MHz (pil), the exported Arduino sketch on simavr with "
                         "the UM7 on its serial port and the ESCs on its PWM (fil), or a board on --port running the "
                         "PIL firmware (hil)")
-    r.add_argument("--port", metavar="DEV", help="the board's serial port for --impl hil (e.g. /dev/ttyACM0, or the "
-                   "pty `quad3dof emulate DIR --pty` prints)")
+    r.add_argument("--port", metavar="DEV", help="the board's serial port, required with --impl hil (e.g. "
+                   "/dev/ttyACM0, or the pty `quad3dof emulate DIR --pty` prints)")
     r.add_argument("--baud", type=integer("--baud", 1), help="the serial port's rate for --impl hil [bit/s] (default: "
                    "1000000, the PIL firmware's UART0)")
     _model_option(r)

@@ -25,6 +25,8 @@ def firmware(folder: Path) -> Path:
     """The PIL firmware of an atmega2560 export folder (InputError "folder" otherwise)."""
     expected = f"an export folder for atmega2560 with its {PIL_ELF} (quad3dof export --target atmega2560 --out DIR)"
     manifest = folder / package.MANIFEST
+    if not folder.is_dir():
+        raise InputError("folder", expected, f"{folder}: no such folder")
     if not manifest.is_file():
         raise InputError("folder", expected, f"{folder}: no {package.MANIFEST}")
     try:

@@ -91,8 +91,10 @@ def check_setpoint(setpoint) -> None:
     sketch's constant SETPOINT_RAD."""
     if setpoint.type != "constant" or any(abs(math.radians(v) - r) > 1e-12
                                           for v, r in zip(setpoint.attitude_deg, SETPOINT_RAD)):
+        found = f"constant {list(setpoint.attitude_deg)} deg" if setpoint.type == "constant" else \
+            f"a {setpoint.type} wave of {list(setpoint.amplitude_deg)} deg about {list(setpoint.attitude_deg)}"
         raise InputError("setpoint", "a constant set-point of (0, 0, 0) deg under --impl fil (the sketch's "
-                         "SETPOINT_RAD; --impl pil takes any)", f"{setpoint.type} {list(setpoint.attitude_deg)} deg")
+                         "SETPOINT_RAD; --impl pil takes any)", found)
 
 
 def duty_counts(regs: bytes) -> list[int]:
@@ -284,6 +286,7 @@ class FilCommander:
                 "cycles_per_step_max": cmax, "cycles_per_step_mean": float(c.mean()) if c.size else None,
                 "cycles_per_step_min": int(c.min()) if c.size else None,
                 "step_ms_at_16mhz": None if cmax is None else cmax / pil.F_CPU_HZ * 1e3,
+                "step_ms_mean_at_16mhz": float(c.mean()) / pil.F_CPU_HZ * 1e3 if c.size else None,
                 "period_ms": self.chain.period_s * 1e3,
                 "period_share": None if bmax is None else bmax / self.period_cycles,
                 "overruns": overruns, "packets": packets, "packets_dropped": dropped, "stale_ticks": stale,

@@ -360,7 +360,9 @@ def test_fil_refuses_a_setpoint_the_sketch_does_not_have_before_building(tmp_pat
 
 def test_emulate_refuses_a_folder_that_is_no_atmega2560_export(tmp_path, capsys):
     (tmp_path / "export.json").write_text(json.dumps({"target": "host"}))
-    for folder, found in ((tmp_path / "none", "no export.json"), (tmp_path, "target 'host'")):
+    (tmp_path / "empty").mkdir()
+    for folder, found in ((tmp_path / "none", "no such folder"), (tmp_path / "empty", "no export.json"),
+                          (tmp_path, "target 'host'")):
         code = main(["emulate", str(folder), "--pty"])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and err[0].startswith("quad3dof: error: DIR") and found in err[0], err
