@@ -75,17 +75,8 @@ class PtyEmulator:
         return self._proc.poll()
 
     def close(self) -> None:
-        """SIGTERM, then SIGKILL after 5 s; waits for it."""
-        if self._proc.poll() is None:
-            self._proc.terminate()
-            try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
-        self._log.close()
+        """SIGTERM, then SIGKILL after pil.STOP_S; waits for it."""
+        pil.stop_child(self._proc, self._log, self._proc.terminate)
 
     def __enter__(self) -> PtyEmulator:
         return self

@@ -178,19 +178,31 @@ class Harness:
                              f"{self.said()}") from None
 
     def close(self) -> None:
-        """Stop the harness (its stdin closed, then killed after 5 s) and wait for it."""
-        if self._proc.poll() is None:
+        """Stop the harness (its stdin closed, then killed after STOP_S) and wait for it."""
+        def ask() -> None:
             assert self._proc.stdin is not None
             with contextlib.suppress(BrokenPipeError):
                 self._proc.stdin.close()
-            try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
-        self._log.close()
+        stop_child(self._proc, self._log, ask)
+
+
+#: how long a child harness gets to stop when asked, before it is killed [s]
+STOP_S = 5.0
+
+
+def stop_child(proc: subprocess.Popen, log, ask) -> None:
+    """Ask a running child to stop (`ask()`), kill it after STOP_S, wait for it, close its stdout
+    and its stderr log."""
+    if proc.poll() is None:
+        ask()
+        try:
+            proc.wait(timeout=STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    if proc.stdout is not None:
+        proc.stdout.close()
+    log.close()
 
 
 class PilCommander:
