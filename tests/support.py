@@ -64,3 +64,38 @@ def same_step(a, b, outputs: tuple[str, ...] = STEP_OUTPUTS) -> bool:
     """Two steps of an exported chain (SIL, PIL, the float32 reference) equal bit for bit on these
     outputs (float32 arrays)."""
     return all(getattr(a, o).tobytes() == getattr(b, o).tobytes() for o in outputs)
+
+
+#: the start of a stand-in harness script (a Python file run as the harness): its mode from
+#: $FAKE_HARNESS; "crash" dies at once as simavr would
+FAKE_HARNESS_HEAD = """#!{python}
+import os, struct, sys
+mode = os.environ["FAKE_HARNESS"]
+out, inp = sys.stdout.buffer, sys.stdin.buffer
+if mode == "crash":
+    sys.stderr.write("simavr: core dumped\\n")
+    sys.exit(3)
+"""
+
+
+def run_with_fake_harness(tmp_path, monkeypatch, capsys, body: str, mode: str, impl: str):
+    """`run regulation --impl IMPL` (0.1 s) with the harness replaced by FAKE_HARNESS_HEAD + body in
+    `mode`: (exit code, stderr lines, processes of the stand-in still running)."""
+    import sys
+
+    import psutil
+
+    from quad3dof.cli import main
+    from quad3dof.embedded import pil
+
+    exe = tmp_path / "harness"
+    exe.write_text((FAKE_HARNESS_HEAD + body).format(python=sys.executable))
+    exe.chmod(0o755)
+    monkeypatch.setattr(pil, "harness", lambda: exe)
+    monkeypatch.setenv("FAKE_HARNESS", mode)
+    capsys.readouterr()
+    code = main(["run", "regulation", "--impl", impl, "--duration", "0.1", "--no-record", "--out",
+                 str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip().splitlines()
+    left = [p for p in psutil.Process().children(recursive=True) if str(exe) in " ".join(p.cmdline())]
+    return code, err, left

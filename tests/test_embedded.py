@@ -21,7 +21,7 @@ from quad3dof.embedded.reference import Float32Chain
 from quad3dof.scenarios import loader, runner
 from quad3dof.core.errors import InputError
 
-from support import needs_pil, same_step
+from support import needs_pil, run_with_fake_harness, same_step
 
 #: |SIL - Python float64| on the same measurements, per rotor command before the clip [rpm]:
 #: float32 carries 24 bits, so a 2000-6000 rpm command rounds at 1.2e-4 to 2.4e-4 rpm, and
@@ -369,14 +369,7 @@ def test_a_sabotaged_firmware_changes_the_result(monkeypatch):
     assert tees[0].ticks == 10 and tees[0].mismatches == tees[0].ticks
 
 
-FAKE_HARNESS = """#!{python}
-import os, struct, sys
-mode = os.environ["FAKE_HARNESS"]
-out, inp = sys.stdout.buffer, sys.stdin.buffer
-if mode == "crash":
-    sys.stderr.write("simavr: core dumped\\n")
-    sys.exit(3)
-out.write(b"\\x00" + (b"X" if mode == "ready" else b"R") + bytes(8))
+FAKE_PIL = """out.write(b"\\x00" + (b"X" if mode == "ready" else b"R") + bytes(8))
 out.flush()
 if mode == "gone":
     sys.exit(4)
@@ -398,21 +391,9 @@ while True:
     ("gone", "the harness stopped"),  # after its ready byte: a request meets a closed pipe or no answer
 ])
 def test_a_failing_harness_is_one_line_and_leaves_nothing_running(tmp_path, monkeypatch, capsys, mode, expected):
-    import psutil
-
-    from quad3dof.embedded import pil
-
-    exe = tmp_path / "harness"
-    exe.write_text(FAKE_HARNESS.format(python=sys.executable))
-    exe.chmod(0o755)
-    monkeypatch.setattr(pil, "harness", lambda: exe)
-    monkeypatch.setenv("FAKE_HARNESS", mode)
-    capsys.readouterr()
-    code = main(["run", "regulation", "--impl", "pil", "--duration", "0.1", "--no-record", "--out", str(tmp_path / "r")])
-    err = capsys.readouterr().err.strip().splitlines()
+    code, err, left = run_with_fake_harness(tmp_path, monkeypatch, capsys, FAKE_PIL, mode, "pil")
     assert code == 1 and len(err) == 1 and err[0].startswith("quad3dof: run: pil: ") and expected in err[0], err
     assert "Traceback" not in "\n".join(err)
     if mode == "crash":
         assert "simavr: core dumped" in err[0] and "exit 3" in err[0]
-    left = [p for p in psutil.Process().children(recursive=True) if str(exe) in " ".join(p.cmdline())]
     assert left == [], left

@@ -19,7 +19,7 @@ import pytest
 from quad3dof.cli import main
 from quad3dof.embedded import chain as chainlib, um7
 
-from support import REPO, needs_fil, needs_pil
+from support import REPO, needs_fil, needs_pil, run_with_fake_harness
 
 TRUE_ANGLES = ("phi_true_deg", "theta_true_deg", "psi_true_deg")
 FIL_VS_PIL_RMS_DEG = 0.5  # the issue's bound on the angles of fil against pil
@@ -173,14 +173,7 @@ def test_corrupted_packets_are_dropped_by_the_sketchs_checksum(tmp_path):
     assert max(rms) < FIL_VS_PIL_RMS_DEG, rms
 
 
-FAKE_FIL = """#!{python}
-import os, struct, sys
-mode = os.environ["FAKE_HARNESS"]
-out, inp = sys.stdout.buffer, sys.stdin.buffer
-if mode == "crash":
-    sys.stderr.write("simavr: core dumped\\n")
-    sys.exit(3)
-out.write(bytes([1 if mode == "starter" else 0]) + bytes(16))
+FAKE_FIL = """out.write(bytes([1 if mode == "starter" else 0]) + bytes(16))
 out.flush()
 while True:
     cmd = inp.read(9)
@@ -207,21 +200,11 @@ while True:
 ])
 def test_a_failing_fil_harness_is_one_line_and_leaves_nothing_running(tmp_path, monkeypatch, capsys, mode,
                                                                       expected):
-    import psutil
-
     from quad3dof.embedded import pil
 
-    exe = tmp_path / "harness"
-    exe.write_text(FAKE_FIL.format(python=sys.executable))
-    exe.chmod(0o755)
-    monkeypatch.setattr(pil, "harness", lambda: exe)
     monkeypatch.setattr(pil, "ANSWER_WALL_S", 0.5)
-    monkeypatch.setenv("FAKE_HARNESS", mode)
-    capsys.readouterr()
-    code = main(["run", "regulation", "--impl", "fil", "--duration", "0.1", "--no-record", "--out", str(tmp_path / "r")])
-    err = capsys.readouterr().err.strip().splitlines()
+    code, err, left = run_with_fake_harness(tmp_path, monkeypatch, capsys, FAKE_FIL, mode, "fil")
     assert code == 1 and len(err) == 1 and expected in err[0], err
-    left = [p for p in psutil.Process().children(recursive=True) if str(exe) in " ".join(p.cmdline())]
     assert left == [], left
 
 
