@@ -9,6 +9,7 @@ markdown_extensions:
       permalink: true
 nav:
   - Overview: index.md
+  - Install: install.md
   - Architecture: architecture.md
   - Command line: cli.md
   - Controllers: controllers.md

@@ -67,3 +67,31 @@ def test_install_has_no_top_level_control_package():
         assert files
         assert not any(f.startswith("control/") for f in files)
         assert all(f.startswith(("quad3dof/", "quad3dof-", "__editable__", "__pycache__/__editable__", "../")) for f in files), files
+
+
+def test_the_lock_pins_every_dependency_within_the_projects_ranges():
+    """requirements-lock.txt pins each dependency of pyproject.toml (every extra too) and the
+    build backend, at a version the declared range allows, with hashes; its header's command is
+    the one docs/install.md gives to regenerate it."""
+    import re
+    import tomllib
+
+    from packaging.requirements import Requirement
+
+    lock = (REPO / "requirements-lock.txt").read_text()
+    pins: dict[str, list[str]] = {}
+    for m in re.finditer(r"^([A-Za-z0-9_.-]+)==([^ ;\\]+)", lock, re.M):
+        pins.setdefault(m.group(1).lower().replace("_", "-"), []).append(m.group(2))
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())
+    wanted = list(project["project"]["dependencies"]) + [r for extra in project["project"]["optional-dependencies"].values()
+                                                          for r in extra]
+    wanted += project["build-system"]["requires"]
+    for spec in map(Requirement, wanted):
+        name = spec.name.lower().replace("_", "-")
+        assert name in pins, f"{spec} is not in requirements-lock.txt"
+        assert all(spec.specifier.contains(v, prereleases=True) for v in pins[name]), (str(spec), pins[name])
+    blocks = re.findall(r"^([A-Za-z0-9_.-]+==.*?)(?=^[A-Za-z0-9_.-]+==|\Z)", lock, re.M | re.S)
+    assert blocks and all("--hash=sha256:" in b for b in blocks)
+    header = re.search(r"^#\s+(uv pip compile .*)$", lock, re.M).group(1)
+    install = re.sub(r"\\\n\s*", "", (REPO / "docs" / "install.md").read_text())
+    assert " ".join(header.split()) in " ".join(install.split()), header
