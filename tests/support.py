@@ -5,6 +5,8 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
+import numpy as np
+
 from quad3dof.core import paths
 from quad3dof.twin import model
 
@@ -17,6 +19,56 @@ def rig(variant: str = "nominal", free: tuple[str, ...] | None = None):
     return model.build(variant, free=free)
 
 import pytest  # noqa: E402
+
+def _lock_mismatches(lock: Path) -> list[str]:
+    """The packages of `lock` (a requirements file with `name==version` pins and environment
+    markers) whose installed version is not the pinned one, for this interpreter's markers."""
+    import importlib.metadata
+    import re
+
+    from packaging.markers import Marker
+
+    out = []
+    for line in lock.read_text().splitlines():
+        m = re.match(r"^([A-Za-z0-9_.-]+)==([^ ;\\]+)\s*(?:;\s*([^\\]+?))?\s*\\?$", line)
+        if not m or (m.group(3) and not Marker(m.group(3)).evaluate()):
+            continue
+        try:
+            have = importlib.metadata.version(m.group(1))
+        except importlib.metadata.PackageNotFoundError:
+            have = None
+        if have != m.group(2):
+            out.append(f"{m.group(1)} {have} (lock {m.group(2)})")
+    return out
+
+
+LOCK = REPO / "requirements-lock.txt"
+#: every package of requirements-lock.txt is installed at its pinned version: the documented
+#: figures must reproduce to their printed digit; unlocked, within each test's stated tolerance
+LOCK_MISMATCHES = _lock_mismatches(LOCK)
+LOCKED = not LOCK_MISMATCHES
+
+#: float64 machine epsilon, the unit of the rounding tolerances below
+EPS = float(np.finfo(np.float64).eps)
+
+
+def rounding_tolerance(steps: int, amplification: float = 1.0, roundings_per_step: float = 16.0) -> float:
+    """Relative difference two correct float64 implementations of the same `steps`-step
+    computation may show: each step's rounding (at most `roundings_per_step` units of EPS on a
+    value: a few operations in sequence, a transcendental function at a few ulp, SIMD or FMA
+    reordering) carried to the end, each grown at most `amplification` times by what follows it
+    (the condition of the compared quantity: 1 for a stable sum, the growth of a small
+    perturbation for an unstable simulation)."""
+    return roundings_per_step * EPS * max(int(steps), 1) * max(float(amplification), 1.0)
+
+
+def riccati_tolerance(solution) -> float:
+    """Relative difference two correct Riccati solvers (Schur or other, SciPy's or SLICOT's) may
+    show on a gain or solution: the O(n^3) roundings of the n-state solve, grown by the
+    solution's condition number (a proxy of the equation's own condition)."""
+    s = np.atleast_2d(np.asarray(solution, dtype=float))
+    return rounding_tolerance(s.shape[0] ** 3, float(np.linalg.cond(s)))
+
 
 #: tests that read ../shared (the rig's logs, the sample logs) skip with this reason without it
 needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason=f"needs {SHARED} (rig-data, logs/sample)")

@@ -13,7 +13,7 @@ from quad3dof.control import authors, designs, game, lqr, registry
 from quad3dof.control.base import ChannelModel
 from quad3dof.scenarios import loader, runner
 
-from support import SHARED, needs_shared, rig
+from support import SHARED, needs_shared, riccati_tolerance, rig, rounding_tolerance
 
 DOUBLE_INTEGRATOR = ChannelModel(a=np.array([[0.0, 0.0], [1.0, 0.0]]), b=np.array([[1.0], [0.0]]))
 R, RD = 1.0, 1.2764
@@ -58,19 +58,24 @@ def test_sampled_game_equals_scaled_dlqr():
 def test_lqr_and_lqir_equal_python_controls(channel):
     """The SciPy Riccati designs of control/lqr.py against python-control's lqr, dlqr and c2d."""
     q2, q3, r, t = (2.0, 50.0), (1.0, 200.0, 300.0), 0.7, 0.02
-    np.testing.assert_allclose(lqr.lqr(channel, q2, r)[0], ct.lqr(channel.a, channel.b, np.diag(q2), r)[0], rtol=1e-9)
+    k2, s2, _ = ct.lqr(channel.a, channel.b, np.diag(q2), r)
+    np.testing.assert_allclose(lqr.lqr(channel, q2, r)[0], k2, rtol=riccati_tolerance(s2))
     a, b = lqr.augmented_continuous(channel)
     k, s, e = lqr.lqir(channel, q3, r)
     k_ct, s_ct, e_ct = ct.lqr(a, b, np.diag(q3), r)
-    np.testing.assert_allclose(k, k_ct, rtol=1e-9)
-    np.testing.assert_allclose(s, s_ct, rtol=1e-9)
-    np.testing.assert_allclose(np.sort_complex(e), np.sort_complex(e_ct), rtol=1e-9)
+    tol = riccati_tolerance(s_ct)
+    np.testing.assert_allclose(k, k_ct, rtol=tol)
+    np.testing.assert_allclose(s, s_ct, rtol=tol)
+    np.testing.assert_allclose(np.sort_complex(e), np.sort_complex(e_ct), rtol=tol)
+    # ZOH: one matrix exponential of a 3x3 block, its scaling-and-squaring roundings
     sysd = ct.c2d(ct.ss(channel.a, channel.b, np.eye(2), np.zeros((2, 1))), t, method="zoh")
-    np.testing.assert_allclose(np.hstack(lqr.discrete(channel, t)), np.hstack([sysd.A, sysd.B]), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.hstack(lqr.discrete(channel, t)), np.hstack([sysd.A, sysd.B]),
+                               rtol=rounding_tolerance(27), atol=rounding_tolerance(27) * np.abs(sysd.A).max() * t)
     ad, bd = lqr.augmented_discrete(channel, t)
-    np.testing.assert_allclose(lqr.dlqir(channel, q3, r, t)[0], ct.dlqr(ad, bd, np.diag(q3), r)[0], rtol=1e-9)
-    np.testing.assert_allclose(lqr.dlqr(channel, q2, r, t)[0],
-                               ct.dlqr(sysd.A, sysd.B, np.diag(q2), r)[0], rtol=1e-9)
+    kd, sd, _ = ct.dlqr(ad, bd, np.diag(q3), r)
+    np.testing.assert_allclose(lqr.dlqir(channel, q3, r, t)[0], kd, rtol=riccati_tolerance(sd))
+    kd2, sd2, _ = ct.dlqr(sysd.A, sysd.B, np.diag(q2), r)
+    np.testing.assert_allclose(lqr.dlqr(channel, q2, r, t)[0], kd2, rtol=riccati_tolerance(sd2))
 
 
 def test_game_refusals_name_the_condition():

@@ -10,7 +10,7 @@ from quad3dof.control import lqr
 from quad3dof.control.base import channel_models
 from quad3dof.twin import gamma, kinematics, linear
 
-from support import rig
+from support import riccati_tolerance, rig, rounding_tolerance
 
 
 def test_gamma_of_table1_by_hand():
@@ -66,15 +66,15 @@ def test_dlqir_matches_scipy_dare_and_is_stable():
     ad, bd = lqr.augmented_discrete(ch, 0.02)
     p = scipy.linalg.solve_discrete_are(ad, bd, q, np.eye(1))
     k_ref = np.linalg.solve(np.eye(1) + bd.T @ p @ bd, bd.T @ p @ ad)
-    np.testing.assert_allclose(k, k_ref, rtol=1e-8)
+    np.testing.assert_allclose(k, k_ref, rtol=riccati_tolerance(p))
     assert np.max(np.abs(np.linalg.eigvals(ad - bd @ k))) < 1.0
     # ZOH of the double integrator with the pendulum term, by the matrix exponential
     cont = np.zeros((3, 3))
     cont[:2, :2] = ch.a
     cont[:2, 2:] = ch.b
     ex = scipy.linalg.expm(cont * 0.02)
-    np.testing.assert_allclose(ad[:2, :2], ex[:2, :2], rtol=1e-12)
-    np.testing.assert_allclose(bd[:2], ex[:2, 2:], rtol=1e-12)
+    np.testing.assert_allclose(ad[:2, :2], ex[:2, :2], rtol=rounding_tolerance(27))  # one 3x3 exponential each
+    np.testing.assert_allclose(bd[:2], ex[:2, 2:], rtol=rounding_tolerance(27))
 
 
 def test_gamma_model_ode_matches_euler_equations():

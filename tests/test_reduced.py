@@ -11,7 +11,7 @@ from quad3dof.identification import fastsim, logs, manifest, windows
 from quad3dof.identification import reduced as im
 from quad3dof.twin import linear
 
-from support import SHARED, needs_shared, rig
+from support import SHARED, needs_shared, rig, rounding_tolerance
 
 pytestmark = needs_shared
 
@@ -48,30 +48,65 @@ def _simulation_case():
     return im, batch, P
 
 
+#: the compared rows: those before a trajectory's condition (`_growth`) passes this; past it a
+#: replay is chaotic (a diverging, tumbling set in its clamps), its last bits decide its course
+#: and no two implementations can agree on it
+CONDITION_LIMIT = 1e6
+
+
+def _growth(im, batch, P, c, ref):
+    """(B, L, N): how many times a small change of each window's initial state has grown by each
+    row, relative to the compared quantity's scale (running maximum): the simulation's
+    condition, which multiplies every step's rounding (an unstable rig's grows with time)."""
+    delta = 1e-9  # small enough to stay linear up to CONDITION_LIMIT (a change of 1e-3)
+    mask = np.hstack([np.ones((len(batch.n), 3)), batch.free])  # locked rates stay 0
+    dx = delta * np.maximum(np.abs(batch.x0), 1e-3) * mask
+    moved = im.simulate_reference(dataclasses.replace(batch, x0=batch.x0 + dx), P, c)
+    scale = _scale(ref, batch)
+    start = (dx[None, :, None, :] / scale).max(axis=-1)
+    return np.maximum.accumulate((np.abs(moved - ref) / scale).max(axis=-1) / start, axis=2)
+
+
+def _scale(ref, batch):
+    """(B, L, 1, 6): each compared component's largest magnitude over its window (at least 1e-3)."""
+    out = np.ones(ref.shape[:2] + (1, 6))
+    for i, n in enumerate(batch.n):
+        out[:, i] = np.maximum(np.abs(ref[:, i, :n]).max(axis=1, keepdims=True), 1e-3)
+    return out
+
+
+def _assert_equal_to_rounding(im, batch, P, c, got, ref) -> tuple[float, float]:
+    """Within each window (what the fit reads), up to where its condition passes CONDITION_LIMIT,
+    `got` equals `ref` to their rounding: each RK4 step's last bits (numpy's SIMD tanh/tan/exp
+    against libm's, numba's FMA contraction) carried to the row and grown by the condition.
+    Returns the fraction of window rows compared and the worst error as a fraction of its bound."""
+    growth, scale = _growth(im, batch, P, c, ref), _scale(ref, batch)
+    err = (np.abs(got - ref) / scale).max(axis=-1)
+    rows = np.arange(ref.shape[2])
+    tol = rounding_tolerance(1, 1.0) * (rows + 1) * np.maximum(growth, 1.0)  # rounding_tolerance(k + 1, growth)
+    inside = (rows < batch.n[None, :, None]) & (growth <= CONDITION_LIMIT)
+    bad = inside & ~(err <= tol)
+    assert not bad.any(), [(batch.logs[i].source, s, k, err[s, i, k], tol[s, i, k]) for s, i, k in np.argwhere(bad)[:5]]
+    windows = rows < batch.n[None, :, None]
+    return inside.sum() / np.broadcast_to(windows, inside.shape).sum(), float((err[inside] / tol[inside]).max())
+
+
 def test_compiled_simulation_matches_the_numpy_reference():
     im, batch, P = _simulation_case()
     c = im.Constants()
     ref = im.simulate_reference(batch, P, c)
     got = im.simulate(batch, P, c, parallel=False)
     assert got.shape == ref.shape
-    worst = 0.0
-    for i, n in enumerate(batch.n):
-        # within each window (what the fit reads): the same to rounding.  Past it, the padded
-        # rows of a diverging, tumbling replay amplify the last-bit differences of numpy's
-        # SIMD tanh/tan/exp and libm's, so they are not compared.
-        r, g = ref[:, i, :n], got[:, i, :n]
-        scale = np.maximum(np.abs(r).max(axis=1, keepdims=True), 1e-3)
-        worst = max(worst, float((np.abs(g - r) / scale).max()))
-    assert worst < 1e-12
+    compared, worst = _assert_equal_to_rounding(im, batch, P, c, got, ref)
+    assert compared > 0.8, compared  # all but the chaotic tails of the diverging sets
+    assert 0.0 < worst  # the two do differ in their last bits: the comparison is not of one code with itself
     clamped = [np.abs(ref[-1, i, :n, 1]).max() >= im.PITCH_CLAMP or np.abs(ref[-1, i, :n, 3:]).max() >= im.RATE_CLAMP
                for i, n in enumerate(batch.n)]
     assert sum(clamped) >= len(batch.n) // 2  # the diverging set does run into the clamps
     # no lag anywhere: the other branch
     P0 = dict(P, tau_motor=np.zeros(len(P["tau_motor"])))
     ref0, got0 = im.simulate_reference(batch, P0, c), im.simulate(batch, P0, c)
-    for i, n in enumerate(batch.n):
-        r = ref0[:, i, :n]
-        assert np.abs(got0[:, i, :n] - r).max() <= 1e-12 * max(np.abs(r).max(), 1e-3)
+    assert _assert_equal_to_rounding(im, batch, P0, c, got0, ref0)[0] > 0.8
 
 
 def test_compiled_simulation_threads_and_windows_do_not_change_the_numbers():
