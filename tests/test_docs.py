@@ -181,3 +181,19 @@ def test_the_cli_synopsis_lists_every_option_and_variant_the_parser_has():
     assert not missing, missing
     variants_line = text.split("Variants (`--variant`):", 1)[1].split("(", 1)[0]
     assert [v for v in variants.NAMES if f"`{v}`" not in variants_line] == []
+
+
+def test_the_fault_matrix_cell_count_in_the_docs_is_what_the_command_runs():
+    """docs/faults.md and docs/performance.md name the full matrix's cell count: the count
+    `quad3dof faults` builds with its defaults (the parser's own), not a typed number."""
+    from quad3dof.cli import build_parser
+    from quad3dof.scenarios import faultmatrix
+
+    args = build_parser().parse_args(["faults"])
+    n = len(faultmatrix.cells(faultmatrix.MAIN_CONTROLLERS, faultmatrix.MATRIX, faultmatrix.LEVELS,
+                              args.duration, args.seed))
+    # each controller: its no-fault cell, then every kind at every severity
+    assert n == len(faultmatrix.MAIN_CONTROLLERS) * (1 + len(faultmatrix.MATRIX) * len(faultmatrix.LEVELS))
+    for page, pattern in (("faults.md", r"The full run, (\d+) cells"), ("performance.md", r"full matrix of (\d+) cells")):
+        found = re.findall(pattern, (REPO / "docs" / page).read_text())
+        assert found and all(int(f) == n for f in found), (page, found, n)
