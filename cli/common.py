@@ -127,7 +127,7 @@ def check_out(path, folder: bool, option: str = "--out") -> None:
 def versions() -> dict[str, str]:
     """The software that makes a result, from the installed distributions' metadata (importing
     rerun only to read its version cost 0.7-1.8 s of every command)."""
-    dists = {"mujoco": "mujoco", "numpy": "numpy", "scipy": "scipy", "python-control": "control",
+    dists = {"mujoco": "mujoco", "numpy": "numpy", "scipy": "scipy", "numba": "numba", "python-control": "control",
              "rerun-sdk": "rerun-sdk"}
     out = {"quad3dof": __version__, "python": platform.python_version()}
     for key, dist in dists.items():

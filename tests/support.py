@@ -27,6 +27,7 @@ def _lock_mismatches(lock: Path) -> list[str]:
     import re
 
     from packaging.markers import Marker
+    from packaging.version import Version
 
     out = []
     for line in lock.read_text().splitlines():
@@ -37,16 +38,53 @@ def _lock_mismatches(lock: Path) -> list[str]:
             have = importlib.metadata.version(m.group(1))
         except importlib.metadata.PackageNotFoundError:
             have = None
-        if have != m.group(2):
+        if have is None or Version(have) != Version(m.group(2)):
             out.append(f"{m.group(1)} {have} (lock {m.group(2)})")
     return out
 
 
 LOCK = REPO / "requirements-lock.txt"
-#: every package of requirements-lock.txt is installed at its pinned version: the documented
-#: figures must reproduce to their printed digit; unlocked, within each test's stated tolerance
-LOCK_MISMATCHES = _lock_mismatches(LOCK)
+#: where the documented figures were measured (docs/install.md): the same interpreter line and
+#: platform, since a fit's last bits also follow the CPU's SIMD paths and the libm
+MEASURED_ON = {"python": "3.11", "platform": "linux", "machine": "x86_64"}
+
+
+def _platform_mismatches() -> list[str]:
+    import platform
+    import sys
+
+    here = {"python": f"{sys.version_info[0]}.{sys.version_info[1]}", "platform": sys.platform,
+            "machine": platform.machine()}
+    return [f"{k} {here[k]} (figures: {v})" for k, v in MEASURED_ON.items() if here[k] != v]
+
+
+#: every package of requirements-lock.txt is installed at its pinned version, on the platform the
+#: figures were measured on: they must reproduce to their printed digit; otherwise within each
+#: test's stated tolerance
+LOCK_MISMATCHES = _lock_mismatches(LOCK) + _platform_mismatches()
 LOCKED = not LOCK_MISMATCHES
+
+
+def figure_matches(doc: str, got: float, tol: float, what: str) -> None:
+    """A documented figure `doc` (as the page prints it) against a re-measured `got`: equal at the
+    page's printed digits under the lock, else within `tol`."""
+    text = doc.replace(" ", "")
+    digits = len(text.split(".")[1]) if "." in text else 0
+    if LOCKED:
+        assert round(got, digits) == round(float(text), digits), \
+            f"{what}: the docs say {doc}, the command gives {got:.{digits}f}"
+    else:
+        assert abs(got - float(text)) <= tol, (f"{what}: the docs say {doc}, the command gives {got} (unlocked: "
+                                               f"{', '.join(LOCK_MISMATCHES[:4])}; tolerance {tol})")
+
+
+def find(pattern: str, text: str, where: str, flags: int = 0):
+    """`re.search` that names the page and the pattern when the text has changed."""
+    import re
+
+    m = re.search(pattern, text, flags)
+    assert m, f"{where}: no match for {pattern!r}"
+    return m
 
 #: float64 machine epsilon, the unit of the rounding tolerances below
 EPS = float(np.finfo(np.float64).eps)

@@ -67,7 +67,8 @@ def test_lqr_and_lqir_equal_python_controls(channel):
     np.testing.assert_allclose(k, k_ct, rtol=tol)
     np.testing.assert_allclose(s, s_ct, rtol=tol)
     np.testing.assert_allclose(np.sort_complex(e), np.sort_complex(e_ct), rtol=tol)
-    # ZOH: one matrix exponential of a 3x3 block, its scaling-and-squaring roundings
+    # ZOH: python-control's c2d takes SciPy's expm of the same block, so this checks the block's assembly;
+    # two assemblies of one exponential differ by at most its roundings
     sysd = ct.c2d(ct.ss(channel.a, channel.b, np.eye(2), np.zeros((2, 1))), t, method="zoh")
     np.testing.assert_allclose(np.hstack(lqr.discrete(channel, t)), np.hstack([sysd.A, sysd.B]),
                                rtol=rounding_tolerance(27), atol=rounding_tolerance(27) * np.abs(sysd.A).max() * t)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from support import REPO
+from support import LOCKED, REPO, figure_matches, find
 
 MKDOCS = Path(sys.executable).parent / "mkdocs"
 
@@ -116,23 +116,30 @@ def _row(page: str, starts: str) -> str:
 
 
 def test_the_verified_regulation_figures_are_what_the_run_prints(tmp_path, capsys):
-    """docs/verified.md's regulation row against `quad3dof run regulation` itself."""
+    """docs/verified.md's regulation row against `quad3dof run regulation` itself: to the printed
+    digit under the lock; unlocked within 0.01 deg, 1 % of the ITSE and one tick of saturation
+    (MuJoCo is pinned to 4.1; only the designs' SciPy Riccati solves move, in their last bits)."""
     from quad3dof.cli import main
 
     assert main(["run", "regulation", "--out", str(tmp_path), "--no-record"]) == 0
     printed = capsys.readouterr().out
     row = _row("verified.md", "Regulation, LQIR-DG")
-    rmse = re.search(r"RMSE deg: roll ([\d.]+), pitch ([\d.]+), yaw ([\d.]+)", printed).groups()
-    final = re.search(r"final \|error\| deg: roll ([\d.]+), pitch ([\d.]+), yaw ([\d.]+)", printed).groups()
-    itse = re.search(r"ITSE ([\d.]+)", printed).group(1)
-    sat = re.search(r"saturated ([\d.]+) s", printed).group(1)
-    assert f"RMSE roll {rmse[0]}, pitch {rmse[1]}, yaw {rmse[2]} deg" in row, (row, rmse)
-    assert f"final error roll {final[0]}, pitch {final[1]}, yaw {final[2]} deg" in row, (row, final)
-    assert f"ITSE {itse}" in row and f"{sat} s saturated" in row, (row, itse, sat)
+    for pattern, tol in ((r"RMSE roll ([\d.]+), pitch ([\d.]+), yaw ([\d.]+)", 0.01),
+                         (r"final error roll ([\d.]+), pitch ([\d.]+), yaw ([\d.]+)", 0.01)):
+        doc = find(pattern, row, "docs/verified.md").groups()
+        got = find(pattern.replace("RMSE", r"RMSE deg:").replace("final error", r"final \|error\| deg:"), printed,
+                   "run's output").groups()
+        for d, g in zip(doc, got):
+            figure_matches(d, float(g), tol, f"regulation {pattern.split()[0]}")
+    figure_matches(find(r"ITSE ([\d.]+)", row, "docs/verified.md").group(1),
+                   float(find(r"ITSE ([\d.]+)", printed, "run's output").group(1)), 0.01 * 0.1851, "regulation ITSE")
+    figure_matches(find(r"([\d.]+) s saturated", row, "docs/verified.md").group(1),
+                   float(find(r"saturated ([\d.]+) s", printed, "run's output").group(1)), 0.02, "saturation [s]")
 
 
 def test_the_verified_model_figures_are_what_model_prints(capsys):
-    """docs/verified.md's linearized-B and pendulum figures against `quad3dof model`."""
+    """docs/verified.md's linearized-B and pendulum figures against `quad3dof model` (unlocked:
+    the B difference, a finite difference printed to two digits, within 10 %; A within 0.01)."""
     import json
 
     from quad3dof.cli import main
@@ -143,11 +150,15 @@ def test_the_verified_model_figures_are_what_model_prints(capsys):
         figures[variant] = json.loads(capsys.readouterr().out)
     b_row = _row("verified.md", "Linearized B")
     for variant, info in figures.items():
-        figure = f"{info['B_max_relative_difference']:.1e}".replace("e-0", "e-")
-        assert f"{figure} ({variant}" in b_row, (variant, figure, b_row)
-    g3_mgh = figures["handbook"]["A_analytic"][0][1]
-    g8_mgh = figures["handbook"]["A_analytic"][2][3]
-    assert f"{g3_mgh:.2f}, {g8_mgh:.2f} 1/s^2" in _row("verified.md", "Hand-set (`handbook`) pendulum"), (g3_mgh, g8_mgh)
+        doc = find(rf"([\d.]+e-\d+) \({variant}", b_row, "docs/verified.md").group(1)
+        got = info["B_max_relative_difference"]
+        if LOCKED:
+            assert f"{got:.1e}".replace("e-0", "e-") == doc, (variant, got, doc)
+        else:
+            assert abs(got - float(doc)) <= 0.1 * float(doc), (variant, got, doc)
+    pendulum = find(r"([\d.]+), ([\d.]+) 1/s\^2", _row("verified.md", "Hand-set (`handbook`) pendulum"), "docs/verified.md")
+    figure_matches(pendulum.group(1), figures["handbook"]["A_analytic"][0][1], 0.01, "G3 m g h")
+    figure_matches(pendulum.group(2), figures["handbook"]["A_analytic"][2][3], 0.01, "G8 m g h")
 
 
 def test_the_cli_synopsis_lists_every_option_and_variant_the_parser_has():

@@ -73,7 +73,7 @@ def test_dlqir_matches_scipy_dare_and_is_stable():
     cont[:2, :2] = ch.a
     cont[:2, 2:] = ch.b
     ex = scipy.linalg.expm(cont * 0.02)
-    np.testing.assert_allclose(ad[:2, :2], ex[:2, :2], rtol=rounding_tolerance(27))  # one 3x3 exponential each
+    np.testing.assert_allclose(ad[:2, :2], ex[:2, :2], rtol=rounding_tolerance(27))  # the block's assembly: one expm
     np.testing.assert_allclose(bd[:2], ex[:2, 2:], rtol=rounding_tolerance(27))
 
 

@@ -43,6 +43,14 @@ def test_fast_paths_import_nothing_heavy(argv, code):
 #: linear algebra (the Riccati solvers of the design), TOML writing and the standard library
 RUN_MAY_IMPORT = {"mujoco", "numpy", "scipy", "tomli_w", "quad3dof", "glfw", "cython_runtime"}
 SCIPY_MAY_IMPORT = {"scipy.linalg"}
+
+
+def _scipy_parts_of(parts: set[str]) -> set[str]:
+    """The SciPy subpackages that importing `parts` loads by itself (scipy.linalg brings
+    scipy.sparse on SciPy 1.14, not on 1.17): theirs, not the project's."""
+    code = f"import sys; import {', '.join(sorted(parts))}; print(','.join(sorted(sys.modules)))"
+    mods = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    return {m for m in mods.split(",") if m.startswith("scipy.") and m.count(".") == 1}
 FIRST_TICK = """
 import sys
 from quad3dof.scenarios import runner
@@ -79,6 +87,6 @@ def test_a_run_reaches_its_first_tick_on_the_simulations_modules(tmp_path, recor
     outside = {m for m in outside if not m.startswith("_")}  # C extensions' and interpreter's own helpers
     assert outside <= RUN_MAY_IMPORT, sorted(outside - RUN_MAY_IMPORT)
     scipy_parts = {m for m in mods if m.startswith("scipy.") and m.count(".") == 1 and not m.split(".")[1][0] == "_"}
-    assert scipy_parts - {"scipy.version"} <= SCIPY_MAY_IMPORT, sorted(scipy_parts)
+    assert scipy_parts - {"scipy.version"} <= SCIPY_MAY_IMPORT | _scipy_parts_of(SCIPY_MAY_IMPORT), sorted(scipy_parts)
     assert not [m for m in mods if m.startswith("quad3dof.identification") or m.startswith("quad3dof.tuning")]
     assert (tmp_path / "regulation.rrd").exists() == record and (tmp_path / "regulation.json").exists()

@@ -91,7 +91,7 @@ def test_the_quickstart_activates_the_venv_before_bare_commands_and_installs_onc
             assert activated, line
     assert sum("pip install" in line for line in block) == 1 and "rerun-sdk" not in "\n".join(block)
     ci = (REPO / ".ci" / "run").read_text()
-    assert block[0].replace("pip install '", "pip install -q '") in ci  # CI runs the README's test command
+    assert block[0] in ci.splitlines()  # CI runs the README's test command, as written
 
 
 @pytest.mark.skipif(shutil.which("git") is None or not (REPO / ".git").exists(), reason="needs a git checkout")
