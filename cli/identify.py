@@ -140,6 +140,8 @@ def _print_compare(cmp, args, hook, figures: dict, over: list) -> None:
     for c in cmp.closed_loop:
         print(f"  closed loop on the twin of {cmp.rig}{chain}, from motors-on: {c.score.path} ({c.status}): "
               f"{_row(c.score)}")
+        for axis, pair in c.response.items():
+            print(f"    {axis}, log / twin: {_response_text(pair['log'], pair['twin'])}")
         fig = figures.get(c.score.path)
         if fig is not None and fig["cycles_per_step_max"] is not None:
             print(f"    {fig['cycles_per_step_max']} cycles worst step ({fig['step_ms_at_16mhz']:.2f} ms at 16 MHz of "
@@ -151,6 +153,33 @@ def _print_compare(cmp, args, hook, figures: dict, over: list) -> None:
             print(f"  not re-run: {sk.path}: {sk.reason}")
     for line in over:
         print(f"  worst step longer than the log's period: {line}")
+
+
+def _response_text(log, twin) -> str:
+    """One axis's closed-loop measures, log against twin: the medians over its set-point steps,
+    the steady-state offset, the limit cycle."""
+    import statistics
+
+    def med(r, name: str, unit: str, spec: str) -> str:
+        vals = [getattr(s, name) for s in r.steps]
+        if not vals:
+            return "-"
+        known = [v for v in vals if v is not None]
+        return f"{statistics.median(known):{spec}}{unit}" if len(known) == len(vals) else "not within the hold"
+
+    def cycle(r) -> str:
+        lc = r.limit_cycle
+        return "none" if lc is None else f"{lc.amplitude_deg:.2f} deg every {lc.period_s:.2f} s"
+
+    parts = []
+    if log.steps:
+        parts.append(f"{len(log.steps)} steps, median overshoot {med(log, 'overshoot_percent', ' %', '.0f')} / "
+                     f"{med(twin, 'overshoot_percent', ' %', '.0f')}, rise {med(log, 'rise_time_s', ' s', '.2f')} / "
+                     f"{med(twin, 'rise_time_s', ' s', '.2f')}, settling {med(log, 'settling_time_s', ' s', '.2f')} / "
+                     f"{med(twin, 'settling_time_s', ' s', '.2f')}")
+    parts.append(f"offset {log.offset_deg:+.2f} / {twin.offset_deg:+.2f} deg")
+    parts.append(f"limit cycle {cycle(log)} / {cycle(twin)}")
+    return "; ".join(parts)
 
 
 def _summary(cmp: workflow.Comparison) -> dict:

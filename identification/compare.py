@@ -24,7 +24,7 @@ import numpy as np
 
 from quad3dof.identification import replay, rig_chain, windows
 from quad3dof.identification.scores import LogScore
-from quad3dof.twin import calibration, kinematics, loop, model
+from quad3dof.twin import calibration, kinematics, loop, model, response
 from quad3dof.twin.ahrs import AhrsConfig
 from quad3dof.twin.calibration import Calibration
 from quad3dof.core.errors import InputError
@@ -89,12 +89,15 @@ class ClosedLoopScore:
         status: "completed" or "diverged: ..." (the run's end).
         rms_log_deg: RMS of the logged angle per free axis [deg].
         rms_twin_deg: RMS of the twin's angle per free axis [deg].
+        response: per free axis, the closed-loop measures of the log and of the twin against the
+            log's set-point ("log", "twin": `twin.response.AxisResponse`; steps, offset, limit cycle).
     """
 
     score: LogScore
     status: str
     rms_log_deg: dict[str, float]
     rms_twin_deg: dict[str, float]
+    response: dict[str, dict[str, response.AxisResponse]] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -208,9 +211,21 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
         scores.append(ClosedLoopScore(
             LogScore.of(lg, sel, twin_q), status,
             {AXES[j]: float(np.degrees(np.sqrt(np.mean(lg.attitude[sel, j] ** 2)))) for j in cols if m},
-            {AXES[j]: float(np.degrees(np.sqrt(np.mean(twin_q[:, j] ** 2)))) for j in cols if m}))
+            {AXES[j]: float(np.degrees(np.sqrt(np.mean(twin_q[:, j] ** 2)))) for j in cols if m},
+            _responses(lg.t_s[sel], ref[sel], lg.attitude[sel], twin_q[:, :3], cols)))
         runs.append(ClosedLoopRun(lg, k_on, traj))
     return scores, skipped, runs
+
+
+def _responses(t_s: np.ndarray, ref_rad: np.ndarray, log_rad: np.ndarray, twin_rad: np.ndarray,
+               cols: list[int]) -> dict[str, dict[str, response.AxisResponse]]:
+    """The closed-loop measures of the log's and the twin's free axes against the log's set-point,
+    over the scored rows (none for a run too short to measure)."""
+    if len(t_s) < 4:
+        return {}
+    ref = np.degrees(ref_rad)
+    return {AXES[j]: {"log": response.axis_response(t_s, ref[:, j], np.degrees(log_rad[:, j])),
+                      "twin": response.axis_response(t_s, ref[:, j], np.degrees(twin_rad[:, j]))} for j in cols}
 
 
 class _FromRow:
