@@ -33,8 +33,6 @@ from quad3dof.twin.calibration import RigParameters
 from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
 
-#: the reduced model's fixed input gains (Table 1): b [N s^2/rad^2], d [N m s^2/rad^2], d_cg [m]
-CONSTANTS = reduced.Constants()
 GRAVITY = 9.81  # [m/s^2]
 #: the fitted vector: the Gamma with G4 as rho, then the extras
 NAMES = ("G1", "G2", "G3", "rho", "G5", "G6", "G7", "G8", "G9", "G10", "G11", "k_roll", "k_pitch", "o_roll",
@@ -76,7 +74,8 @@ def start_from(p: RigParameters, gamma: Gamma) -> np.ndarray:
     b_eff = float(np.mean(p.thrust_gain)) / _w0() ** 2
     d_eff = b_eff * float(np.mean(p.yaw_drag_arm_m))
     g = gamma.as_dict()
-    sb, sd = b_eff / CONSTANTS.b, d_eff / CONSTANTS.d
+    c = reduced.mjcf_constants()
+    sb, sd = b_eff / c.b, d_eff / c.d
     g.update(G3=g["G3"] * sb, G8=g["G8"] * sb, G11=g["G11"] * sd, G4=g["G4"] * math.sqrt(sb * sd))
     ixx, iyy, izz, _ = p.inertia_kgm2
     m_g = calibration.FRAME_MASS_KG * GRAVITY
@@ -120,7 +119,7 @@ def to_rig(values: dict[str, float], base: RigParameters) -> RigParameters:
     (`RIGID_MARGIN` inside the triangle inequality) and the drag arm kappa d / b, which keeps the yaw
     acceleration per drag torque, yaw friction and damping; the roll-yaw product keeps roll's
     response to yaw torque."""
-    c = CONSTANTS
+    c = reduced.mjcf_constants()
     j_ry = np.linalg.inv(np.array([[values["G3"], values["G4"]], [values["G4"], values["G11"]]]))
     iyy_eff = 1.0 / values["G8"]
     s = base.inertia_kgm2[1] / iyy_eff
@@ -164,7 +163,7 @@ class _Problem:
 
     def residuals(self, vs: Sequence[np.ndarray]) -> list[np.ndarray]:
         params = {k: np.array([_values(v)[k] for v in vs]) for k in reduced.fastsim.PARAM_NAMES}
-        traj = reduced.simulate(self.batch, params, CONSTANTS, window_only=True)
+        traj = reduced.simulate(self.batch, params, reduced.mjcf_constants(), window_only=True)
         out = []
         for b in range(len(vs)):
             parts = []
@@ -272,5 +271,5 @@ def _reduced_scores(v: np.ndarray, train: Sequence[Window]) -> tuple[LogScore, .
     for i, w in enumerate(train):
         batch.x0[i, 3:] = kinematics.body_rates(*w.attitude0[:2], *w.euler_rates0) * batch.free[i]
     params = {k: np.array([_values(v)[k]]) for k in reduced.fastsim.PARAM_NAMES}
-    traj = reduced.simulate(batch, params, CONSTANTS, window_only=True)
+    traj = reduced.simulate(batch, params, reduced.mjcf_constants(), window_only=True)
     return tuple(LogScore.of(w.log, slice(w.start, w.stop), traj[0, k, :w.rows, :3]) for k, w in enumerate(train))

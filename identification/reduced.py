@@ -19,12 +19,14 @@ Locked axes have zero acceleration.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
 from quad3dof.identification import fastsim
 from quad3dof.identification.logs import Log
 from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
+from quad3dof.twin import model
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import rpm_to_rad_s
 
@@ -49,9 +51,22 @@ SUBSTEPS = 1  # RK4 steps per log row (RK4 at 10-20 ms: error far below the AHRS
 class Constants:
     """Held fixed: thrust factor b [N s^2/rad^2], drag factor d [N m s^2/rad^2], arm d_cg [m]."""
 
-    b: float = 3.13e-5
-    d: float = 3.2e-6
-    d_cg: float = 0.2
+    b: float
+    d: float
+    d_cg: float
+
+    def __post_init__(self) -> None:
+        for name in ("b", "d", "d_cg"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected a positive number, found {getattr(self, name)!r}")
+
+
+@functools.cache
+def mjcf_constants() -> Constants:
+    """The MJCF's mixer constants (models/quad3dof.xml: thrust_factor_b, drag_factor_d and the
+    rotor sites' arm; Table 1's b, d and d_cg), the one source the reduced model reads them from."""
+    r = model.build("handbook").rotors
+    return Constants(r.b, r.d, r.d_cg)
 
 
 def default_values(gamma: Gamma) -> dict[str, float]:

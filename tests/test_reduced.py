@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from quad3dof.identification import fastsim, logs, manifest, windows
 from quad3dof.identification import reduced as im
@@ -93,7 +94,7 @@ def _assert_equal_to_rounding(im, batch, P, c, got, ref) -> tuple[float, float]:
 
 def test_compiled_simulation_matches_the_numpy_reference():
     im, batch, P = _simulation_case()
-    c = im.Constants()
+    c = im.mjcf_constants()
     ref = im.simulate_reference(batch, P, c)
     got = im.simulate(batch, P, c, parallel=False)
     assert got.shape == ref.shape
@@ -110,7 +111,7 @@ def test_compiled_simulation_matches_the_numpy_reference():
 
 def test_compiled_simulation_threads_and_windows_do_not_change_the_numbers():
     im, batch, P = _simulation_case()
-    c = im.Constants()
+    c = im.mjcf_constants()
     serial = im.simulate(batch, P, c, parallel=False)
     assert np.array_equal(im.simulate(batch, P, c, parallel=True), serial)
     win = im.simulate(batch, P, c, window_only=True)
@@ -123,7 +124,7 @@ def test_a_parameter_of_locked_axes_only_leaves_the_replay_unchanged():
     """The fit's Jacobian skips the logs a parameter cannot move (`model.acts_on`): their
     perturbed replays are the unperturbed ones bit for bit, and the others do move."""
     im, batch, P = _simulation_case()
-    c = im.Constants()
+    c = im.mjcf_constants()
     P = {k: v[:1] for k, v in P.items()}
     base = im.simulate(batch, P, c, window_only=True)[0]
     for name in P:
@@ -138,3 +139,21 @@ def test_a_parameter_of_locked_axes_only_leaves_the_replay_unchanged():
                 assert same, (name, lg.source)
             changed += not same
         assert changed > 0, name  # (where it acts, it may still not move a log: G11 with no yaw torque)
+
+
+def test_the_reduced_models_constants_are_the_mjcfs():
+    """b, d and d_cg come from models/quad3dof.xml (read here with the XML parser, not MuJoCo):
+    the reduced model has no numbers of its own."""
+    import xml.etree.ElementTree as ET
+
+    from support import REPO
+
+    root = ET.parse(REPO / "models" / "quad3dof.xml").getroot()
+    numeric = {n.get("name"): float(n.get("data").split()[0]) for n in root.iter("numeric")}
+    rotor_xy = [np.array(s.get("pos").split(), dtype=float)[:2] for s in root.iter("site")
+                if (s.get("name") or "").startswith("rotor")]
+    c = im.mjcf_constants()
+    assert (c.b, c.d) == (numeric["thrust_factor_b"], numeric["drag_factor_d"])
+    assert rotor_xy and all(np.hypot(*xy) == pytest.approx(c.d_cg, rel=1e-12) for xy in rotor_xy)
+    with pytest.raises(ValueError, match="d_cg: expected a positive number"):
+        im.Constants(1.0, 1.0, 0.0)
