@@ -217,7 +217,7 @@ def _impl_factory(impl: str):
     if impl == "python":
         return None
     from quad3dof.embedded import commander, rig_logs
-    from quad3dof.identification import rig_chain
+    from quad3dof.control import rig_chain
 
     commander.require_tools(impl)
     return rig_logs.Factory(impl, rig_chain.ESC_RPM, (f"quad3dof compare --impl {impl}",))

@@ -231,7 +231,7 @@ def _duty() -> list[Constant]:
 def from_rig(name: str, gains, enable_ticks, u_max: float, inputs, hover_rpm: float, rpm_range: tuple[float, float],
              period_s: float, source: tuple[str, ...]) -> Chain:
     """The chain of a rig log's own per-axis state feedback (rig-data README, "Controller chain
-    on the rig"), as `identification.rig_chain` reads it from the log's manifest entry.
+    on the rig"), as `control.rig_chain` reads it from the log's manifest entry.
 
     The rig computes u = K . (e, e_dot, int e, int e_dot) with e = set-point - angle and
     e_dot = -Euler rate (its PIDs the same with K = (kp, kd, ki, 0)), limits u at +-u_max with

@@ -1,12 +1,10 @@
 """A closed-loop rig log's own chain, exported and run in the loop (`compare --impl sil|pil`).
 
-`identification.rig_chain.RigChain` reads a log's chain from its manifest entry (gains,
+`control.rig_chain.RigChain` reads a log's chain from its manifest entry (gains,
 limits, hover speed, input constants, integrator gates); this module turns the settings it
 holds into an exported `Chain` (`chain.from_rig`: the same code generator and float32
-reference as `export`) and wraps the compiled chain as the re-run's commander.  It reads the
-settings by their attribute names only, so the layers keep pointing one way (embedded does not
-import identification; `cli` wires the two through `identification.compare`'s
-`commander_factory` hook).
+reference as `export`) and wraps the compiled chain as the re-run's commander (`cli` hands it to
+`identification.compare` through its `commander_factory` hook).
 
 Expressible: the rig's per-axis state feedback (lqr, lqir, lqir-dg with constant gains) and
 its PIDs whose derivative is the measured rate (u = kp e + kd e_dot + ki int e is state
@@ -22,10 +20,9 @@ so that its integrators see what the rig's saw.
 from __future__ import annotations
 
 import math
-from typing import Protocol
-
 import numpy as np
 
+from quad3dof.control.rig_chain import ChainSettings, RigChain
 from quad3dof.embedded import chain as chainlib
 from quad3dof.embedded.commander import compiled
 from quad3dof.embedded.pil import PilCommander
@@ -34,32 +31,7 @@ from quad3dof.embedded.sil import SilCommander
 from quad3dof.core.errors import InputError
 
 
-class RigSettings(Protocol):
-    """What a rig chain's settings give (identification.rig_chain.ChainSettings)."""
-
-    law: str
-    k: np.ndarray
-    kd: np.ndarray
-    difference: bool
-    t_int: np.ndarray
-    u_max: float
-    inputs: np.ndarray
-    dist_scale: np.ndarray
-    hover_rad_s: float
-    om_rpm: tuple[float, float]
-    step: tuple[float, float, np.ndarray] | None
-
-
-class RigChainLike(Protocol):
-    """What a rig chain commander gives (identification.rig_chain.RigChain)."""
-
-    s: RigSettings
-    period_s: float
-    motors_on_s: float
-    free: np.ndarray
-
-
-def refusal(s: RigSettings, esc_rpm: tuple[float, float]) -> str | None:
+def refusal(s: ChainSettings, esc_rpm: tuple[float, float]) -> str | None:
     """None when the settings have an exported form, else why not (every reason, "; " between)."""
     why = []
     if s.law == "adrc":
@@ -93,7 +65,7 @@ def enable_ticks(t_int_s, period_s: float) -> list[int]:
     return out
 
 
-def chain_of(name: str, rig: RigChainLike, esc_rpm: tuple[float, float], source: tuple[str, ...]) -> chainlib.Chain:
+def chain_of(name: str, rig: RigChain, esc_rpm: tuple[float, float], source: tuple[str, ...]) -> chainlib.Chain:
     """The exported chain of a rig chain that `refusal` accepts."""
     s = rig.s
     why = refusal(s, esc_rpm)
@@ -160,7 +132,7 @@ class Factory:
 
     Args:
         impl: "sil" or "pil".
-        esc_rpm: the ESC path's rpm range (identification.rig_chain.ESC_RPM) [rpm].
+        esc_rpm: the ESC path's rpm range (control.rig_chain.ESC_RPM) [rpm].
         source: lines for the generated header (the command).
 
     Attributes:
@@ -175,7 +147,7 @@ class Factory:
         self.made: list[tuple[str, RigLogCommander]] = []
         self.refused: list[tuple[str, str]] = []
 
-    def __call__(self, log, rig: RigChainLike) -> RigLogCommander | str:
+    def __call__(self, log, rig: RigChain) -> RigLogCommander | str:
         why = refusal(rig.s, self.esc_rpm)
         if why is not None:
             self.refused.append((log.source, why))

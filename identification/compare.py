@@ -6,7 +6,7 @@ MuJoCo from its measured state on the logged rotor commands (`identification.rep
 over the whole window.
 
 Closed loop: each log is re-run from the row where its motors start, never simulating the rig
-before it: the rig's chain (`identification.rig_chain`) is first fed the logged measurements of
+before it: the rig's chain (`control.rig_chain`) is first fed the logged measurements of
 the rows before motors-on (its integrators hold what the rig's held: several ran while the motors
 were off), then the twin starts at the logged attitude and Euler rates of the motors-on row (the
 rig at rest there, as the log shows it) with its rotors at rest, and the chain closes the loop on
@@ -22,7 +22,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from quad3dof.identification import replay, rig_chain, windows
+from quad3dof.control import rig_chain
+from quad3dof.identification import replay, windows
 from quad3dof.identification.scores import LogScore
 from quad3dof.twin import calibration, kinematics, loop, model, response
 from quad3dof.twin.ahrs import AhrsConfig

@@ -1,6 +1,6 @@
 """`compare --impl sil|pil`: closed-loop rig logs re-run on the twin through their own chain
 exported as C.  Per tick the compiled chain equals its float32 reference bit for bit, and the
-float64 Python rig chain (identification.rig_chain, a second implementation written from the
+float64 Python rig chain (control.rig_chain, a second implementation written from the
 manifest) within a stated bound on the same measurements; the re-run's score stays within a
 stated bound of the Python re-run's; PIL equals SIL bit for bit."""
 
@@ -16,7 +16,8 @@ import pytest
 from quad3dof.cli import main
 from quad3dof.embedded import rig_logs, sil
 from quad3dof.embedded.reference import Float32Chain
-from quad3dof.identification import compare, rig_chain, workflow
+from quad3dof.control import rig_chain
+from quad3dof.identification import compare, workflow
 
 from support import needs_pil, same_step
 

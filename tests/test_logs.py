@@ -8,7 +8,8 @@ import pytest
 import scipy.io
 
 from quad3dof.cli import main
-from quad3dof.identification import compare, logs, manifest, rig_chain, windows
+from quad3dof.control import rig_chain
+from quad3dof.identification import compare, logs, manifest, windows
 from quad3dof.core.errors import InputError
 
 from support import SHARED, needs_shared

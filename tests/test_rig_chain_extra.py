@@ -12,7 +12,8 @@ import pytest
 import scipy.io
 
 from quad3dof.control.adrc import AdrcBlock
-from quad3dof.identification import manifest, rig_chain
+from quad3dof.control import rig_chain
+from quad3dof.identification import manifest
 from quad3dof.twin.units import RPM_PER_RAD_S
 
 from support import SHARED, needs_shared
