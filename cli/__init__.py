@@ -265,9 +265,8 @@ def _add_export(sub) -> None:
     ex.add_argument("--preset", choices=registry.PRESETS, default="twin", help="weights preset")
     ex.add_argument("--gains", type=existing_file("--gains", "a gains file from quad3dof tune"),
                     help="a gains file from quad3dof tune")
-    ex.add_argument("--params", type=existing_file("--params", "a FIT.toml or RIG.toml from quad3dof identify"),
-                    metavar="FIT.toml", help="design for an identified model: a Gamma fit, or an identified rig "
-                    "(its mixer constants too)")
+    ex.add_argument("--params", type=existing_file("--params", "a RIG.toml from quad3dof identify"),
+                    metavar="RIG.toml", help="design for an identified rig (its terms and mixer constants)")
     ex.add_argument("--variant", choices=variants.NAMES, default="nominal", help="rig variant the design is for")
     ex.add_argument("--rate", type=finite_float("--rate", 0.0), default=50.0, help="controller rate [Hz]")
     ex.add_argument("--target", required=True, choices=("atmega2560", "host"),

@@ -7,7 +7,6 @@ from pathlib import Path
 from quad3dof.cli.common import EXIT_OK
 from quad3dof.control import designs
 from quad3dof.embedded import chain as chainlib, package
-from quad3dof.identification import rigfile
 from quad3dof.tuning import tune
 from quad3dof.twin import calibration, model
 from quad3dof.core.errors import InputError
@@ -24,16 +23,12 @@ def design_for(args, controller: str | None = None):
         if name != controller:
             raise InputError("--gains", f"a gains file for --controller {controller}", name)
         source.append(f"gains file {args.gains} (tuned weights replace the preset's)")
-    cal, gammas = None, "model"
-    if args.params:
-        if calibration.is_rig_file(args.params):
-            cal = calibration.load(args.params)
-            source.append(f"identified rig {args.params} (its terms and mixer constants)")
-        else:
-            gammas = rigfile.design_model(args.params)
-            source.append(f"design model: the Gamma fit {args.params}")
+    cal = None
+    if args.params:  # every file identify writes is a rig file ([rig], with its [gamma])
+        cal = calibration.load(args.params)
+        source.append(f"identified rig {args.params} (its terms and mixer constants)")
     rig = model.build(args.variant, path=args.model_path, parameters=cal)
-    d = designs.design(controller, rig, args.rate, preset=preset, gammas=gammas, weights=weights)
+    d = designs.design(controller, rig, args.rate, preset=preset, weights=weights)
     return d, rig, tuple(source)
 
 

@@ -295,11 +295,6 @@ RIG_KEYS = {"inertia_kgm2", "rotor_inertia_kgm2", "thrust_gain", "thrust_exponen
             "damping_nms", "motor_tau_s", "stops_deg"}
 
 
-def is_rig_file(path) -> bool:
-    """Whether a parameter file is an identified rig (a `[rig]` table) rather than a Gamma fit."""
-    return "rig" in tomlfile.read(path, "parameter TOML file")
-
-
 def load(path) -> Calibration:
     """An identified rig from a parameter file's `[rig]` table (written by `quad3dof identify
     --method twin`); every field is checked (InputError naming the file and the field)."""
