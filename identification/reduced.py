@@ -25,7 +25,7 @@ import numpy as np
 
 from quad3dof.identification import fastsim
 from quad3dof.identification.logs import Log
-from quad3dof.twin.gamma import GAMMA_NAMES, Gamma
+from quad3dof.twin.gamma import Gamma
 from quad3dof.twin import model
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import rpm_to_rad_s
@@ -238,8 +238,3 @@ def simulate(batch: Batch, params: dict[str, np.ndarray], c: Constants, window_o
         np.ascontiguousarray(batch.euler_out, dtype=np.bool_), rows, active, bool(np.any(P[:, fastsim.TAU] > 0)),
         c.b * c.d_cg, float(c.d), SUBSTEPS, COULOMB_SMOOTH, PITCH_CLAMP, RATE_CLAMP, out)
     return out
-
-
-def gamma_of(values: dict[str, float]) -> Gamma:
-    """The Gamma part of a parameter dict."""
-    return Gamma(**{n: float(values[n]) for n in GAMMA_NAMES})
