@@ -50,6 +50,10 @@ def identify(args) -> int:
     for e in result.estimates:
         held = f"  ({e.reason})" if e.held_by_prior else ""
         print(f"  {e.name:18s} {e.value:12.6g} [{e.low:.4g}, {e.high:.4g}] {e.unit}{held}")
+    if result.unpinned:
+        print("  what the logs cannot tell (the prior holds it, or two terms trade off):")
+        for u in result.unpinned:
+            print(f"    {u.text()}")
     fams = doc["scores"]["families"]
     for title, fam in (("training", fams["train"]), ("validation", fams["validate"])):
         for f, axes in fam.items():

@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from quad3dof.identification import regression, replay, terms as T, windows as W
+from quad3dof.identification import identifiability, regression, replay, terms as T, windows as W
 from quad3dof.identification.scores import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.twin.calibration import RigParameters
@@ -168,6 +168,8 @@ class Identification:
         stage_s: wall time of each stage [s].
         gamma: the reduced model fitted (method "gamma"; None: compute it from the twin, `gamma.of_rig`).
         reduced_scores: that reduced model's own replays of the training windows (method "gamma").
+        unpinned: the combinations of terms the training windows do not pin, each with the
+            experiment that would (`identifiability`).
     """
 
     parameters: RigParameters
@@ -185,6 +187,7 @@ class Identification:
     stage_s: dict[str, float]
     gamma: Gamma | None = None
     reduced_scores: tuple[LogScore, ...] = ()
+    unpinned: tuple[identifiability.Unpinned, ...] = ()
 
     @property
     def elapsed_s(self) -> float:
@@ -477,6 +480,7 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     result = Identification(p, "twin", options.timestep_s, est, tuple(train), tuple(validate),
                             score(train, p, options.timestep_s, options.nthread),
                             score(validate, p, options.timestep_s, options.nthread), float(sol.cost), counter[0],
-                            tuple(starts), reg, stage_s)
+                            tuple(starts), reg, stage_s,
+                            unpinned=identifiability.unpinned(sol.jac, problem.n_data(), [t.name for t in T.TERMS]))
     stage_s["scores"] = time.perf_counter() - t0
     return result

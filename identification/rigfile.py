@@ -44,6 +44,16 @@ def gamma_of(result: fit.Identification) -> Gamma:
     return result.gamma if result.gamma is not None else gamma_lib.of_rig(result.parameters)
 
 
+def _unpinned(u) -> dict:
+    """A combination the logs do not pin, as TOML (no None: a key is left out)."""
+    out = {"terms": [n for n, _ in u.terms], "weights": [w for _, w in u.terms], "experiment": u.experiment}
+    if u.information is not None:
+        out["information"] = u.information
+    if u.correlation is not None:
+        out["correlation"] = u.correlation
+    return out
+
+
 def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = (), command: str = "") -> dict:
     """The identification as the rig file's TOML document (see the module docstring)."""
     g = gamma_of(result)
@@ -61,7 +71,8 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
                            f"{windows.MAX_WINDOW_S:g} s; each window's first {windows.HORIZON_S:g} s fitted, "
                            "whole windows scored",
             "starts": [{"origin": s.origin, "cost0": s.cost0, "cost": s.cost} for s in result.starts],
-            "train": [_window(w) for w in result.train], "validate": [_window(w) for w in result.validate]},
+            "train": [_window(w) for w in result.train], "validate": [_window(w) for w in result.validate],
+            "unpinned": [_unpinned(u) for u in result.unpinned]},
         "terms": {e.name: {"unit": e.unit, "value": e.value, "low": e.low, "high": e.high,
                            "prior_share": e.prior_share, "held_by_prior": e.held_by_prior, "reason": e.reason,
                            "correlated_with": list(e.correlated_with)} for e in result.estimates},
