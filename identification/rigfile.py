@@ -67,6 +67,14 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
             "anchor": f"{T.ANCHOR} = {a:.6g} kg m^2 (the MJCF's pitch inertia about the pivot: attitude data fix "
                       "torques over inertia only, identification/terms.py)",
             "prior": "the MJCF's handbook values (models/quad3dof.xml), the widths of identification/terms.py",
+            "prior_strength": {
+                "sd": {t.name: t.prior_sd for t in T.TERMS},
+                "sd_of": "each term's prior sd in its fitted coordinate: of log(value) where the term is fitted in "
+                         "logs (a relative width), else of the value [its unit]",
+                "log": [t.name for t in T.TERMS if t.log],
+                "rotor_spread_sd": T.ROTOR_SPREAD_SD, "arm_spread_sd": T.ARM_SPREAD_SD,
+                "spread_of": "the rotors alike: each rotor's log thrust at W0 about the rotors' mean, and the CW "
+                             "against the CCW drag arm's log, shrunk with these sds; informative data override them"},
             "window_rule": "identification/windows.py: onset to the first stop, impact, the log's end or "
                            f"{windows.MAX_WINDOW_S:g} s; each window's first {windows.HORIZON_S:g} s fitted, "
                            "whole windows scored",

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+from pathlib import Path
 import math
 
 import numpy as np
@@ -154,6 +155,15 @@ def test_the_rig_file_is_accepted_by_compare_gains_run_and_export(synthetic_rig,
     f = str(folder / "fit.toml")
     g = rigfile.read_gamma(f)
     assert g.G4 ** 2 < g.G3 * g.G11
+    import tomllib
+
+    from quad3dof.identification import terms
+
+    ident = tomllib.loads(Path(f).read_text())["identification"]
+    strength = ident["prior_strength"]  # the priors' strengths, as the fit used them
+    assert strength["sd"] == {t.name: t.prior_sd for t in terms.TERMS}
+    assert (strength["rotor_spread_sd"], strength["arm_spread_sd"]) == (terms.ROTOR_SPREAD_SD, terms.ARM_SPREAD_SD)
+    assert all(u["experiment"] and len(u["terms"]) >= 2 for u in ident["unpinned"])
     assert main(["gains", "--controller", "lqir-dg", "--gammas", f, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["gammas"] == f
     assert main(["run", "regulation", "--params", f, "--duration", "1", "--no-record", "--out", str(tmp_path / "r")]) \
