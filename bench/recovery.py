@@ -11,7 +11,9 @@ CSV and a manifest, `workflow.identify` with the default options (what `quad3dof
 - the worst NRMSE fit over the held-out axes that move >= 10 deg, the worst RMSE over the others;
 - pass: that fit >= 90 % and that RMSE <= 0.5 deg (the target);
 - the informed terms (not held by the prior) whose printed 95 % interval holds the truth, or
-  whose value is within 10 % of it.
+  whose value is within 10 % of it;
+- the held-out axes' 90 % band coverage (`compare.ensemble_bands`: twins drawn from the fit's
+  posterior), whose target is 0.80-0.97.
 
 Prints a line per rig and the distribution; --out writes the rows as TOML.
 
@@ -29,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad3dof.identification import fit, windows, workflow
+from quad3dof.identification import compare, fit, windows, workflow
 from quad3dof.identification import logs as logs_lib
 from quad3dof.core import tomlfile
 from quad3dof.twin import calibration, model
@@ -68,6 +70,8 @@ def _rig(seed: int, folder: Path) -> dict | None:
     tt = synthrig.twin_terms(truth, base.inertia_kgm2[1], ARM_M, calibration.FRAME_MASS_KG, RINGS)
     informed = [e for e in res.estimates if not e.held_by_prior]
     covered = [e for e in informed if e.low <= tt[e.name] <= e.high or abs(e.value - tt[e.name]) <= 0.1 * abs(tt[e.name])]
+    cover = [v for c in compare.ensemble_bands(val, res.parameters, res.timestep_s, res.posterior)[1]
+             for v in c.values()] if res.posterior is not None else []
     worst_fit = min((f for f, _ in moving), default=float("nan"))
     worst_rmse = max((r for _, r in small), default=0.0)
     return {"seed": seed, "esc": truth.esc, "thrust_exponent": truth.exponent, "motor_tau_s": truth.tau_s,
@@ -76,6 +80,7 @@ def _rig(seed: int, folder: Path) -> dict | None:
             "fit_percent": [[float(v) for v in s.fit_percent.values()] for s in res.scores_validate],
             "terms_informed": len(informed), "terms_covered": len(covered),
             "exponent_found": res.parameters.thrust_exponent, "tau_found_s": res.parameters.motor_tau_s,
+            "band_coverage_90": [float(v) for v in cover],
             "elapsed_s": elapsed}
 
 
@@ -97,7 +102,8 @@ def main() -> None:
             print(f"rig {r['seed']:2d} ({r['esc']:9s} n {r['thrust_exponent']:.2f}, tau {1e3 * r['motor_tau_s']:4.1f} ms, "
                   f"{r['rate_hz']:.0f} Hz): worst moving axis {r['worst_moving_fit_percent']:5.1f} %, worst small "
                   f"axis {r['worst_small_rmse_deg']:.2f} deg, terms {r['terms_covered']}/{r['terms_informed']}, "
-                  f"n found {r['exponent_found']:.2f}, tau found {1e3 * r['tau_found_s']:.1f} ms, "
+                  f"n found {r['exponent_found']:.2f}, tau found {1e3 * r['tau_found_s']:.1f} ms, band coverage "
+                  f"{np.mean(r['band_coverage_90']) if r['band_coverage_90'] else float('nan'):.2f}, "
                   f"{r['elapsed_s']:.0f} s {'pass' if r['passes'] else 'FAIL'}", flush=True)
     worst = np.array([r["worst_moving_fit_percent"] for r in rows])
     q = np.percentile(worst, [0, 10, 25, 50, 75, 100])
@@ -105,6 +111,10 @@ def main() -> None:
           f"p75 {q[4]:.1f}, max {q[5]:.1f} %; pass {sum(r['passes'] for r in rows)}/{len(rows)}; "
           f"terms within their intervals {sum(r['terms_covered'] for r in rows)}/"
           f"{sum(r['terms_informed'] for r in rows)}; {np.mean([r['elapsed_s'] for r in rows]):.0f} s a rig")
+    cover = np.array([v for r in rows for v in r["band_coverage_90"]])
+    if cover.size:
+        print(f"90 % bands on the held-out axes: mean coverage {cover.mean():.2f}, rigs with mean in [0.80, 0.97]: "
+              f"{sum(0.80 <= np.mean(r['band_coverage_90']) <= 0.97 for r in rows if r['band_coverage_90'])}/{len(rows)}")
     if args.out:
         Path(args.out).write_text(tomlfile.dumps({"rig": rows}))
 

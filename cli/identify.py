@@ -136,9 +136,18 @@ def _print_compare(cmp, args, hook, figures: dict, over: list) -> None:
             print(f"  left out: {sk.path}: {sk.reason}")
         print(f"open-loop replay on the twin of {cmp.rig}, each window from its start (identification/windows.py):")
         print(f"  synchronised to each log: {SYNC}")
-        for w, e in zip(ol.windows, ol.scores):
-            print(f"    {e.path} ({e.window_s[0]:.2f}-{e.window_s[1]:.2f} s, ended by {w.ended_by}): {_row(e)}")
+        for i, (w, e) in enumerate(zip(ol.windows, ol.scores)):
+            band = "" if not ol.band_coverage_90 else "; in its 90 % band: " + ", ".join(
+                f"{a} {v:.0%}" for a, v in ol.band_coverage_90[i].items())
+            print(f"    {e.path} ({e.window_s[0]:.2f}-{e.window_s[1]:.2f} s, ended by {w.ended_by}): {_row(e)}{band}")
         print(f"  {scores.moving_score(ol.scores).text()}")
+        summary = _band_summary(ol)
+        if summary is not None:
+            print(f"  90 % prediction bands ({summary['draws']} twins drawn from the rig file's posterior, seed "
+                  f"{summary['seed']}): {summary['coverage_mean']:.0%} of the logged samples inside, on average over "
+                  f"{summary['axes']} free axes")
+        else:
+            print("  no prediction bands: the rig file has no posterior ([identification.posterior])")
     refused = dict(hook.refused) if hook is not None else {}
     chain = "" if hook is None else f" through its exported chain ({args.impl})"
     for c in cmp.closed_loop:
@@ -191,13 +200,27 @@ def _summary(cmp: workflow.Comparison) -> dict:
     ol = cmp.open_loop
     return {"params": cmp.rig,
             "open_loop": None if ol is None else {
-                "logs": [s | {"ended_by": w.ended_by} for w, s in
-                         zip(ol.windows, (outputs.json_ready(x) for x in ol.scores))],
+                "logs": [s | {"ended_by": w.ended_by} | ({"band_coverage_90": ol.band_coverage_90[i]}
+                                                         if ol.band_coverage_90 else {})
+                         for i, (w, s) in enumerate(zip(ol.windows, (outputs.json_ready(x) for x in ol.scores)))],
+                "band": _band_summary(ol),
                 "skipped": [outputs.json_ready(x) for x in ol.skipped],
                 "moving_axes": outputs.json_ready(scores.moving_score(ol.scores))},
             "closed_loop": [outputs.json_ready(c) for c in cmp.closed_loop],
             "closed_loop_skipped": [outputs.json_ready(x) for x in cmp.closed_loop_skipped],
             "closed_loop_scored_from": "motors-on (identification/compare.py)"}
+
+
+def _band_summary(ol) -> dict | None:
+    """The open-loop bands' mean coverage over every window's free axes, or None without bands."""
+    from quad3dof.identification import bands
+
+    values = [v for c in ol.band_coverage_90 for v in c.values() if math.isfinite(v)]
+    if not values:
+        return None
+    return {"level": bands.LEVEL, "draws": bands.DRAWS, "seed": bands.SEED, "axes": len(values),
+            "coverage_mean": float(sum(values) / len(values)),
+            "source": "an ensemble of twins drawn from the rig file's posterior (identification/bands.py)"}
 
 
 def over_period(figures: dict[str, dict]) -> list[str]:

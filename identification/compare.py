@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from quad3dof.control import rig_chain
-from quad3dof.identification import replay, windows
+from quad3dof.identification import bands as bands_lib, fit, replay, windows
 from quad3dof.identification.scores import LogScore
 from quad3dof.twin import calibration, kinematics, loop, model, response
 from quad3dof.twin.ahrs import AhrsConfig
@@ -50,16 +50,23 @@ class OpenLoopComparison:
         windows: the windows replayed; scores: each whole window's score; predictions: the twin's
             angles over each window (rows, 3) [rad].
         skipped: the logs left out, and why.
+        bands: each window's 90 % prediction band (low, high), each (rows, 3) [rad], from the rig
+            file's posterior (`bands`; empty: the file has none).
+        band_coverage_90: per window and free axis, the fraction of the log's samples in its band.
     """
 
     windows: tuple[windows.Window, ...]
     scores: tuple[LogScore, ...]
     predictions: tuple[np.ndarray, ...]
     skipped: tuple[Skipped, ...] = ()
+    bands: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    band_coverage_90: tuple[dict[str, float], ...] = ()
 
 
-def open_loop(logs: Sequence[Log], twin: Calibration) -> OpenLoopComparison:
-    """Replay every log's window on the identified twin (see the module docstring).
+def open_loop(logs: Sequence[Log], twin: Calibration, posterior: bands_lib.Posterior | None = None,
+              seed: int = bands_lib.SEED) -> OpenLoopComparison:
+    """Replay every log's window on the identified twin (see the module docstring); with the fit's
+    posterior, also an ensemble of twins drawn from it (`bands`, seeded), for each window's band.
 
     Raises:
         InputError: no log has a window to replay (its file and why).
@@ -78,7 +85,23 @@ def open_loop(logs: Sequence[Log], twin: Calibration) -> OpenLoopComparison:
         raise InputError(skipped[0].path, "a log with free motion to replay", skipped[0].reason)
     preds = replay.simulate(wins, [twin.parameters], twin.timestep_s)[0]
     sc = tuple(LogScore.of(w.log, slice(w.start, w.stop), q) for w, q in zip(wins, preds))
-    return OpenLoopComparison(tuple(wins), sc, tuple(preds), tuple(skipped))
+    if posterior is None:
+        return OpenLoopComparison(tuple(wins), sc, tuple(preds), tuple(skipped))
+    bs, cover = ensemble_bands(wins, twin.parameters, twin.timestep_s, posterior, seed)
+    return OpenLoopComparison(tuple(wins), sc, tuple(preds), tuple(skipped), bs, cover)
+
+
+def ensemble_bands(wins: Sequence[windows.Window], p: calibration.RigParameters, timestep_s: float,
+                   posterior: bands_lib.Posterior, seed: int = bands_lib.SEED
+                   ) -> tuple[tuple[tuple[np.ndarray, np.ndarray], ...], tuple[dict[str, float], ...]]:
+    """Each window's 90 % band from an ensemble of twins drawn from the posterior about p and
+    replayed (`bands.draws`, seeded), and per free axis the fraction of the log's samples in it."""
+    ensemble = bands_lib.draws(p, posterior, fit.handbook_prior(), seed=seed)
+    runs = replay.simulate(wins, ensemble, timestep_s)
+    bs = tuple(bands_lib.band([r[i] for r in runs]) for i in range(len(wins)))
+    cover = tuple({a: bands_lib.coverage(w.log.attitude[w.start:w.stop, j], lo[:, j], hi[:, j])
+                   for j, a in enumerate(AXES) if a in w.log.free} for w, (lo, hi) in zip(wins, bs))
+    return bs, cover
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from quad3dof.identification import identifiability, regression, replay, terms as T, windows as W
+from quad3dof.identification import bands, identifiability, regression, replay, terms as T, windows as W
 from quad3dof.identification.scores import LogScore
 from quad3dof.identification.windows import Window
 from quad3dof.twin.calibration import RigParameters
@@ -170,6 +170,7 @@ class Identification:
         reduced_scores: that reduced model's own replays of the training windows (method "gamma").
         unpinned: the combinations of terms the training windows do not pin, each with the
             experiment that would (`identifiability`).
+        posterior: the terms' posterior covariance (`bands`: the prediction bands; None: method "gamma").
     """
 
     parameters: RigParameters
@@ -188,6 +189,7 @@ class Identification:
     gamma: Gamma | None = None
     reduced_scores: tuple[LogScore, ...] = ()
     unpinned: tuple[identifiability.Unpinned, ...] = ()
+    posterior: bands.Posterior | None = None
 
     @property
     def elapsed_s(self) -> float:
@@ -371,18 +373,22 @@ def starting_points(reg: regression.Regression, k: int) -> list[regression.GridP
     return out
 
 
+def posterior_covariance(jac: np.ndarray, residuals: np.ndarray, n_data: int) -> np.ndarray:
+    """The posterior covariance at a solution, in the fitted coordinates: (J^T J)^-1 of the whole
+    residual (data and prior), scaled by the data's reduced chi-square when the data misfit exceeds
+    the error model."""
+    cov = np.linalg.pinv(jac.T @ jac, rcond=1e-12)
+    data = residuals[:n_data]
+    dof = max(1, n_data - jac.shape[1])
+    cov = cov * max(1.0, float(data @ data) / dof)
+    return (cov + cov.T) / 2.0
+
+
 def estimates(z: np.ndarray, jac: np.ndarray, residuals: np.ndarray, prior: T.Prior, n_data: int
               ) -> tuple[Estimate, ...]:
-    """The terms' posterior modes, 95 % intervals and prior shares at a solution.
-
-    The covariance is (J^T J)^-1 of the whole residual (data and prior) in the fitted coordinates,
-    scaled by the data's reduced chi-square when the data misfit exceeds the error model."""
-    jtj = jac.T @ jac
-    cov = np.linalg.pinv(jtj, rcond=1e-12)
-    data = residuals[:n_data]
-    dof = max(1, n_data - len(z))
-    scale = max(1.0, float(data @ data) / dof)
-    cov = cov * scale
+    """The terms' posterior modes, 95 % intervals (`posterior_covariance`) and prior shares at a
+    solution."""
+    cov = posterior_covariance(jac, residuals, n_data)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = np.nan_to_num(cov / np.outer(sd, sd))
@@ -476,11 +482,13 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     t0 = time.perf_counter()
     report("scores", counter[0], float(sol.cost))
     est = estimates(sol.x, sol.jac, sol.fun, prior, problem.n_data())
+    posterior = bands.Posterior(T.NAMES, posterior_covariance(sol.jac, sol.fun, problem.n_data()))
     p = T.from_vector(T.from_z(sol.x), prior.base)
     result = Identification(p, "twin", options.timestep_s, est, tuple(train), tuple(validate),
                             score(train, p, options.timestep_s, options.nthread),
                             score(validate, p, options.timestep_s, options.nthread), float(sol.cost), counter[0],
                             tuple(starts), reg, stage_s,
-                            unpinned=identifiability.unpinned(sol.jac, problem.n_data(), [t.name for t in T.TERMS]))
+                            unpinned=identifiability.unpinned(sol.jac, problem.n_data(), [t.name for t in T.TERMS]),
+                            posterior=posterior)
     stage_s["scores"] = time.perf_counter() - t0
     return result

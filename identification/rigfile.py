@@ -7,7 +7,9 @@ One TOML document per identification, whatever the method:
 - `[gamma]`: the Gamma (Table 9's quantities) of that twin, its reduced model (`identification.
   gamma`): the fitted one for the paper's method; `gains --gammas FILE` and `run --gammas FILE`
   design on it (`design_model`);
-- `[identification]`: method, command, cost, evaluations, stages, starts, the prior and the anchor;
+- `[identification]`: method, command, cost, evaluations, stages, starts, the prior (and its
+  strengths) and the anchor, what the logs cannot tell (`unpinned`) and the terms' posterior
+  covariance (`posterior`, read by `read_posterior` for the prediction bands);
 - `[terms.NAME]`: each identified term with its 95 % interval, its prior share and why the prior
   holds it when it does;
 - `[scores]`: every window's score, training and validation, per family and by the moving-axes rule;
@@ -22,7 +24,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from quad3dof.identification import fit, gamma as gamma_lib, scores, terms as T, windows
+import numpy as np
+
+from quad3dof.identification import bands, fit, gamma as gamma_lib, scores, terms as T, windows
 from quad3dof.core import tomlfile
 from quad3dof.twin import calibration
 from quad3dof.core.errors import InputError
@@ -80,7 +84,12 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
                            "whole windows scored",
             "starts": [{"origin": s.origin, "cost0": s.cost0, "cost": s.cost} for s in result.starts],
             "train": [_window(w) for w in result.train], "validate": [_window(w) for w in result.validate],
-            "unpinned": [_unpinned(u) for u in result.unpinned]},
+            "unpinned": [_unpinned(u) for u in result.unpinned],
+            **({} if result.posterior is None else {"posterior": {
+                "terms": list(result.posterior.names),
+                "covariance": [[float(v) for v in row] for row in np.asarray(result.posterior.covariance)],
+                "coordinates": "each term's fitted coordinate: log(value) for the terms in prior_strength.log, "
+                               "else the value; the prediction bands draw from it (identification/bands.py)"}})},
         "terms": {e.name: {"unit": e.unit, "value": e.value, "low": e.low, "high": e.high,
                            "prior_share": e.prior_share, "held_by_prior": e.held_by_prior, "reason": e.reason,
                            "correlated_with": list(e.correlated_with)} for e in result.estimates},
@@ -100,6 +109,26 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
     if result.reduced_scores:
         doc["scores"]["reduced_model_train"] = [dataclasses.asdict(s) for s in result.reduced_scores]
     return doc
+
+
+def read_posterior(path: Path | str) -> bands.Posterior | None:
+    """The terms' posterior covariance of a rig file (`[identification.posterior]`), or None when the
+    file has none (the gamma method's, or a file written before it was recorded).
+
+    Raises:
+        InputError: a posterior that is not the terms' covariance (the file and field).
+    """
+    doc = tomlfile.read(path, "identified rig TOML file")
+    table = doc.get("identification", {}).get("posterior")
+    if table is None:
+        return None
+    try:
+        return bands.Posterior(tuple(table.get("terms", ())), np.asarray(table.get("covariance"), dtype=float))
+    except InputError as exc:
+        raise InputError(f"{path}: identification.{exc.where}", exc.expected, exc.found) from None
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{path}: identification.posterior.covariance", "a square matrix of numbers", str(exc)) \
+            from None
 
 
 def read_gamma(path: Path | str) -> Gamma:

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from quad3dof.identification import compare as compare_lib
-from quad3dof.identification import fit, gamma, logs as logs_lib, manifest, windows
+from quad3dof.identification import fit, gamma, logs as logs_lib, manifest, rigfile, windows
 from quad3dof.identification.logs import Log
 from quad3dof.twin import calibration, variants
 from quad3dof.core.errors import InputError
@@ -136,7 +136,7 @@ def compare(logs: Sequence[Log], rig_path: str | Path | None = None,
     twin = calibration.load(path)
     closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
     opened = [lg for lg in logs if lg not in closed]
-    ol = compare_lib.open_loop(opened, twin) if opened else None
+    ol = compare_lib.open_loop(opened, twin, rigfile.read_posterior(path)) if opened else None
     scores, skipped, runs = compare_lib.closed_loop_runs(closed, twin, commander_factory=commander_factory) \
         if closed else ([], [], [])
     return Comparison(str(path), ol, tuple(scores), tuple(skipped), tuple(runs))

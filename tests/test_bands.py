@@ -1,0 +1,68 @@
+"""Prediction bands (identification/bands.py) against sampling theory, and the rig file's posterior."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quad3dof.core.errors import InputError
+from quad3dof.identification import bands, fit, rigfile, terms as T
+
+
+def _posterior(scale: float = 1e-4) -> bands.Posterior:
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(len(T.NAMES), len(T.NAMES)))
+    return bands.Posterior(T.NAMES, scale * (a @ a.T) / len(T.NAMES))
+
+
+def test_draws_follow_the_posterior_and_the_seed():
+    """Small enough that no draw is clipped: the draws' mean and covariance in the fitted
+    coordinates are the posterior's, within sampling error (n = 300); the same seed, the same draws."""
+    prior = fit.handbook_prior()
+    post = _posterior(1e-6)
+    p = prior.base
+    z = np.array([T.to_z(T.to_vector(d)) for d in bands.draws(p, post, prior, n=300, seed=3)])
+    z0 = T.to_z(T.to_vector(p))
+    sd = np.sqrt(np.diag(post.covariance))
+    low, high = T.bounds_z()
+    free = (z0 - low > 6 * sd) & (high - z0 > 6 * sd)  # the terms whose draws the bounds never clip
+    assert free.sum() >= 15
+    assert np.all(np.abs(z.mean(axis=0) - z0)[free] < 4 * sd[free] / np.sqrt(300))
+    np.testing.assert_allclose(np.cov(z.T)[np.ix_(free, free)], post.covariance[np.ix_(free, free)],
+                               atol=0.3 * np.abs(post.covariance).max())
+    again = bands.draws(p, post, prior, n=5, seed=3)
+    assert again == bands.draws(p, post, prior, n=5, seed=3) and again != bands.draws(p, post, prior, n=5, seed=4)
+
+
+def test_a_band_of_samples_from_the_truths_own_distribution_holds_its_level():
+    """Replays and log drawn from one distribution: the central 90 % band of 400 replays holds
+    90 % of fresh samples (binomial sd 0.3 % over 10 000)."""
+    rng = np.random.default_rng(7)
+    replays = [rng.normal(size=(10_000, 3)) for _ in range(400)]
+    lo, hi = bands.band(replays)
+    truth = rng.normal(size=(10_000, 3))
+    for j in range(3):
+        assert bands.coverage(truth[:, j], lo[:, j], hi[:, j]) == pytest.approx(0.9, abs=0.015)
+    replays[0][5] = np.nan  # one replay's NaN leaves the band; most replays' NaN makes it NaN
+    lo, hi = bands.band(replays)
+    assert np.isfinite(lo[5]).all()
+    lo, hi = bands.band([np.full((3, 3), np.nan)] * 3 + [np.zeros((3, 3))])
+    assert np.isnan(lo).all() and bands.coverage(np.zeros(3), lo[:, 0], hi[:, 0]) == 0.0
+
+
+def test_a_posterior_that_is_not_the_terms_covariance_is_refused(tmp_path):
+    with pytest.raises(InputError, match="posterior.terms"):
+        bands.Posterior(T.NAMES[:-1], np.eye(len(T.NAMES) - 1))
+    with pytest.raises(InputError, match="symmetric"):
+        bands.Posterior(T.NAMES, np.triu(np.ones((len(T.NAMES),) * 2)))
+    with pytest.raises(InputError, match="positive semi-definite"):
+        bands.Posterior(T.NAMES, -np.eye(len(T.NAMES)))
+    f = tmp_path / "rig.toml"
+    f.write_text('[identification.posterior]\nterms = ["inertia_xx"]\ncovariance = [[1.0]]\n')
+    with pytest.raises(InputError, match=r"rig.toml: identification.posterior.terms"):
+        rigfile.read_posterior(f)
+    f.write_text('[identification.posterior]\nterms = []\ncovariance = "x"\n')
+    with pytest.raises(InputError, match=r"identification.posterior"):
+        rigfile.read_posterior(f)
+    f.write_text("[identification]\n")
+    assert rigfile.read_posterior(f) is None
