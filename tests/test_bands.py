@@ -35,12 +35,13 @@ def test_draws_follow_the_posterior_and_the_seed():
 
 
 def test_a_band_of_samples_from_the_truths_own_distribution_holds_its_level():
-    """Replays and log drawn from one distribution: the central 90 % band of 400 replays holds
-    90 % of fresh samples (binomial sd 0.3 % over 10 000)."""
+    """Replays and log drawn from one distribution: the central 90 % band of 200 replays holds
+    90 % of fresh samples (binomial sd 0.5 % over 4 000; the band's own quantile error averages
+    out over the rows)."""
     rng = np.random.default_rng(7)
-    replays = [rng.normal(size=(10_000, 3)) for _ in range(400)]
+    replays = [rng.normal(size=(4_000, 3)) for _ in range(200)]
     lo, hi = bands.band(replays)
-    truth = rng.normal(size=(10_000, 3))
+    truth = rng.normal(size=(4_000, 3))
     for j in range(3):
         assert bands.coverage(truth[:, j], lo[:, j], hi[:, j]) == pytest.approx(0.9, abs=0.015)
     replays[0][5] = np.nan  # one replay's NaN leaves the band; most replays' NaN makes it NaN

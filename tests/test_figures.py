@@ -142,7 +142,9 @@ def test_the_closed_loop_table_is_what_compare_gives(tmp_path, capsys):
     runs = json.loads(capsys.readouterr().out)["closed_loop"]
     doc = {}
     for first, cells in _table("identification.md", "| log | roll | pitch | yaw | within 2.5 deg? why not |").items():
-        doc[find(r"`([^`]+)`", f"`{first}", "docs/identification.md's closed-loop table").group(1)] = cells[:3]
+        # the first cell as the page prints it, less its outer backticks: "data_film_1` (3-DoF ...)",
+        # "RCP `Roll/Scenario_I` (...)", "data_film_squre_15"
+        doc[find(r"^(?:RCP `)?([A-Za-z0-9_/]+)", first, "docs/identification.md's closed-loop table").group(1)] = cells[:3]
     assert len(doc) == len(runs) == 23, (sorted(doc), len(runs))
     for run in runs:
         path = run["score"]["path"]
