@@ -92,7 +92,8 @@ def step(t_s: np.ndarray, ref_deg: np.ndarray, y_deg: np.ndarray, start: int, st
     t = t_s[start:stop] - t_s[start]
     unit = (y_deg[start:stop] - ref_deg[start - 1]) / size  # 0 before, 1 at the new set-point
     band = max(SETTLE_FRAC, SETTLE_MIN_DEG / abs(size))
-    info = control.step_info(unit, t, final_output=1.0, SettlingTimeThreshold=band)
+    # positional: python-control 0.10.0 names them T and yfinal, 0.10.2 timepts and final_output
+    info = control.step_info(unit, t, None, 1.0, SettlingTimeThreshold=band)
     reached = np.flatnonzero(unit >= 0.9)
     rise = float(info["RiseTime"]) if reached.size else None
     outside = np.flatnonzero(np.abs(unit - 1.0) > band)
