@@ -95,3 +95,15 @@ def test_the_lock_pins_every_dependency_within_the_projects_ranges():
     header = re.search(r"^#\s+(uv pip compile .*)$", lock, re.M).group(1)
     install = re.sub(r"\\\n\s*", "", (REPO / "docs" / "install.md").read_text())
     assert " ".join(header.split()) in " ".join(install.split()), header
+
+
+def test_the_install_pages_versions_are_the_locks():
+    """docs/install.md's table of the versions the figures were measured on is the lock's pins."""
+    import re
+
+    lock = dict(re.findall(r"^([A-Za-z0-9_.-]+)==([^ ;\\]+)", (REPO / "requirements-lock.txt").read_text(), re.M))
+    page = (REPO / "docs" / "install.md").read_text()
+    rows = re.findall(r"^\| ([a-z-]+)(?: \([^)]*\))? \| ([\d.]+)", page, re.M)
+    assert len(rows) >= 8, rows
+    for name, version in rows:
+        assert lock.get(name) == version, (name, version, lock.get(name))
