@@ -173,12 +173,15 @@ def _response_text(log, twin) -> str:
     the steady-state offset, the limit cycle."""
     import statistics
 
+    never = {"rise_time_s": "never rose to 90 %", "settling_time_s": "not settled within its hold"}
+
     def med(r, name: str, unit: str, spec: str) -> str:
         vals = [getattr(s, name) for s in r.steps]
-        if not vals:
-            return "-"
-        known = [v for v in vals if v is not None]
-        return f"{statistics.median(known):{spec}}{unit}" if len(known) == len(vals) else "not within the hold"
+        known = [v for v in vals if v is not None and math.isfinite(v)]
+        if not known:
+            return never.get(name, "-") if vals else "-"
+        text = f"{statistics.median(known):{spec}}{unit}"
+        return text if len(known) == len(vals) else f"{text} ({len(vals) - len(known)} {never.get(name, 'n/a')})"
 
     def cycle(r) -> str:
         lc = r.limit_cycle

@@ -2,16 +2,18 @@
 band each sample of a prediction falls in.
 
 The fit's posterior is Gaussian in the fitted coordinates (`terms`: log or value per term),
-centred on the identified twin with the Gauss-Newton covariance `fit.posterior_covariance`
-(scaled by the data's reduced chi-square, so a model class that misses the data widens it). A
+centred on the identified twin with the Gauss-Newton covariance `fit.posterior_covariance` (the
+data weighted as the fit weighted them: their error scale set from the best start's misfit). A
 band is the central `LEVEL` interval of the ensemble's replays at each row; its coverage is the
-fraction of a log's samples inside it. Draws come from one seeded generator: the same file and
+fraction of a log's samples after the window's first row (the measured start every replay
+shares) inside it. Draws come from one seeded generator: the same file and
 seed, the same bands.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
@@ -59,15 +61,26 @@ def draws(p: RigParameters, posterior: Posterior, prior: T.Prior, n: int = DRAWS
     return out
 
 
+#: a row's band needs this share of the replays finite: a diverged draw is an extreme one, and
+#: quantiles of the survivors alone would narrow the band where it is widest [-]
+MIN_FINITE = 0.95
+
+
 def band(replays: list[np.ndarray], level: float = LEVEL) -> tuple[np.ndarray, np.ndarray]:
     """The central `level` interval at each row and axis of an ensemble's replays of one window
-    (each (rows, 3)): (low, high), each (rows, 3); NaN where fewer than half the replays are finite."""
+    (each (rows, 3)): (low, high), each (rows, 3); NaN where fewer than MIN_FINITE of the replays
+    are finite.  Weibull's plotting positions (k / (n + 1)): a new sample of the replays'
+    distribution falls inside with probability `level` for any ensemble size (the default linear
+    quantiles of 32 draws hold 85 %)."""
     stack = np.stack(replays)
     finite = np.isfinite(stack).sum(axis=0)
     a = (1.0 - level) / 2.0
-    with np.errstate(invalid="ignore"):
-        lo, hi = np.nanquantile(stack, a, axis=0), np.nanquantile(stack, 1.0 - a, axis=0)
-    lo[finite < len(replays) / 2], hi[finite < len(replays) / 2] = np.nan, np.nan
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN, masked below anyway
+        lo = np.nanquantile(stack, a, axis=0, method="weibull")
+        hi = np.nanquantile(stack, 1.0 - a, axis=0, method="weibull")
+    few = finite < MIN_FINITE * len(replays)
+    lo[few], hi[few] = np.nan, np.nan
     return lo, hi
 
 

@@ -99,7 +99,8 @@ def ensemble_bands(wins: Sequence[windows.Window], p: calibration.RigParameters,
     ensemble = bands_lib.draws(p, posterior, fit.handbook_prior(), seed=seed)
     runs = replay.simulate(wins, ensemble, timestep_s)
     bs = tuple(bands_lib.band([r[i] for r in runs]) for i in range(len(wins)))
-    cover = tuple({a: bands_lib.coverage(w.log.attitude[w.start:w.stop, j], lo[:, j], hi[:, j])
+    # row 0 is the measured start, every replay's: not a prediction
+    cover = tuple({a: bands_lib.coverage(w.log.attitude[w.start + 1:w.stop, j], lo[1:, j], hi[1:, j])
                    for j, a in enumerate(AXES) if a in w.log.free} for w, (lo, hi) in zip(wins, bs))
     return bs, cover
 

@@ -375,8 +375,9 @@ def starting_points(reg: regression.Regression, k: int) -> list[regression.GridP
 
 def posterior_covariance(jac: np.ndarray, residuals: np.ndarray, n_data: int) -> np.ndarray:
     """The posterior covariance at a solution, in the fitted coordinates: (J^T J)^-1 of the whole
-    residual (data and prior), scaled by the data's reduced chi-square when the data misfit exceeds
-    the error model."""
+    residual (data and prior), the data weighted as the fit weighted them (their error scale set
+    from the best start's misfit, `Problem.error_scale`), times the data's chi-square over their
+    rows less the terms where that passes 1 (with that weighting it rarely does)."""
     cov = np.linalg.pinv(jac.T @ jac, rcond=1e-12)
     data = residuals[:n_data]
     dof = max(1, n_data - jac.shape[1])

@@ -63,7 +63,9 @@ class Unpinned:
     """A combination of terms the logs do not pin.
 
     Attributes:
-        terms: its terms, largest share first, with their weights (a unit vector in prior units).
+        terms: its terms, largest share first, with their weights: the direction as each term's change
+            over its prior's marginal sd, normalised (exact prior units where the prior is diagonal;
+            the rotors-alike and drag-arm spreads couple a few terms).
         information: the data's information along it over the prior's (< WEAK_INFORMATION), or None
             for a strongly correlated pair.
         correlation: a pair's posterior correlation, or None for a direction.

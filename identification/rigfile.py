@@ -119,9 +119,14 @@ def read_posterior(path: Path | str) -> bands.Posterior | None:
         InputError: a posterior that is not the terms' covariance (the file and field).
     """
     doc = tomlfile.read(path, "identified rig TOML file")
-    table = doc.get("identification", {}).get("posterior")
+    ident = doc.get("identification", {})
+    if not isinstance(ident, dict):
+        raise InputError(f"{path}: identification", "a table", type(ident).__name__)
+    table = ident.get("posterior")
     if table is None:
         return None
+    if not isinstance(table, dict):
+        raise InputError(f"{path}: identification.posterior", "a table with terms and covariance", type(table).__name__)
     try:
         return bands.Posterior(tuple(table.get("terms", ())), np.asarray(table.get("covariance"), dtype=float))
     except InputError as exc:

@@ -35,16 +35,19 @@ def test_draws_follow_the_posterior_and_the_seed():
 
 
 def test_a_band_of_samples_from_the_truths_own_distribution_holds_its_level():
-    """Replays and log drawn from one distribution: the central 90 % band of 200 replays holds
-    90 % of fresh samples (binomial sd 0.5 % over 4 000; the band's own quantile error averages
-    out over the rows)."""
+    """Replays and log drawn from one distribution: the central 90 % band of the ensemble `compare`
+    draws (bands.DRAWS replays) holds 90 % of fresh samples, averaged over 10 000 rows (binomial
+    sd 0.3 %; each row's band from 32 draws varies, its mean coverage is the level by Weibull's
+    positions, up to about 1 % from interpolating the order statistics in value rather than in
+    probability; numpy's default linear positions give 85 %)."""
     rng = np.random.default_rng(7)
-    replays = [rng.normal(size=(4_000, 3)) for _ in range(200)]
+    replays = [rng.normal(size=(10_000, 3)) for _ in range(bands.DRAWS)]
     lo, hi = bands.band(replays)
-    truth = rng.normal(size=(4_000, 3))
+    truth = rng.normal(size=(10_000, 3))
     for j in range(3):
         assert bands.coverage(truth[:, j], lo[:, j], hi[:, j]) == pytest.approx(0.9, abs=0.015)
-    replays[0][5] = np.nan  # one replay's NaN leaves the band; most replays' NaN makes it NaN
+    replays = [rng.normal(size=(10, 3)) for _ in range(100)]
+    replays[0][5] = np.nan  # one replay's NaN leaves the band; many replays' NaN makes it NaN
     lo, hi = bands.band(replays)
     assert np.isfinite(lo[5]).all()
     lo, hi = bands.band([np.full((3, 3), np.nan)] * 3 + [np.zeros((3, 3))])

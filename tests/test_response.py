@@ -57,7 +57,24 @@ def test_a_negative_step_an_offset_and_a_step_that_never_settles():
     assert first.settling_time_s is None  # its 1.5 deg offset stays outside the 1 deg band (5 % of 20 deg)
     # the response is 0.925 - exp(-3 t) of the step: 10 % at exp(-3 t) = 0.825, 90 % at 0.025
     assert first.rise_time_s == pytest.approx((math.log(1 / 0.025) - math.log(1 / 0.825)) / 3.0, abs=0.03)
-    assert second.settling_time_s is None and second.rise_time_s is not None
+    assert second.settling_time_s is None
+
+
+def test_a_step_that_never_rises_a_step_at_the_logs_end_and_a_diverged_run_are_measured_without_error():
+    dt = 0.02
+    t = np.arange(0, 10, dt)
+    ref = np.where(t < 1.0, 0.0, 20.0)
+    slow = np.where(t < 1.0, 0.0, 12.0 * (1 - np.exp(-np.maximum(t - 1.0, 0.0))))  # to 60 % of the step
+    (s,) = response.axis_response(t, ref, slow).steps
+    assert s.rise_time_s is None and s.settling_time_s is None and s.overshoot_percent == 0.0
+    assert s.offset_deg == pytest.approx(-8.0, abs=0.05)
+    late = np.where(t < t[-5], 0.0, 20.0)  # a set-point change 5 rows before the end
+    (s,) = response.axis_response(t, late, np.zeros_like(t)).steps
+    assert s.rise_time_s is None and s.settling_time_s is None and s.hold_s == pytest.approx(4 * dt)
+    diverged = slow.copy()
+    diverged[300:] = np.nan
+    (s,) = response.axis_response(t, ref, diverged).steps
+    assert math.isnan(s.overshoot_percent) and s.rise_time_s is None and s.settling_time_s is None
 
 
 def test_a_limit_cycle_is_found_with_its_amplitude_and_period_and_noise_is_not_one():

@@ -10,6 +10,7 @@ set-point changes by at least `MIN_STEP_DEG`.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -28,7 +29,8 @@ class Step:
     Attributes:
         t_s: the step's time [s]; step_deg: the set-point change [deg]; hold_s: how long the new
             set-point holds [s].
-        overshoot_percent: the peak beyond the new set-point, in % of the step (0: none).
+        overshoot_percent: the peak beyond the new set-point, in % of the step (0: none; NaN: the
+            response is not finite, a diverged run).
         rise_time_s: 10 % to 90 % of the step [s] (None: never reached 90 %).
         settling_time_s: until the angle stays within 5 % of the step (at least 0.5 deg) of the
             new set-point [s] (None: not within the hold).
@@ -91,16 +93,24 @@ def step(t_s: np.ndarray, ref_deg: np.ndarray, y_deg: np.ndarray, start: int, st
     size = float(ref_deg[start] - ref_deg[start - 1])
     t = t_s[start:stop] - t_s[start]
     unit = (y_deg[start:stop] - ref_deg[start - 1]) / size  # 0 before, 1 at the new set-point
-    band = max(SETTLE_FRAC, SETTLE_MIN_DEG / abs(size))
-    # positional: python-control 0.10.0 names them T and yfinal, 0.10.2 timepts and final_output
-    info = control.step_info(unit, t, None, 1.0, SettlingTimeThreshold=band)
-    reached = np.flatnonzero(unit >= 0.9)
-    rise = float(info["RiseTime"]) if reached.size else None
-    outside = np.flatnonzero(np.abs(unit - 1.0) > band)
-    settled = None if outside.size and outside[-1] == len(unit) - 1 else float(info["SettlingTime"])
     tail = max(1, int(round(STEADY_FRAC * len(t))))
-    return Step(float(t_s[start]), size, float(t[-1]), float(max(0.0, 100.0 * (unit.max() - 1.0))), rise, settled,
-                float(np.mean(y_deg[stop - tail:stop] - ref_deg[stop - tail:stop])))
+    offset = float(np.mean(y_deg[stop - tail:stop] - ref_deg[stop - tail:stop]))
+    if not np.all(np.isfinite(unit)):  # a diverged run: no measure of it
+        return Step(float(t_s[start]), size, float(t[-1]), math.nan, None, None, offset)
+    band = max(SETTLE_FRAC, SETTLE_MIN_DEG / abs(size))
+    outside = np.flatnonzero(np.abs(unit - 1.0) > band)
+    if outside.size == 0:
+        settled: float | None = 0.0
+    elif outside[-1] == len(unit) - 1:
+        settled = None  # still outside its band at the hold's end
+    else:
+        settled = float(t[outside[-1] + 1])  # step_info's SettlingTime, which assumes it settles
+    if not np.any(unit >= 0.9):  # never rose to 90 % (step_info would index a crossing that is not there)
+        return Step(float(t_s[start]), size, float(t[-1]), 0.0, None, settled, offset)
+    # positional: python-control 0.10.1 names them T and yfinal, 0.10.2 timepts and final_output
+    info = control.step_info(unit, t, None, 1.0, SettlingTimeThreshold=band)
+    return Step(float(t_s[start]), size, float(t[-1]), float(max(0.0, 100.0 * (unit.max() - 1.0))),
+                float(info["RiseTime"]), settled, offset)
 
 
 def limit_cycle(t_s: np.ndarray, e_deg: np.ndarray, noise_deg: float = 0.0) -> LimitCycle | None:
