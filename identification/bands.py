@@ -8,12 +8,20 @@ band is the central `LEVEL` interval of the ensemble's replays at each row; its 
 fraction of a log's samples after the window's first row (the measured start every replay
 shares) inside it. Draws come from one seeded generator: the same file and
 seed, the same bands.
+
+The Gauss-Newton covariance holds the terms' uncertainty under the fit's error model, not the
+error of the model class (no twin replays a rig exactly), so its bands alone are too narrow.  The
+fit calibrates them (`calibration_scale`): the factor on the posterior's spread that puts `LEVEL`
+of the training windows' samples, replayed whole (past the fitted span), inside the band.  The
+factor is part of the posterior (`Posterior.band_scale`, the rig file's
+`[identification.posterior] band_scale`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -33,8 +41,13 @@ class Posterior:
 
     names: tuple[str, ...]
     covariance: np.ndarray
+    #: the factor on the posterior's spread (sd) of the draws, from `calibration_scale` [-]
+    band_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        if isinstance(self.band_scale, bool) or not (isinstance(self.band_scale, (int, float))
+                                                     and MIN_SCALE <= self.band_scale <= MAX_SCALE):
+            raise InputError("posterior.band_scale", f"a factor in [{MIN_SCALE}, {MAX_SCALE}]", self.band_scale)
         c = np.asarray(self.covariance, dtype=float)
         if self.names != T.NAMES:
             raise InputError("posterior.terms", f"the terms in TERMS order ({', '.join(T.NAMES)})", self.names)
@@ -46,13 +59,21 @@ class Posterior:
             raise InputError("posterior.covariance", "a positive semi-definite matrix", "a negative eigenvalue")
 
 
+#: the range of the calibration factor: below, the bands would be narrower than the terms' own
+#: uncertainty; above, the draws leave the region where the spread scales the band [-]
+MIN_SCALE = 1.0
+MAX_SCALE = 10.0
+#: the ratio a sample outside every band gets (a NaN band, a band of no width): beyond any factor [-]
+OUTSIDE = 10.0 * MAX_SCALE
+
+
 def draws(p: RigParameters, posterior: Posterior, prior: T.Prior, n: int = DRAWS, seed: int = SEED
           ) -> list[RigParameters]:
-    """n twins drawn from the posterior about p, each made physical (`terms.physical`: inside the
-    bounds, a rigid body's inertia)."""
+    """n twins drawn from the posterior about p (its spread times `band_scale`), each made physical
+    (`terms.physical`: inside the bounds, a rigid body's inertia)."""
     z0 = T.to_z(T.to_vector(p))
     vals, vecs = np.linalg.eigh(np.asarray(posterior.covariance, dtype=float))
-    root = vecs * np.sqrt(np.clip(vals, 0.0, None))
+    root = posterior.band_scale * vecs * np.sqrt(np.clip(vals, 0.0, None))
     eps = np.random.default_rng(seed).standard_normal((n, len(z0)))
     out = []
     for e in eps:
@@ -88,3 +109,39 @@ def coverage(logged: np.ndarray, low: np.ndarray, high: np.ndarray) -> float:
     """The fraction of logged samples (rows,) inside [low, high] (a NaN band holds none)."""
     inside = (logged >= low) & (logged <= high)
     return float(np.mean(inside)) if len(logged) else float("nan")
+
+
+def calibration_scale(logged: Sequence[np.ndarray], replays: Sequence[Sequence[np.ndarray]],
+                      level: float = LEVEL) -> float:
+    """The factor on the posterior's spread that puts `level` of the logged samples inside the band.
+
+    Args:
+        logged: per window, the logged angles (rows, k) of its free axes after the first row [rad].
+        replays: per window, the ensemble's replays at unit spread, each (rows, k) like its log [rad].
+
+    To first order a draw's departure from the ensemble's median scales with the spread, so at a
+    factor s the band is median + s (edge - median); a sample is inside when s is at least its
+    departure over the half-band on its side.  The factor is the `level` quantile of those ratios
+    over every sample (NaN bands count as outside), within [MIN_SCALE, MAX_SCALE].
+
+    Raises:
+        InputError: no logged sample (field "logged"), or replays unlike their logs (field "replays").
+    """
+    if len(logged) != len(replays):
+        raise InputError("replays", f"one ensemble per window ({len(logged)})", len(replays))
+    ratios = []
+    for y, runs in zip(logged, replays):
+        if not runs or any(np.shape(r) != np.shape(y) for r in runs):
+            raise InputError("replays", f"replays shaped like their log {np.shape(y)}",
+                             sorted({np.shape(r) for r in runs}) if runs else "none")
+        lo, hi = band(list(runs), level)
+        with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: a NaN band, outside
+            mid = np.nanmedian(np.stack(runs), axis=0)
+            half = np.where(y >= mid, hi - mid, mid - lo)
+            r = np.abs(y - mid) / half
+        r = np.where(np.abs(y - mid) == 0, 0.0, r)
+        ratios.append(np.where(np.isfinite(r), np.minimum(r, OUTSIDE), OUTSIDE).ravel())
+    if not ratios or not sum(len(r) for r in ratios):
+        raise InputError("logged", "one or more logged samples", "none")
+    return float(np.clip(np.quantile(np.concatenate(ratios), level), MIN_SCALE, MAX_SCALE))

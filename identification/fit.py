@@ -37,6 +37,7 @@ from quad3dof.identification.windows import Window
 from quad3dof.twin.calibration import RigParameters
 from quad3dof.core.errors import InputError
 from quad3dof.twin.gamma import Gamma
+from quad3dof.twin.variants import AXES
 
 #: the physics step of the fit's replays (and of the identified twin) [s]
 TIMESTEP_S = 0.005
@@ -210,15 +211,49 @@ def weights(w: Window) -> np.ndarray:
     return np.where(w.free_mask, per_row / (REL_ERROR * np.maximum(y.std(axis=0), floor)), 0.0)
 
 
+#: the prior sd of a segment's start state about the measured one: angles (the AHRS's noise and
+#: quantisation, a held sample) [rad] and Euler rates (the gyro bias left after its correction,
+#: noise: the sample logs' start rates are off by 0.1-0.3 deg/s) [rad/s]
+START_ANGLE_SD_RAD = math.radians(0.1)
+START_RATE_SD_RAD_S = math.radians(1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class StartStates:
+    """Each segment's start state estimated with the terms, to first order: a segment's replay
+    error r (weighted) with its start moved by u prior sds is r + S u, so the best u is
+    G r with G = -(S^T S + I)^-1 S^T; the data residuals are then r + S G r and u itself (its prior).
+
+    Attributes:
+        sensitivities: per segment S, (residuals, 2 x free axes) (`start_states`).
+        gains: per segment G, (2 x free axes, residuals).
+    """
+
+    sensitivities: tuple[np.ndarray, ...]
+    gains: tuple[np.ndarray, ...]
+
+    @classmethod
+    def of(cls, sensitivities: Sequence[np.ndarray]) -> StartStates:
+        gains = [-np.linalg.solve(s.T @ s + np.eye(s.shape[1]), s.T) for s in sensitivities]
+        return cls(tuple(np.asarray(s) for s in sensitivities), tuple(gains))
+
+    def apply(self, k: int, r: np.ndarray) -> np.ndarray:
+        """Segment k's residuals r with its start state at its best: (r + S u, u)."""
+        u = self.gains[k] @ r
+        return np.concatenate([r + self.sensitivities[k] @ u, u])
+
+
 @dataclasses.dataclass(frozen=True)
 class Problem:
-    """The output-error problem: the segments of the training windows, their weights, the prior; the
-    vector is the terms' fitted coordinates."""
+    """The output-error problem: the segments of the training windows, their weights, the prior, and
+    (once estimated, `with_start_states`) the segments' start states; the vector is the terms'
+    fitted coordinates."""
 
     segments: tuple[Window, ...]
     weights: tuple[np.ndarray, ...]
     prior: T.Prior
     options: Options
+    starts: StartStates | None = None
 
     @classmethod
     def of(cls, train: Sequence[Window], prior: T.Prior, options: Options) -> Problem:
@@ -242,8 +277,33 @@ class Problem:
         return out
 
     def n_data(self) -> int:
-        """How many data residuals there are (the prior's follow)."""
-        return sum((s.rows - 1) * int(np.count_nonzero(wt > 0)) for s, wt in zip(self.segments, self.weights))
+        """How many data residuals there are (the prior's follow): the replay errors and, with the
+        start states estimated, their offsets."""
+        free = [int(np.count_nonzero(wt > 0)) for wt in self.weights]
+        return sum((s.rows - 1) * n + (2 * n if self.starts else 0) for s, n in zip(self.segments, free))
+
+    def with_start_states(self, z: np.ndarray) -> Problem:
+        """The problem with each segment's start state estimated along with the terms (`StartStates`),
+        its sensitivities from replays at z with each free axis's start angle and rate moved by
+        their prior sd."""
+        p = self.candidates([z])[0]
+        if p is None:
+            raise InputError("z", "the terms of a physical rig", "a rig whose inertia is not a rigid body's")
+        moved, where = [], []
+        for k, (sg, wt) in enumerate(zip(self.segments, self.weights)):
+            for j in np.flatnonzero(wt > 0):
+                for kind, sd in ((0, START_ANGLE_SD_RAD), (3, START_RATE_SD_RAD_S)):
+                    off = np.zeros(6)
+                    off[kind + j] = sd
+                    moved.append(dataclasses.replace(sg, start_offset=tuple(off)))
+                    where.append(k)
+        q = replay.simulate(list(self.segments) + moved, [p], self.options.timestep_s, self.options.nthread)[0]
+        base, cols = q[:len(self.segments)], [[] for _ in self.segments]
+        for k, qm in zip(where, q[len(self.segments):]):
+            wt = self.weights[k]
+            d = np.nan_to_num(qm - base[k])
+            cols[k].append(np.concatenate([wt[j] * d[1:, j] for j in range(3) if wt[j] > 0]))
+        return dataclasses.replace(self, starts=StartStates.of([np.column_stack(c) for c in cols]))
 
     def residuals(self, zs: Sequence[np.ndarray]) -> list[np.ndarray]:
         cands = self.candidates(zs)
@@ -254,15 +314,19 @@ class Problem:
         out = []
         for c, z in enumerate(zs):
             sim = by.get(c)
-            parts = []
+            parts, offsets = [], []
             for k, (s, wt) in enumerate(zip(self.segments, self.weights)):
                 y = s.log.attitude[s.start:s.stop]
                 q = sim[k] if sim is not None else np.full_like(y, np.nan)
-                for j in range(3):
-                    if wt[j] > 0:
-                        parts.append(wt[j] * (q[1:, j] - y[1:, j]))
-            r = np.concatenate(parts)
-            out.append(np.concatenate([np.where(np.isfinite(r), r, DIVERGED), self.prior.residuals(z)]))
+                r = np.concatenate([wt[j] * (q[1:, j] - y[1:, j]) for j in range(3) if wt[j] > 0])
+                r = np.where(np.isfinite(r), r, DIVERGED)
+                if self.starts is None:
+                    parts.append(r)
+                else:
+                    both = self.starts.apply(k, r)
+                    parts.append(both[:len(r)])
+                    offsets.append(both[len(r):])
+            out.append(np.concatenate(parts + offsets + [self.prior.residuals(z)]))
         return out
 
     def cost(self, z: np.ndarray) -> float:
@@ -283,7 +347,8 @@ class Problem:
 
     def scaled(self, factor: float) -> Problem:
         """The problem with the error model's scale times factor (the data residuals over it)."""
-        return dataclasses.replace(self, weights=tuple(wt / factor for wt in self.weights))
+        starts = None if self.starts is None else StartStates.of([v / factor for v in self.starts.sensitivities])
+        return dataclasses.replace(self, weights=tuple(wt / factor for wt in self.weights), starts=starts)
 
     def solve(self, z0: np.ndarray, max_nfev: int, counter: list[int],
               progress: Callable[[int, float], None] | None = None):
@@ -385,6 +450,19 @@ def posterior_covariance(jac: np.ndarray, residuals: np.ndarray, n_data: int) ->
     return (cov + cov.T) / 2.0
 
 
+def calibrated(posterior: bands.Posterior, train: Sequence[Window], p: RigParameters, prior: T.Prior,
+               options: Options) -> bands.Posterior:
+    """The posterior with its band factor (`bands.calibration_scale`) from the training windows'
+    whole replays by an ensemble drawn at unit spread (the seeded `bands.draws`)."""
+    runs = replay.simulate(train, bands.draws(p, posterior, prior), options.timestep_s, options.nthread)
+    logged, replays = [], []
+    for i, w in enumerate(train):
+        cols = [j for j, a in enumerate(AXES) if a in w.log.free]
+        logged.append(w.log.attitude[w.start + 1:w.stop, cols])  # row 0: the measured start
+        replays.append([r[i][1:, cols] for r in runs])
+    return dataclasses.replace(posterior, band_scale=bands.calibration_scale(logged, replays))
+
+
 def estimates(z: np.ndarray, jac: np.ndarray, residuals: np.ndarray, prior: T.Prior, n_data: int
               ) -> tuple[Estimate, ...]:
     """The terms' posterior modes, 95 % intervals (`posterior_covariance`) and prior shares at a
@@ -474,7 +552,7 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     best = int(np.argmin([c for c, _ in screened]))
     # empirical Bayes: the error model's scale set to the misfit the best start reached (a rig the
     # model class misses by 30 % must not outweigh the prior as if it were missed by 5 %)
-    problem = problem.scaled(problem.error_scale(screened[best][1]))
+    problem = problem.scaled(problem.error_scale(screened[best][1])).with_start_states(screened[best][1])
     sol = problem.solve(screened[best][1], options.max_nfev, counter, lambda n, c: report("refinement", n, c))
     sol = _scale_moves(problem, sol, options, counter, lambda n, c: report("refinement", n, c))
     starts[best] = dataclasses.replace(starts[best], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
@@ -483,8 +561,9 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     t0 = time.perf_counter()
     report("scores", counter[0], float(sol.cost))
     est = estimates(sol.x, sol.jac, sol.fun, prior, problem.n_data())
-    posterior = bands.Posterior(T.NAMES, posterior_covariance(sol.jac, sol.fun, problem.n_data()))
     p = T.from_vector(T.from_z(sol.x), prior.base)
+    posterior = calibrated(bands.Posterior(T.NAMES, posterior_covariance(sol.jac, sol.fun, problem.n_data())),
+                           train, p, prior, options)
     result = Identification(p, "twin", options.timestep_s, est, tuple(train), tuple(validate),
                             score(train, p, options.timestep_s, options.nthread),
                             score(validate, p, options.timestep_s, options.nthread), float(sol.cost), counter[0],

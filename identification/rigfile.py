@@ -88,6 +88,7 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
             **({} if result.posterior is None else {"posterior": {
                 "terms": list(result.posterior.names),
                 "covariance": [[float(v) for v in row] for row in np.asarray(result.posterior.covariance)],
+                "band_scale": float(result.posterior.band_scale),
                 "coordinates": "each term's fitted coordinate: log(value) for the terms in prior_strength.log, "
                                "else the value; the prediction bands draw from it (identification/bands.py)"}})},
         "terms": {e.name: {"unit": e.unit, "value": e.value, "low": e.low, "high": e.high,
@@ -128,7 +129,8 @@ def read_posterior(path: Path | str) -> bands.Posterior | None:
     if not isinstance(table, dict):
         raise InputError(f"{path}: identification.posterior", "a table with terms and covariance", type(table).__name__)
     try:
-        return bands.Posterior(tuple(table.get("terms", ())), np.asarray(table.get("covariance"), dtype=float))
+        return bands.Posterior(tuple(table.get("terms", ())), np.asarray(table.get("covariance"), dtype=float),
+                               table.get("band_scale", 1.0))
     except InputError as exc:
         raise InputError(f"{path}: identification.{exc.where}", exc.expected, exc.found) from None
     except (TypeError, ValueError) as exc:

@@ -25,6 +25,7 @@ import functools
 
 import numpy as np
 
+from quad3dof.core.errors import InputError
 from quad3dof.twin import kinematics
 from quad3dof.twin.logio import Log
 from quad3dof.twin.variants import AXES
@@ -56,6 +57,9 @@ class Window:
         stop: one past the last row.
         ended_by: what ended it ("stop roll", "impact pitch", "the end", "5 s", "segment", ...).
         family: the experiment family (pitch, roll, yaw, roll-pitch, 3dof, other).
+        start_offset: added to the measured start state on the free axes: (roll, pitch, yaw angle
+            [rad], their Euler rates [rad/s]) (6,); () for none (the fit's start-state estimate,
+            `fit.StartStates`).
     """
 
     log: Log
@@ -63,6 +67,13 @@ class Window:
     stop: int
     ended_by: str
     family: str
+    start_offset: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.start_offset and (len(self.start_offset) != 6
+                                  or not all(np.isfinite(v) for v in self.start_offset)):
+            raise InputError("start_offset", "6 finite offsets (3 angles [rad], 3 rates [rad/s]) or none",
+                             self.start_offset)
 
     @property
     def rows(self) -> int:
@@ -75,15 +86,18 @@ class Window:
 
     @property
     def attitude0(self) -> np.ndarray:
-        """The measured angles at the start (3,) [rad]."""
-        return self.log.attitude[self.start]
+        """The angles at the start (3,) [rad]: the measured ones (plus `start_offset` on the free axes)."""
+        q = self.log.attitude[self.start]
+        return q + np.where(self.free_mask, self.start_offset[:3], 0.0) if self.start_offset else q
 
     @functools.cached_property
     def euler_rates0(self) -> np.ndarray:
         """Bias-corrected Euler rates at the start (3,) [rad/s], zero on locked axes: a quadratic
         fitted to the START_ROWS rows nearest the start (centred on it where the log allows),
-        evaluated at the start row, so that neither noise nor the rig's acceleration biases it."""
-        return np.where(self.free_mask, start_rates(self.log, self.start), 0.0)
+        evaluated at the start row, so that neither noise nor the rig's acceleration biases it
+        (plus `start_offset` on the free axes)."""
+        rates = start_rates(self.log, self.start) + (np.asarray(self.start_offset[3:]) if self.start_offset else 0.0)
+        return np.where(self.free_mask, rates, 0.0)
 
 
 #: rows of the local quadratic that gives a replay's start rates

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -70,3 +72,36 @@ def test_a_posterior_that_is_not_the_terms_covariance_is_refused(tmp_path):
         rigfile.read_posterior(f)
     f.write_text("[identification]\n")
     assert rigfile.read_posterior(f) is None
+
+
+def test_the_calibration_factor_is_the_spread_ratio_of_a_log_wider_than_its_ensemble():
+    """Replays x_k = s_k g(t) and a log drawn with 2.5 times their spread: to first order the
+    factor that puts 90 % of the log inside the band is 2.5 (sampling: 32 draws per row, 4 000
+    rows; a few %); a log of the ensemble's own spread needs the floor, 1; a log far outside, the cap."""
+    rng = np.random.default_rng(11)
+    g = np.linspace(0.1, 1.0, 2_000)[:, None] * np.ones((1, 2))
+    logged = [2.5 * rng.normal(size=g.shape) * g for _ in range(2)]
+    replays = [[rng.normal(size=g.shape) * g for _ in range(bands.DRAWS)] for _ in range(2)]
+    assert bands.calibration_scale(logged, replays) == pytest.approx(2.5, rel=0.06)
+    same = [rng.normal(size=g.shape) * g for _ in range(2)]
+    assert bands.calibration_scale(same, replays) == pytest.approx(1.0, abs=0.06)
+    assert bands.calibration_scale([1e3 * g, 1e3 * g], replays) == bands.MAX_SCALE
+    with pytest.raises(InputError, match="replays"):
+        bands.calibration_scale(logged, replays[:1])
+    with pytest.raises(InputError, match="replays"):
+        bands.calibration_scale(logged, [[r[:10] for r in replays[0]], replays[1]])
+
+
+def test_the_draws_spread_scales_with_the_band_factor():
+    """The draws' departures from the mode in the fitted coordinates scale with `band_scale`
+    (one seed, so the same standard normals)."""
+    prior = fit.handbook_prior()
+    post = _posterior(1e-8)
+    z0 = T.to_z(T.to_vector(prior.base))
+    one = np.array([T.to_z(T.to_vector(d)) for d in bands.draws(prior.base, post, prior, n=4, seed=1)]) - z0
+    three = np.array([T.to_z(T.to_vector(d)) for d in bands.draws(
+        prior.base, dataclasses.replace(post, band_scale=3.0), prior, n=4, seed=1)]) - z0
+    free = np.abs(one).max(axis=0) > 0
+    np.testing.assert_allclose(three[:, free], 3.0 * one[:, free], rtol=1e-6, atol=1e-12)
+    with pytest.raises(InputError, match="band_scale"):
+        bands.Posterior(T.NAMES, post.covariance, band_scale=0.5)

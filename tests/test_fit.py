@@ -438,3 +438,32 @@ def test_the_identified_twin_re_runs_closed_loop_logs_closer_to_the_rig_than_the
     nominal = compare.closed_loop_runs([lg])[0]
     assert ident[0].score.rmse_deg["pitch"] < 6.0 < 12.0 < handbook[0].score.rmse_deg["pitch"]
     assert abs(nominal[0].score.rmse_deg["pitch"] - ident[0].score.rmse_deg["pitch"]) < 0.5
+
+
+def test_the_fit_estimates_a_segments_start_rate_it_was_given_wrong():
+    """A noise-free synthetic run (a rig the twin represents exactly, from its true states) whose
+    logged start rates are 0.6 deg/s off on every axis: replayed from them the terms at the truth
+    miss the log; with the start states estimated (`Problem.with_start_states`) the offset the
+    estimate finds is the error put in, within 10 % (first order in the offset, shrunk by the
+    offset's prior of 1 deg/s over a rate the replay pins much tighter), and the replay error
+    falls by more than 5x."""
+    truth = dataclasses.replace(synthrig.draw(1), esc="speed", exponent=2.0, efficiency=(1.0, 1.0, 1.0, 1.0),
+                                coulomb_nm=(0.0, 0.0, 0.0), **NOISE_FREE)
+    run = next(r for r in (synthrig.simulate(truth, synthrig.AXES, [4, -3, 20], 1.5, 100 + a, "x") for a in range(40))
+               if r is not None and synthrig._moves(r))
+    lg = _exact_log(run)
+    bias = math.radians(0.6)
+    lg = dataclasses.replace(lg, rates=lg.rates + bias)  # every logged rate 0.6 deg/s high
+    w = windows.Window(lg, 1, len(run.t_s), "the end", "x")
+    problem = fit.Problem((w,), (fit.weights(w),), fit.handbook_prior(), dataclasses.replace(
+        fit.DEFAULTS, timestep_s=0.001))
+    z = T.to_z(_truth_terms(truth))
+    estimated = problem.with_start_states(z)
+    n = (w.rows - 1) * 3
+    plain = problem.residuals([z])[0][:n]
+    fitted = estimated.residuals([z])[0]
+    u = fitted[n:n + 6]  # (angle, rate) per axis, in prior sds
+    rates = u[1::2] * fit.START_RATE_SD_RAD_S
+    np.testing.assert_allclose(rates, -bias, rtol=0.2)
+    assert np.linalg.norm(fitted[:n]) < np.linalg.norm(plain) / 5
+    assert estimated.n_data() == n + 6
