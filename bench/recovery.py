@@ -10,6 +10,8 @@ CSV and a manifest, `workflow.identify` with the default options (what `quad3dof
 
 - the worst NRMSE fit over the held-out axes that move >= 10 deg, the worst RMSE over the others;
 - pass: that fit >= 90 % and that RMSE <= 0.5 deg (the target);
+- the ceiling: the same worst fit of the twin with the rig's true terms (`synthrig.twin_terms`),
+  replayed from the same measured starts (an unstable rig's replay grows its start's error);
 - the informed terms (not held by the prior) whose printed 95 % interval holds the truth, or
   whose value is within 10 % of it;
 - the held-out axes' 90 % band coverage (`compare.ensemble_bands`: twins drawn from the fit's
@@ -31,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad3dof.identification import compare, fit, windows, workflow
+from quad3dof.identification import compare, fit, terms as T, windows, workflow
 from quad3dof.identification import logs as logs_lib
 from quad3dof.core import tomlfile
 from quad3dof.twin import calibration, model
@@ -74,8 +76,13 @@ def _rig(seed: int, folder: Path) -> dict | None:
              for v in c.values()] if res.posterior is not None else []
     worst_fit = min((f for f, _ in moving), default=float("nan"))
     worst_rmse = max((r for _, r in small), default=0.0)
+    # the ceiling: the twin with the true terms, replayed from the same measured starts
+    p_true = T.from_vector([tt[n] for n in T.NAMES], res.parameters)
+    truth_fit = min((f for s in fit.score(val, p_true, res.timestep_s) for a, f in s.fit_percent.items()
+                     if s.travel_deg[a] >= 10.0), default=float("nan"))
     return {"seed": seed, "esc": truth.esc, "thrust_exponent": truth.exponent, "motor_tau_s": truth.tau_s,
             "rate_hz": truth.rate_hz, "worst_moving_fit_percent": worst_fit, "worst_small_rmse_deg": worst_rmse,
+            "truth_worst_moving_fit_percent": truth_fit,
             "passes": bool(worst_fit >= FIT_TARGET_PCT and worst_rmse <= RMSE_TARGET_DEG),
             "fit_percent": [[float(v) for v in s.fit_percent.values()] for s in res.scores_validate],
             "terms_informed": len(informed), "terms_covered": len(covered),
@@ -100,7 +107,8 @@ def main() -> None:
                 continue
             rows.append(r)
             print(f"rig {r['seed']:2d} ({r['esc']:9s} n {r['thrust_exponent']:.2f}, tau {1e3 * r['motor_tau_s']:4.1f} ms, "
-                  f"{r['rate_hz']:.0f} Hz): worst moving axis {r['worst_moving_fit_percent']:5.1f} %, worst small "
+                  f"{r['rate_hz']:.0f} Hz): worst moving axis {r['worst_moving_fit_percent']:5.1f} % (the truth's "
+                  f"{r['truth_worst_moving_fit_percent']:5.1f} %), worst small "
                   f"axis {r['worst_small_rmse_deg']:.2f} deg, terms {r['terms_covered']}/{r['terms_informed']}, "
                   f"n found {r['exponent_found']:.2f}, tau found {1e3 * r['tau_found_s']:.1f} ms, band coverage "
                   f"{np.mean(r['band_coverage_90']) if r['band_coverage_90'] else float('nan'):.2f}, "
@@ -111,6 +119,9 @@ def main() -> None:
           f"p75 {q[4]:.1f}, max {q[5]:.1f} %; pass {sum(r['passes'] for r in rows)}/{len(rows)}; "
           f"terms within their intervals {sum(r['terms_covered'] for r in rows)}/"
           f"{sum(r['terms_informed'] for r in rows)}; {np.mean([r['elapsed_s'] for r in rows]):.0f} s a rig")
+    ceiling = np.array([r["truth_worst_moving_fit_percent"] for r in rows])
+    print(f"the true terms from the same measured starts: worst moving-axis fit min {ceiling.min():.1f}, median "
+          f"{np.median(ceiling):.1f} %; rigs at 90 % or more: {int(np.sum(ceiling >= FIT_TARGET_PCT))}/{len(rows)}")
     cover = np.array([v for r in rows for v in r["band_coverage_90"]])
     if cover.size:
         print(f"90 % bands on the held-out axes: mean coverage {cover.mean():.2f}, rigs with mean in [0.80, 0.97]: "

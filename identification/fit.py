@@ -285,10 +285,8 @@ class Problem:
     def with_start_states(self, z: np.ndarray) -> Problem:
         """The problem with each segment's start state estimated along with the terms (`StartStates`),
         its sensitivities from replays at z with each free axis's start angle and rate moved by
-        their prior sd."""
-        p = self.candidates([z])[0]
-        if p is None:
-            raise InputError("z", "the terms of a physical rig", "a rig whose inertia is not a rigid body's")
+        their prior sd (at the nearest physical rig, `terms.physical`)."""
+        p = T.from_vector(T.physical(T.from_z(z), self.prior), self.prior.base)
         moved, where = [], []
         for k, (sg, wt) in enumerate(zip(self.segments, self.weights)):
             for j in np.flatnonzero(wt > 0):
@@ -298,7 +296,8 @@ class Problem:
                     moved.append(dataclasses.replace(sg, start_offset=tuple(off)))
                     where.append(k)
         q = replay.simulate(list(self.segments) + moved, [p], self.options.timestep_s, self.options.nthread)[0]
-        base, cols = q[:len(self.segments)], [[] for _ in self.segments]
+        base = q[:len(self.segments)]
+        cols: list[list[np.ndarray]] = [[] for _ in self.segments]
         for k, qm in zip(where, q[len(self.segments):]):
             wt = self.weights[k]
             d = np.nan_to_num(qm - base[k])

@@ -84,8 +84,9 @@ def start_from(p: RigParameters, gamma: Gamma) -> np.ndarray:
     # -m g (c_z sin theta + c_x cos phi cos theta), plus the pitch ring's -m_r g z_r sin theta
     extras = {"k_roll": -m_g * p.cg_m[2] / ixx, "k_pitch": -(m_g * p.cg_m[2] + ring_g * p.pitch_ring_cg_z_m) / iyy,
               "o_roll": m_g * p.cg_m[1] / ixx, "o_pitch": -m_g * p.cg_m[0] / iyy,
-              **{f"c_{a}": p.damping_nms[i] / j for i, (a, j) in enumerate(zip(("roll", "pitch", "yaw"),
-                                                                                  (ixx, iyy, izz)))},
+              # the body dampers act about the hinges at a level attitude (E = I)
+              **{f"c_{a}": (p.damping_nms[i] + p.body_damping_nms[i]) / j
+                 for i, (a, j) in enumerate(zip(("roll", "pitch", "yaw"), (ixx, iyy, izz)))},
               **{f"f_{a}": p.friction_nm[i] / j for i, (a, j) in enumerate(zip(("roll", "pitch", "yaw"),
                                                                                  (ixx, iyy, izz)))},
               "tau_motor": p.motor_tau_s}
@@ -135,7 +136,9 @@ def to_rig(values: dict[str, float], base: RigParameters) -> RigParameters:
     ir = max(0.5 * (abs(values["G5"]) * ixx + abs(values["G9"]) * iyy), 1e-6)
     x = np.array([ixx, izz, ixz, ir, *([s * c.b * _w0() ** 2] * 4), 2.0, kappa * c.d / c.b, kappa * c.d / c.b, 2.0,
                   cg_x, cg_y, cg_z, ring_z, values["f_roll"] * ixx, values["f_pitch"] * iyy, values["f_yaw"] * izz,
-                  values["c_roll"] * ixx, values["c_pitch"] * iyy, values["c_yaw"] * izz, values["tau_motor"]])
+                  values["c_roll"] * ixx, values["c_pitch"] * iyy, values["c_yaw"] * izz,
+                  0.0, 0.0, 0.0,  # the reduced model's damping is the hinges' (its c per axis)
+                  values["tau_motor"]])
     prior = T.Prior.handbook(base)
     return T.from_vector(T.physical(x, prior), base)
 

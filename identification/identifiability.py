@@ -30,7 +30,8 @@ AXES_OF = {"inertia_xx": "roll", "inertia_zz": "yaw", "inertia_xz": "roll and ya
            "thrust_at_ref_1": "pitch", "thrust_at_ref_3": "pitch", "thrust_at_ref_2": "roll", "thrust_at_ref_4": "roll",
            "yaw_drag_arm_ccw": "yaw", "yaw_drag_arm_cw": "yaw", "cg_x": "pitch", "cg_y": "roll",
            "cg_z": "roll and pitch", "pitch_ring_cg_z": "pitch", "friction_roll": "roll", "friction_pitch": "pitch",
-           "friction_yaw": "yaw", "damping_roll": "roll", "damping_pitch": "pitch", "damping_yaw": "yaw"}
+           "friction_yaw": "yaw", "damping_roll": "roll", "damping_pitch": "pitch", "damping_yaw": "yaw",
+           "body_damping_x": "roll", "body_damping_y": "pitch", "body_damping_z": "yaw"}
 
 
 def experiment(terms: Sequence[str]) -> str:
@@ -40,6 +41,10 @@ def experiment(terms: Sequence[str]) -> str:
     if thrust and s & {"cg_x", "cg_y"}:
         return ("step the mean speed of one rotor pair with its axis free (rotors 1 and 3 for pitch and cg_x, 2 and 4 "
                 "for roll and cg_y): a CG offset's torque stays the same, a thrust imbalance's grows with the speed")
+    if any(t.startswith("body_damping_") for t in s):
+        return ("free roll, pitch and yaw together and turn the frame fast while it is tilted by 20 deg or more: "
+                "level, a body axis is a hinge's and the two dampers are one; tilted, the body's damping couples "
+                "the axes and a hinge's does not")
     for axis in ("roll", "pitch", "yaw"):
         if {f"friction_{axis}", f"damping_{axis}"} <= s:
             return (f"free {axis} and move it at two or more rates: Coulomb friction is the same at any rate, "

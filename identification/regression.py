@@ -175,7 +175,8 @@ class _Inverse:
     def _forces(self, p: RigParameters, speed: np.ndarray | None, dspeed: np.ndarray | None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """(M(q) q'', c(q, q')) at every row, each (n, 3): mj_inverse with q'' and without it."""
-        p = dataclasses.replace(p, friction_nm=(0.0, 0.0, 0.0), damping_nms=(0.0, 0.0, 0.0))
+        p = dataclasses.replace(p, friction_nm=(0.0, 0.0, 0.0), damping_nms=(0.0, 0.0, 0.0),
+                                body_damping_nms=(0.0, 0.0, 0.0))
         inertial, bias = np.zeros((len(self.rows.q), 3)), np.zeros((len(self.rows.q), 3))
         models: dict[tuple[str, ...], tuple[mujoco.MjModel, mujoco.MjData, model.Rig]] = {}
         for k, w in enumerate(self.windows):

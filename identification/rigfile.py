@@ -79,6 +79,10 @@ def document(result: fit.Identification, skipped: Sequence[tuple[str, str]] = ()
                 "rotor_spread_sd": T.ROTOR_SPREAD_SD, "arm_spread_sd": T.ARM_SPREAD_SD,
                 "spread_of": "the rotors alike: each rotor's log thrust at W0 about the rotors' mean, and the CW "
                              "against the CCW drag arm's log, shrunk with these sds; informative data override them"},
+            "start_state_sd": {"angle_deg": math.degrees(fit.START_ANGLE_SD_RAD),
+                               "rate_dps": math.degrees(fit.START_RATE_SD_RAD_S),
+                               "of": "each fitted segment's start state, estimated with the terms about the "
+                                     "measured one with these prior sds"},
             "window_rule": "identification/windows.py: onset to the first stop, impact, the log's end or "
                            f"{windows.MAX_WINDOW_S:g} s; each window's first {windows.HORIZON_S:g} s fitted, "
                            "whole windows scored",
@@ -129,13 +133,29 @@ def read_posterior(path: Path | str) -> bands.Posterior | None:
     if not isinstance(table, dict):
         raise InputError(f"{path}: identification.posterior", "a table with terms and covariance", type(table).__name__)
     try:
-        return bands.Posterior(tuple(table.get("terms", ())), np.asarray(table.get("covariance"), dtype=float),
-                               table.get("band_scale", 1.0))
+        names, cov = _known_terms(tuple(table.get("terms", ())), np.asarray(table.get("covariance"), dtype=float))
+        return bands.Posterior(names, cov, table.get("band_scale", 1.0))
     except InputError as exc:
         raise InputError(f"{path}: identification.{exc.where}", exc.expected, exc.found) from None
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: identification.posterior.covariance", "a square matrix of numbers", str(exc)) \
             from None
+
+
+#: the terms a posterior of a rig file written before the body dampers lists
+TERMS_BEFORE_BODY_DAMPING = tuple(n for n in T.NAMES if not n.startswith("body_damping_"))
+
+
+def _known_terms(names: tuple, cov: np.ndarray) -> tuple[tuple, np.ndarray]:
+    """A posterior recorded before the body dampers (`TERMS_BEFORE_BODY_DAMPING`) on today's terms:
+    the dampers with no variance (the file's rig holds them at their value); any other list as it
+    is (`bands.Posterior` judges it)."""
+    if names != TERMS_BEFORE_BODY_DAMPING or cov.shape != (len(names),) * 2:
+        return names, cov
+    order = [T.INDEX[n] for n in names]
+    full = np.zeros((len(T.NAMES),) * 2)
+    full[np.ix_(order, order)] = cov
+    return T.NAMES, full
 
 
 def read_gamma(path: Path | str) -> Gamma:

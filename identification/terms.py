@@ -87,6 +87,9 @@ TERMS: tuple[Term, ...] = (
     Term("damping_roll", "N m s", False, 0.1, 0.0, 1.0, "damping"),
     Term("damping_pitch", "N m s", False, 0.1, 0.0, 1.0, "damping"),
     Term("damping_yaw", "N m s", False, 0.2, 0.0, 2.0, "damping"),
+    #: the rotors' and airframe's aerodynamic damping about the body axes (an 8-inch quadrotor's rotor
+    #: damping is of the order of 0.01 N m s)
+    *(Term(f"body_damping_{a}", "N m s", False, 0.05, 0.0, 1.0, "damping") for a in "xyz"),
     #: a motor's own lag (tens of ms); an ESC's start-up delay after motors-on is not one
     Term("motor_tau", "s", False, 0.05, 0.0, 0.15, "lag"),
 )
@@ -106,8 +109,8 @@ def to_vector(p: RigParameters) -> np.ndarray:
     """The terms' values of a parameter set, in TERMS order [each term's unit]."""
     ixx, _, izz, ixz = p.inertia_kgm2
     return np.array([ixx, izz, ixz, p.rotor_inertia_kgm2, *p.thrust_gain, p.thrust_exponent, *p.yaw_drag_arm_m,
-                     p.drag_exponent, *p.cg_m, p.pitch_ring_cg_z_m, *p.friction_nm, *p.damping_nms, p.motor_tau_s],
-                    dtype=float)
+                     p.drag_exponent, *p.cg_m, p.pitch_ring_cg_z_m, *p.friction_nm, *p.damping_nms, *p.body_damping_nms,
+                     p.motor_tau_s], dtype=float)
 
 
 def from_vector(x: Sequence[float] | np.ndarray, base: RigParameters) -> RigParameters:
@@ -123,7 +126,7 @@ def from_vector(x: Sequence[float] | np.ndarray, base: RigParameters) -> RigPara
         base, inertia_kgm2=(v[0], base.inertia_kgm2[1], v[1], v[2]), rotor_inertia_kgm2=v[3],
         thrust_gain=(v[4], v[5], v[6], v[7]), thrust_exponent=v[8], yaw_drag_arm_m=(v[9], v[10]),
         drag_exponent=v[11], cg_m=(v[12], v[13], v[14]), pitch_ring_cg_z_m=v[15], friction_nm=(v[16], v[17], v[18]),
-        damping_nms=(v[19], v[20], v[21]), motor_tau_s=v[22])
+        damping_nms=(v[19], v[20], v[21]), body_damping_nms=(v[22], v[23], v[24]), motor_tau_s=v[25])
 
 
 def to_z(x: np.ndarray) -> np.ndarray:
@@ -214,22 +217,23 @@ def scale_move(x: np.ndarray, axis: str, factor: float) -> np.ndarray:
     roll's and yaw's own scales are pinned by weak terms (gravity about roll, the couplings), so the
     fit's cost runs along a long, nearly flat valley there, which the refinement can stop in.
 
-    - roll: Ixx, the roll pair's thrust (rotors 2 and 4), roll friction and damping, and the CG's
+    - roll: Ixx, the roll pair's thrust (rotors 2 and 4), roll friction and damping (hinge and x_B), and the CG's
       y and z times factor (Ixz kept: it also sets yaw's response to roll torque); the pitch
       ring's CG keeps pitch's pendulum (m g cg_z + m_r g z_r), and the CW drag arm keeps the yaw
       torque of rotors 2 and 4.
-    - yaw: Izz, both drag arms, yaw friction and damping times factor (the rotors' spin-up
+    - yaw: Izz, both drag arms, yaw friction and damping (hinge and z_B) times factor (the rotors' spin-up
       reaction and the rings' yaw inertia are not scaled).
     """
     y = np.array(x, dtype=float)
     if axis == "roll":
-        for name in ("inertia_xx", "thrust_at_ref_2", "thrust_at_ref_4", "friction_roll", "damping_roll", "cg_y",
-                     "cg_z"):
+        for name in ("inertia_xx", "thrust_at_ref_2", "thrust_at_ref_4", "friction_roll", "damping_roll",
+                     "body_damping_x", "cg_y", "cg_z"):
             y[INDEX[name]] *= factor
         y[INDEX["pitch_ring_cg_z"]] -= FRAME_MASS_KG / PITCH_RING_MASS_KG * (y[INDEX["cg_z"]] - x[INDEX["cg_z"]])
         y[INDEX["yaw_drag_arm_cw"]] /= factor
     elif axis == "yaw":
-        for name in ("inertia_zz", "yaw_drag_arm_ccw", "yaw_drag_arm_cw", "friction_yaw", "damping_yaw"):
+        for name in ("inertia_zz", "yaw_drag_arm_ccw", "yaw_drag_arm_cw", "friction_yaw", "damping_yaw",
+                     "body_damping_z"):
             y[INDEX[name]] *= factor
     else:
         raise InputError("axis", f"one of {', '.join(SCALE_AXES)}", axis)

@@ -76,6 +76,13 @@
            rotor is +z_B) -->
       <general dyntype="none" gaintype="fixed" gainprm="0.288" biastype="none" ctrllimited="false"/>
     </default>
+    <default class="body_damping">
+      <!-- a damper about a body axis of the frame (the rotors' and the airframe's aerodynamic
+           damping of the body rates, which acts about x_B, y_B, z_B, not about the hinges): torque
+           -c w_axis [N m] with c = -biasprm[2] [N m s/rad] of the body rate w_axis about the site's
+           axis; no control (gain 0).  0 here: identification sets it -->
+      <general dyntype="none" gaintype="fixed" gainprm="0" biastype="affine" biasprm="0 0 0" ctrllimited="false"/>
+    </default>
     <default class="spin">
       <!-- ctrl = Omega_cmd [rad/s] in the rotor joint's sign; kv = I_rotor (exp(h / tau) - 1) / h
            with h = 1 ms and tau = motor_tau_s -->
@@ -116,6 +123,8 @@
             <inertial pos="0 0 -0.02" mass="1.074"
                       fullinertia="0.027871604 0.030141604 0.043722408 0 -6.87e-7 0"/>
             <site name="imu" pos="0 0 -0.03" size="0.01"/>
+            <!-- the body axes at the pivot: where the body dampers act -->
+            <site name="body_axes" pos="0 0 0" size="0.005"/>
 
             <!-- Rotors at d_cg = 0.2 m (Table 1): 1 front (+x), 2 left (-y), 3 rear (-x),
                  4 right (+y), 3 cm above the arm plane.  1 and 3 turn CCW seen from above
@@ -164,5 +173,9 @@
     <velocity name="spin2" class="spin" joint="rotor2"/>
     <velocity name="spin3" class="spin" joint="rotor3"/>
     <velocity name="spin4" class="spin" joint="rotor4"/>
+    <!-- body-axis dampers about x_B, y_B, z_B -->
+    <general name="body_damping_x" class="body_damping" site="body_axes" gear="0 0 0 1 0 0"/>
+    <general name="body_damping_y" class="body_damping" site="body_axes" gear="0 0 0 0 1 0"/>
+    <general name="body_damping_z" class="body_damping" site="body_axes" gear="0 0 0 0 0 1"/>
   </actuator>
 </mujoco>

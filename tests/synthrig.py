@@ -16,8 +16,9 @@ fixed pivot:
   Omega_ss = W and thrust = e_i b W0^2 (Omega / W0)^n, drag = e_i d Omega^2 (the propellers
   differ); either way the steady thrust is e_i b W0^2 (W / W0)^n;
 - torques: thrust along -z_B at the arm ends (L = a (T2 - T4), M = a (T1 - T3)), drag
-  reaction -s_i d Omega_i^2 about z_B, gravity r_cg x m g_b, and per gimbal axis Coulomb
-  friction Fc tanh(q'/eps) and viscous friction Bv q';
+  reaction -s_i d Omega_i^2 about z_B, gravity r_cg x m g_b, the airframe's aerodynamic damping
+  -C w about the body axes (C diagonal), and per gimbal axis Coulomb friction Fc tanh(q'/eps)
+  and viscous friction Bv q';
 - the AHRS: angles with white noise, body rates with white noise and a constant bias; yaw
   wrapped to [-180, 180).
 
@@ -62,6 +63,7 @@ class Truth:
         mass_kg: moving mass; cg_m: its CG in the body frame (z down) [m].
         coulomb_nm, viscous_nms: friction per gimbal axis (roll, pitch, yaw).
         tau_s: rotor speed lag [s].
+        body_damping_nms: the damping of the body rates about x_B, y_B, z_B [N m s/rad].
         noise_angle_deg, noise_rate_dps: AHRS white noise sd; bias_dps: gyro bias (3,).
         rate_hz: log rate.
         esc: "open-loop" or "speed" (see the module docstring).
@@ -84,6 +86,7 @@ class Truth:
     bias_dps: tuple[float, float, float]
     rate_hz: float
     esc: str = "open-loop"
+    body_damping_nms: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def tensor(self) -> np.ndarray:
@@ -114,8 +117,8 @@ def _valid_inertia(ixx: float, iyy: float, izz: float, ixz: float) -> bool:
 def draw(seed: int) -> Truth:
     """A random rig over the spread of labs' builds: inertia +-25 % of a 1 kg quadrotor frame
     (Table 1 of the paper) with a product Ixz, thrust exponent 1.8-3, rotors +-10 % apart, a CG
-    3-vector of millimetres (mostly above the pivot), Coulomb and viscous friction, a 0-60 ms
-    lag, AHRS noise and gyro bias, logs at 50 or 100 Hz."""
+    3-vector of millimetres (mostly above the pivot, up to 2.5 cm), Coulomb and viscous friction,
+    body-axis damping, a 0-100 ms lag (slow ESCs), AHRS noise and gyro bias, logs at 50 or 100 Hz."""
     rng = np.random.default_rng(np.random.SeedSequence([20261223, seed]))
     while True:
         ixx, iyy, izz = (v * rng.uniform(0.75, 1.25) for v in (0.02839, 0.03066, 0.0439))
@@ -127,12 +130,13 @@ def draw(seed: int) -> Truth:
         arm_m=rng.uniform(0.17, 0.25), thrust_b=3.13e-5 * rng.uniform(0.3, 1.3), exponent=rng.uniform(1.8, 3.0),
         efficiency=tuple(float(v) for v in rng.uniform(0.9, 1.1, 4)), drag_d=3.2e-6 * rng.uniform(0.5, 1.6),
         mass_kg=rng.uniform(0.9, 1.4),
-        cg_m=(rng.uniform(-0.006, 0.006), rng.uniform(-0.006, 0.006), rng.uniform(-0.015, 0.004)),
+        cg_m=(rng.uniform(-0.006, 0.006), rng.uniform(-0.006, 0.006), rng.uniform(-0.025, 0.004)),
         coulomb_nm=tuple(float(v) for v in rng.uniform(0.0, 0.015, 3)),
         viscous_nms=tuple(float(v) for v in rng.uniform(0.0, 0.06, 3)),
-        tau_s=rng.uniform(0.0, 0.06), noise_angle_deg=0.05, noise_rate_dps=0.3,
+        tau_s=rng.uniform(0.0, 0.1), noise_angle_deg=0.05, noise_rate_dps=0.3,
         bias_dps=tuple(float(v) for v in rng.choice([-1, 1], 3) * rng.uniform(0.05, 0.2, 3)),
-        rate_hz=float(rng.choice([50.0, 100.0])), esc=str(rng.choice(["open-loop", "speed"])))
+        rate_hz=float(rng.choice([50.0, 100.0])), esc=str(rng.choice(["open-loop", "speed"])),
+        body_damping_nms=tuple(float(v) for v in rng.uniform(0.0, 0.03, 3)))
 
 
 def _e_matrix(phi: float, theta: float) -> np.ndarray:
@@ -142,7 +146,7 @@ def _e_matrix(phi: float, theta: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _rhs(x, w_cmd, free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_half, speed_esc):
+def _rhs(x, w_cmd, free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_half, speed_esc, body_c):
     """The ODE of `Plant` on x = (q, q', Omega) (see the module docstring)."""
     q0, q1 = x[0], x[1]
     dq = x[3:6]
@@ -170,7 +174,7 @@ def _rhs(x, w_cmd, free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_hal
         tau_b[1] += pos[i, 0] * thrust[i]
         tau_b[2] += -SPIN[i] * drag[i]
     g_b = G * np.array([-st, sp * ct, cp * ct])
-    tau_b += np.cross(mcg, g_b)
+    tau_b += np.cross(mcg, g_b) - body_c * w
     h = np.array([0.0, 0.0, ir * (SPIN @ om)])
     dh = np.array([0.0, 0.0, ir * (SPIN @ dom)])
     rhs_b = tau_b - J @ (Ed @ dq) - np.cross(w, J @ w + h) - dh
@@ -189,9 +193,10 @@ def _rhs(x, w_cmd, free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_hal
 
 
 @numba.njit(cache=True)
-def _advance(x, w_cmd, steps, dt, free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_half, speed_esc):
+def _advance(x, w_cmd, steps, dt, free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_half, speed_esc,
+             body_c):
     """`steps` RK4 steps of dt [s] at a constant command."""
-    a = (free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_half, speed_esc)
+    a = (free, J, pos, mcg, b, d, ir, tau, coul, visc, sqrt_eff, n_half, speed_esc, body_c)
     for _ in range(steps):
         k1 = _rhs(x, w_cmd, *a)
         k2 = _rhs(x + 0.5 * dt * k1, w_cmd, *a)
@@ -216,7 +221,7 @@ class Plant:
         self.args = (self.free, truth.tensor, pos, truth.mass_kg * np.asarray(truth.cg_m), truth.thrust_b,
                      truth.drag_d, truth.rotor_inertia, truth.tau_s, np.asarray(truth.coulomb_nm, float),
                      np.asarray(truth.viscous_nms, float), np.sqrt(np.asarray(truth.efficiency, float)),
-                     truth.exponent / 2.0, truth.esc == "speed")
+                     truth.exponent / 2.0, truth.esc == "speed", np.asarray(truth.body_damping_nms, float))
 
     def rhs(self, x: np.ndarray, w_cmd: np.ndarray) -> np.ndarray:
         return _rhs(np.asarray(x, float), np.asarray(w_cmd, float), *self.args)
@@ -401,4 +406,5 @@ def twin_terms(truth: Truth, pitch_inertia: float, arm_m: float, frame_mass_kg: 
     out.update({f"cg_{a}": s * truth.mass_kg * c / frame_mass_kg for a, c in zip("xyz", truth.cg_m)})
     out.update({f"friction_{a}": s * v for a, v in zip(AXES, truth.coulomb_nm)})
     out.update({f"damping_{a}": s * v for a, v in zip(AXES, truth.viscous_nms)})
+    out.update({f"body_damping_{a}": s * v for a, v in zip("xyz", truth.body_damping_nms)})
     return out

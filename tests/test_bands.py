@@ -94,14 +94,35 @@ def test_the_calibration_factor_is_the_spread_ratio_of_a_log_wider_than_its_ense
 
 def test_the_draws_spread_scales_with_the_band_factor():
     """The draws' departures from the mode in the fitted coordinates scale with `band_scale`
-    (one seed, so the same standard normals)."""
+    (one seed, so the same standard normals), on the terms the bounds do not clip."""
     prior = fit.handbook_prior()
     post = _posterior(1e-8)
     z0 = T.to_z(T.to_vector(prior.base))
     one = np.array([T.to_z(T.to_vector(d)) for d in bands.draws(prior.base, post, prior, n=4, seed=1)]) - z0
     three = np.array([T.to_z(T.to_vector(d)) for d in bands.draws(
         prior.base, dataclasses.replace(post, band_scale=3.0), prior, n=4, seed=1)]) - z0
-    free = np.abs(one).max(axis=0) > 0
+    sd = np.sqrt(np.diag(post.covariance))
+    low, high = T.bounds_z()
+    free = (z0 - low > 20 * sd) & (high - z0 > 20 * sd)  # never clipped by the bounds at 3x
+    assert free.sum() >= 15
     np.testing.assert_allclose(three[:, free], 3.0 * one[:, free], rtol=1e-6, atol=1e-12)
     with pytest.raises(InputError, match="band_scale"):
         bands.Posterior(T.NAMES, post.covariance, band_scale=0.5)
+
+
+def test_a_posterior_recorded_before_the_body_dampers_reads_with_them_held(tmp_path):
+    """A rig file whose posterior lists the terms of its day (no body dampers) reads on today's
+    terms: the recorded block unchanged, the missing terms with no variance (draws hold them)."""
+    old = [n for n in T.NAMES if not n.startswith("body_damping_")]
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(len(old), len(old)))
+    cov = 1e-4 * a @ a.T
+    f = tmp_path / "rig.toml"
+    from quad3dof.core import tomlfile
+
+    f.write_text(tomlfile.dumps({"identification": {"posterior": {"terms": old, "covariance": cov.tolist()}}}))
+    post = rigfile.read_posterior(f)
+    idx = [T.INDEX[n] for n in old]
+    np.testing.assert_array_equal(post.covariance[np.ix_(idx, idx)], cov)
+    body = [T.INDEX[f"body_damping_{a}"] for a in "xyz"]
+    assert not post.covariance[body].any() and not post.covariance[:, body].any()

@@ -65,11 +65,12 @@ def test_the_synthetic_rig_and_the_twin_are_two_simulators_that_agree(free):
 
 
 def test_the_regression_equation_holds_at_the_truth_and_finds_the_nonlinear_terms(tmp_path):
-    """On a noise-free synthetic rig (an open-loop ESC: drag with the thrust's exponent) the
+    """On a noise-free synthetic rig (an open-loop ESC: drag with the thrust's exponent; no body
+    damping, which the regression leaves to the output-error fit) the
     equation-error residual at the true terms is a few percent of the generalized force, and the
     regression (from the generic prior) puts the thrust exponent within 0.1 and the lag within 10
     ms of the truth, every rotor's thrust within 15 %."""
-    truth = dataclasses.replace(synthrig.draw(5), **NOISE_FREE)
+    truth = dataclasses.replace(synthrig.draw(5), body_damping_nms=(0.0, 0.0, 0.0), **NOISE_FREE)
     synthrig.write(tmp_path, truth, synthrig.runs(truth, 5, plan=synthrig.TRAIN))
     train = workflow.split(workflow.read_logs([], str(tmp_path / "train.toml")), None)[0]
     prior = T.Prior.handbook(_base())
@@ -199,7 +200,7 @@ def test_a_scale_move_leaves_its_axis_alone_and_the_refinement_crosses_the_valle
     """terms.scale_move changes every term that sets an axis's acceleration per torque by one
     factor: a run with only that axis free replays the same (roll exactly; yaw within 3 % of its
     travel over 2 s: the rotors' spin-up reaction and the rings' yaw inertia are not scaled), while a
-    3-DoF run moves by degrees (the couplings pin the scale
+    3-DoF run moves by tenths of a degree or more (the couplings pin the scale
     weakly, which is why the valley is long and why the refinement is continued across it)."""
     truth = synthrig.draw(4)
     rig_runs = synthrig.runs(truth, 4, plan=((axis, (axis,)), ("all_a", synthrig.AXES)))
@@ -215,7 +216,7 @@ def test_a_scale_move_leaves_its_axis_alone_and_the_refinement_crosses_the_valle
     j = synthrig.AXES.index(axis)
     travel = np.ptp(a[single][:, j])
     assert np.abs(a[single] - b[single]).max() < 0.03 * travel
-    assert np.degrees(np.abs(a[both] - b[both])).max() > 2.0
+    assert np.degrees(np.abs(a[both] - b[both])).max() > 0.3
 
 
 @needs_shared

@@ -61,4 +61,5 @@ def test_each_experiment_rule_and_the_generic_one():
     assert "wide range" in idf.experiment(["drag_exponent", "yaw_drag_arm_ccw"])
     assert "100 Hz" in idf.experiment(["motor_tau", "inertia_xx"])
     assert "free roll alone" in idf.experiment(["cg_z", "pitch_ring_cg_z"])
+    assert "tilted" in idf.experiment(["body_damping_x", "damping_roll"])
     assert idf.experiment(["inertia_xx", "cg_z"]) == "free roll and pitch one axis at a time, with rotor steps of two sizes"

@@ -173,3 +173,41 @@ def test_the_thrust_curve_is_table_1s_b_omega_squared():
     w = np.array([150.0, 250.0, 400.0, 600.0])
     np.testing.assert_allclose(r.rotors.thrust_n(w), B * w**2, rtol=1e-3)
     np.testing.assert_allclose(np.abs(r.rotors.drag_arm_m), D / B, rtol=1e-6)
+
+
+def test_the_body_dampers_torque_is_minus_c_times_the_body_rate_about_each_body_axis():
+    """The MJCF's body dampers (site actuators with an affine velocity bias): their generalized force
+    on the gimbal is E^T (-C w), the body torque -C w mapped by eq. (9)'s E (w = E q', so a body
+    torque does work E^T tau on the hinges), at random tilted states; with C = 0 (the MJCF's
+    default) they exert nothing."""
+    import dataclasses
+
+    from quad3dof.twin import kinematics, model
+    from quad3dof.twin.calibration import RigParameters
+
+    base = RigParameters.of_spec(model.build_spec("handbook")[0])
+    assert base.body_damping_nms == (0.0, 0.0, 0.0)
+    c = np.array([0.11, 0.23, 0.37])
+    p = dataclasses.replace(base, body_damping_nms=tuple(c))
+    m = model.build_spec("handbook", parameters=p)[0].compile()
+    r = model.rig_from_model(m, "damped", ("roll", "pitch", "yaw"))
+    np.testing.assert_allclose(model.body_damping_nms(m), c)
+    data = mujoco.MjData(m)
+    rng = np.random.default_rng(5)
+    body_act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"body_damping_{a}") for a in "xyz"]
+    for _ in range(20):
+        euler = rng.uniform([-0.6, -0.9, -3], [0.7, 0.7, 3])
+        pqr = rng.uniform(-2, 2, 3)
+        state.set_attitude(r, data, euler, pqr)
+        mujoco.mj_forward(m, data)
+        e = np.column_stack([kinematics.body_rates(euler[0], euler[1], *v) for v in np.eye(3)])
+        qfrc = np.array([sum(data.actuator_force[a] * _moment(m, data, a)[r.dof_adr[j]] for a in body_act)
+                         for j in range(3)])
+        np.testing.assert_allclose(qfrc, e.T @ (-c * pqr), rtol=1e-9, atol=1e-12)
+
+
+def _moment(m, data, actuator: int) -> np.ndarray:
+    """An actuator's moment arm over the dofs (nv,) (MuJoCo's sparse actuator_moment)."""
+    dense = np.zeros((m.nu, m.nv))
+    mujoco.mju_sparse2dense(dense, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind)
+    return dense[actuator]

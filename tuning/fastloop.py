@@ -14,7 +14,8 @@ corrected Gamma model instead of MuJoCo.  The plant, all read from the variant's
 - gravity from the frame's CG 3-vector and the pitch ring's own CG (`gravity_torque`);
 - each gimbal joint's Coulomb friction (saturated linear near zero rate) and viscous damping,
   on the joint's own rate (the Euler rate, as MuJoCo's frictionloss and damping), applied as
-  the body torque with those generalized forces;
+  the body torque with those generalized forces; the body dampers' -c (p, q, r) (the MJCF's
+  `body_damping_*` actuators);
 
 and the loop: the mixer of eq. (5-8) with the ESC clip, the zero-order hold at the controller
 rate, the same AHRS noise (same seed) and the same rotor-speed disturbances, locked axes held
@@ -36,7 +37,7 @@ import math
 import numba
 import numpy as np
 
-from quad3dof.twin import linear
+from quad3dof.twin import linear, model
 from quad3dof.core.errors import InputError
 from quad3dof.twin.loop import PITCH_LIMIT_DEG, RunPlan, steps_per_tick
 from quad3dof.twin.metrics import SATURATION_FULL_RPM
@@ -66,7 +67,7 @@ class FastPlant:
     gamma: np.ndarray  # (11,)
     gravity: np.ndarray  # (5,) the frame's m g c (3), the pitch ring's m g (c_x, c_z) (2) [N m]
     friction: np.ndarray  # (3,) Coulomb [N m]
-    damping: np.ndarray  # (3,) viscous, on the joint (Euler) rates [N m s/rad]; 0 on a locked axis
+    damping: np.ndarray  # (6,) viscous on the joint (Euler) rates (3; 0 locked), on the body rates (3) [N m s/rad]
     rotor: np.ndarray  # d_cg, I_r, tau, lo_rpm, hi_rpm, hover_rpm, W0 [rad/s], n, n_d
     thrust: np.ndarray  # (4,) each rotor's thrust at W0 [N]
     drag: np.ndarray  # (4,) each rotor's yaw drag torque at W0, signed by its spin [N m]
@@ -98,7 +99,8 @@ class FastPlant:
         t = np.arange(n) / plan.rate_hz
         mask = np.array([1.0 if a in free else 0.0 for a in AXES])
         fr = np.array([rig.model.dof_frictionloss[a] if a >= 0 else 0.0 for a in rig.dof_adr]) * mask
-        damping = np.array([rig.model.dof_damping[a] if a >= 0 else 0.0 for a in rig.dof_adr]) * mask
+        damping = np.concatenate([np.array([rig.model.dof_damping[a] if a >= 0 else 0.0 for a in rig.dof_adr]) * mask,
+                                  model.body_damping_nms(rig.model)])
         return cls(gamma=np.array([getattr(g, k) for k in GAMMA_NAMES]),
                    gravity=np.array([*gm.frame_nm, *gm.pitch_ring_nm]), friction=fr, damping=damping,
                    rotor=np.array([r.d_cg, r.inertia, r.tau_s, r.omega_min_rpm, r.omega_max_rpm, r.omega_mean_rpm,
@@ -142,7 +144,7 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag, mixer, x0, ref,
          period, gains, to_torque, penalty, free, limits, rec):
     g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11 = gamma
     fr0, fr1, fr2 = free
-    c0, c1, c2 = damping
+    c0, c1, c2, b0, b1, b2 = damping
     f0, f1, f2 = friction
     full_rpm, pitch_limit = limits
     cmd = np.empty(4)
@@ -239,9 +241,9 @@ def _run(gamma, gravity, friction, damping, rotor, thrust, drag, mixer, x0, ref,
             q_th = -(c1 * d_th + f1 * _clip1(d_th / FRICTION_SMOOTH))
             q_psi = -(c2 * d_psi + f2 * _clip1(d_psi / FRICTION_SMOOTH))
             w = tt * q_phi + ict * q_psi
-            L = dcg * (t2 - t4) + gl + q_phi
-            M = dcg * (t1 - t3) + gm + cp * q_th + sp * w
-            N = n_drag + gn + ir * o_r_dot + cp * w - sp * q_th
+            L = dcg * (t2 - t4) + gl + q_phi - b0 * p  # the body dampers on the body rates
+            M = dcg * (t1 - t3) + gm + cp * q_th + sp * w - b1 * q
+            N = n_drag + gn + ir * o_r_dot + cp * w - sp * q_th - b2 * r
             pd = g1 * p * q - g2 * q * r + g3 * L + g4 * N + g5 * q * o_r
             qd = g6 * p * r - g7 * (p * p - r * r) + g8 * M - g9 * p * o_r
             rd = g10 * p * q - g1 * q * r + g4 * L + g11 * N

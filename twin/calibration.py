@@ -96,6 +96,9 @@ class RigParameters:
         damping_nms: viscous friction (roll, pitch, yaw) [N m s/rad].
         motor_tau_s: first-order lag of the rotor speed [s] (0: none).
         stops_deg: (low, high) stop of roll and of pitch [deg].
+        body_damping_nms: damping of the body rates about x_B, y_B, z_B [N m s/rad] (the MJCF's
+            body dampers: the rotors' and airframe's aerodynamic damping, about the body axes
+            rather than the hinges).
     """
 
     inertia_kgm2: tuple[float, float, float, float]
@@ -110,6 +113,7 @@ class RigParameters:
     damping_nms: tuple[float, float, float]
     motor_tau_s: float
     stops_deg: tuple[tuple[float, float], tuple[float, float]]
+    body_damping_nms: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inertia_kgm2", _finite("inertia_kgm2", self.inertia_kgm2, 4, -10.0, 10.0))
@@ -134,6 +138,7 @@ class RigParameters:
             raise InputError("pitch_ring_cg_z_m", "a height within +-1 m", self.pitch_ring_cg_z_m)
         object.__setattr__(self, "friction_nm", _finite("friction_nm", self.friction_nm, 3, 0.0))
         object.__setattr__(self, "damping_nms", _finite("damping_nms", self.damping_nms, 3, 0.0))
+        object.__setattr__(self, "body_damping_nms", _finite("body_damping_nms", self.body_damping_nms, 3, 0.0))
         if not (math.isfinite(self.motor_tau_s) and 0 <= self.motor_tau_s <= 5.0):
             raise InputError("motor_tau_s", "a time constant in [0, 5] s", self.motor_tau_s)
         stops = tuple(_finite(f"stops_deg[{i}]", s, 2, -90.0, 90.0) for i, s in enumerate(self.stops_deg))
@@ -156,6 +161,7 @@ class RigParameters:
         def stop(j) -> tuple[float, float]:
             return math.degrees(float(j.range[0])), math.degrees(float(j.range[1]))
 
+        body = [-float(spec.actuator(f"body_damping_{a}").biasprm[2]) for a in "xyz"]
         c = np.array([cx, cy, cz])
         full = np.asarray(quad.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz about the CG
         tensor = np.array([[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]])
@@ -169,7 +175,8 @@ class RigParameters:
                    pitch_ring_cg_z_m=float(spec.body("pitch_ring").ipos[2]),
                    friction_nm=(float(roll.frictionloss), float(pitch.frictionloss), float(yaw.frictionloss)),
                    damping_nms=(float(roll.damping[0]), float(pitch.damping[0]), float(yaw.damping[0])),
-                   motor_tau_s=float(spec.numeric("motor_tau_s").data[0]), stops_deg=(stop(roll), stop(pitch)))
+                   motor_tau_s=float(spec.numeric("motor_tau_s").data[0]), stops_deg=(stop(roll), stop(pitch)),
+                   body_damping_nms=(body[0], body[1], body[2]))
 
     def apply_check(self) -> None:
         """Raise InputError when `apply` would (the frame left with no physical inertia about its
@@ -217,6 +224,8 @@ class RigParameters:
                 continue
             j.frictionloss = self.friction_nm[i]
             j.damping = [self.damping_nms[i], 0.0, 0.0]
+        for a, c in zip("xyz", self.body_damping_nms):
+            spec.actuator(f"body_damping_{a}").biasprm[2] = -c
         for a, (lo, hi) in zip(("roll", "pitch"), self.stops_deg):
             if spec.joint(a) is not None:
                 spec.joint(a).range = [math.radians(lo), math.radians(hi)]
@@ -293,6 +302,8 @@ class Calibration:
 RIG_KEYS = {"inertia_kgm2", "rotor_inertia_kgm2", "thrust_gain", "thrust_exponent", "yaw_drag_arm_m",
             "drag_exponent", "cg_m", "pitch_ring_cg_z_m", "friction_nm",
             "damping_nms", "motor_tau_s", "stops_deg"}
+#: the [rig] keys a file may leave out (a file written before the term: its default, none)
+OPTIONAL_RIG_KEYS = {"body_damping_nms"}
 
 
 def load(path) -> Calibration:
@@ -302,7 +313,7 @@ def load(path) -> Calibration:
     rig = doc.get("rig")
     if not isinstance(rig, dict):
         raise InputError(f"{path}: rig", "a [rig] table (quad3dof identify --out FILE)", "missing")
-    unknown = sorted(set(rig) - RIG_KEYS - {"timestep_s"})
+    unknown = sorted(set(rig) - RIG_KEYS - OPTIONAL_RIG_KEYS - {"timestep_s"})
     if unknown:
         raise UnknownKey(f"{path}: rig.{unknown[0]}", unknown[0], RIG_KEYS, "a rig parameter")
     missing = sorted(RIG_KEYS - set(rig))
@@ -312,7 +323,7 @@ def load(path) -> Calibration:
     if isinstance(step, bool) or not isinstance(step, (int, float)) or not 0 < step <= 0.01:
         raise InputError(f"{path}: rig.timestep_s", "a physics step in (0, 0.01] s", step)
     try:
-        params = RigParameters(**{k: rig[k] for k in RIG_KEYS})
+        params = RigParameters(**{k: rig[k] for k in RIG_KEYS | (OPTIONAL_RIG_KEYS & set(rig))})
     except (InputError, TypeError) as exc:
         where = exc.where if isinstance(exc, InputError) else "rig"
         raise InputError(f"{path}: rig.{where}", exc.expected if isinstance(exc, InputError) else "valid values",

@@ -20,7 +20,7 @@ import numpy as np
 from quad3dof.twin.gamma import Gamma
 from quad3dof.twin.loop import RunPlan, initial_data
 from quad3dof.twin.mixer import Mixer
-from quad3dof.twin.model import Rig
+from quad3dof.twin.model import Rig, body_damping_nms
 from quad3dof.twin.units import RPM_PER_RAD_S
 
 STATE_NAMES = ("p", "phi", "q", "theta", "r", "psi")
@@ -36,7 +36,8 @@ class HoverPhysics:
         inertia: (3, 3) effective inertia tensor about the pivot in body axes, rings
             included (their share at zero attitude) [kg m^2].  Locked axes: NaN rows.
         mgh_nm: pendulum moments (roll, pitch) of the moving mass above the pivot [N m].
-        damping: viscous joint damping (roll, pitch, yaw) [N m s/rad].
+        damping: viscous damping about each axis (roll, pitch, yaw): the joint's and the body
+            damper's about it (the same axis at zero attitude) [N m s/rad].
         rotor_inertia: I_rotor [kg m^2].
     """
 
@@ -64,7 +65,10 @@ def hover_physics(rig: Rig) -> HoverPhysics:
     for body in ("quad", "pitch_ring"):  # what the roll and the pitch joint carry
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
         mgh.append(float(model.body_subtreemass[bid] * g * (data.subtree_com[bid][2] - pivot[2])))
-    roll_d, pitch_d, yaw_d = (float(model.dof_damping[a]) if a >= 0 else 0.0 for a in rig.dof_adr)
+    # at zero attitude the body axes are the hinges': the body dampers add to the joints' damping
+    body_c = body_damping_nms(model)
+    roll_d, pitch_d, yaw_d = (float(model.dof_damping[a]) + float(body_c[i]) if a >= 0 else 0.0
+                              for i, a in enumerate(rig.dof_adr))
     return HoverPhysics(inertia=inertia, mgh_nm=(mgh[0], mgh[1]), damping=(roll_d, pitch_d, yaw_d),
                         rotor_inertia=rig.rotors.inertia)
 

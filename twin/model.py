@@ -178,6 +178,8 @@ def _ideal(spec: mujoco.MjSpec) -> None:
         joint.frictionloss = 0.0
         joint.damping = [0.0, 0.0, 0.0]
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for a in "xyz":
+        spec.actuator(f"body_damping_{a}").biasprm[2] = 0.0
     set_motor_tau(spec, 0.0)
 
 
@@ -471,3 +473,10 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
                rotor_dof_adr=per_rotor(rotor_dof), thrust_act=per_rotor(thrust_act), drag_act=per_rotor(drag_act),
                spin_act=per_rotor(spin_act),
                quad_body=quad, rotors=rotors, limits_rad=tuple(limits))
+
+
+def body_damping_nms(m: mujoco.MjModel) -> np.ndarray:
+    """The body dampers' coefficients about x_B, y_B, z_B (3,) [N m s/rad] (the MJCF's
+    `body_damping_*` actuators: torque -c w_axis from their affine velocity bias)."""
+    return np.array([-float(m.actuator_biasprm[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                                                                 f"body_damping_{a}"), 2]) for a in "xyz"])
