@@ -198,6 +198,9 @@ def _add_identify(sub) -> None:
     cp.add_argument("--impl", choices=("python", "sil", "pil"), default="python",
                     help="the closed-loop logs' chain: the Python rig chain, or that chain exported as C compiled for "
                          "this machine (sil) or for the ATmega2560 on simavr at 16 MHz (pil)")
+    cp.add_argument("--closed-loop-bands", action="store_true",
+                    help="also give each closed-loop re-run a 90 %% band: the rig file's posterior's 32 twins, each "
+                         "re-run through the Python rig chain (32x the closed-loop time)")
     cp.set_defaults(command_module="identify", command="compare", fields={})
     cv = sub.add_parser("convert", help="write a described .mat log in the CSV rig-log schema")
     cv.add_argument("log", nargs="?", type=existing_file("LOG", "a .mat log"), help="the .mat file")

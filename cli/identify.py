@@ -83,7 +83,7 @@ def compare(args) -> int:
     logs = _logs(args)
     hook = _impl_factory(args.impl)
     try:
-        cmp = workflow.compare(logs, args.params, hook)
+        cmp = workflow.compare(logs, args.params, hook, closed_loop_bands=args.closed_loop_bands)
         figures = hook.figures() if hook is not None else {}
     finally:
         if hook is not None:
@@ -99,7 +99,8 @@ def compare(args) -> int:
     if args.out:
         out = Path(args.out)
         shown = traces.traces(ol.windows if ol is not None else (), ol.predictions if ol is not None else (),
-                              ol.scores if ol is not None else (), cmp.runs, cmp.closed_loop)
+                              ol.scores if ol is not None else (), cmp.runs, cmp.closed_loop,
+                              ol.bands if ol is not None else (), cmp.closed_loop_bands)
         # the folder is this compare's: an earlier one's pages and recording are not left beside it
         stale = sorted((out / "png").glob("*.png")) if (out / "png").is_dir() else []
         stale += [out / "compare.rrd"] if args.no_record and (out / "compare.rrd").exists() else []
@@ -150,9 +151,12 @@ def _print_compare(cmp, args, hook, figures: dict, over: list) -> None:
             print("  no prediction bands: the rig file has no posterior ([identification.posterior])")
     refused = dict(hook.refused) if hook is not None else {}
     chain = "" if hook is None else f" through its exported chain ({args.impl})"
+    cover = _closed_loop_cover(cmp)
     for c in cmp.closed_loop:
+        band = "" if c.score.path not in cover else "; in its 90 % band: " + ", ".join(
+            f"{a} {v:.0%}" for a, v in cover[c.score.path].items())
         print(f"  closed loop on the twin of {cmp.rig}{chain}, from motors-on: {c.score.path} ({c.status}): "
-              f"{_row(c.score)}")
+              f"{_row(c.score)}{band}")
         for axis, pair in c.response.items():
             print(f"    {axis}, log / twin: {_response_text(pair['log'], pair['twin'])}")
         fig = figures.get(c.score.path)
@@ -209,9 +213,16 @@ def _summary(cmp: workflow.Comparison) -> dict:
                 "band": _band_summary(ol),
                 "skipped": [outputs.json_ready(x) for x in ol.skipped],
                 "moving_axes": outputs.json_ready(scores.moving_score(ol.scores))},
-            "closed_loop": [outputs.json_ready(c) for c in cmp.closed_loop],
+            "closed_loop": [outputs.json_ready(c) | ({"band_coverage_90": _closed_loop_cover(cmp)[c.score.path]}
+                                                     if c.score.path in _closed_loop_cover(cmp) else {})
+                            for c in cmp.closed_loop],
             "closed_loop_skipped": [outputs.json_ready(x) for x in cmp.closed_loop_skipped],
             "closed_loop_scored_from": "motors-on (identification/compare.py)"}
+
+
+def _closed_loop_cover(cmp: workflow.Comparison) -> dict[str, dict[str, float]]:
+    """Each closed-loop re-run's band coverage per free axis, by log path (empty without bands)."""
+    return {r.log.source: c for r, c in zip(cmp.runs, cmp.closed_loop_band_coverage_90)}
 
 
 def _band_summary(ol) -> dict | None:

@@ -17,7 +17,7 @@ import zlib
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from quad3dof.cli.traces import AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_RGB, CompareTrace
+from quad3dof.cli.traces import AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_RGB, CompareTrace, band_rgb
 from quad3dof.twin.model import AXES
 from quad3dof.twin.units import DEG_PER_RAD
 
@@ -103,6 +103,20 @@ class _Page:
                 pts = np.concatenate([pts, pts])
             self.draw.line(pts.ravel().tolist(), fill=fill, width=w)
 
+    def fill_between(self, xs: np.ndarray, lo: np.ndarray, hi: np.ndarray, fill) -> None:
+        """The area between two curves in page coordinates (x increasing), broken where either is not
+        finite."""
+        ok = np.isfinite(xs) & np.isfinite(lo) & np.isfinite(hi)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a < 2:
+                continue
+            x = xs[a:b] * SUPERSAMPLE
+            upper = np.stack([x, hi[a:b] * SUPERSAMPLE], 1)
+            lower = np.stack([x[::-1], lo[a:b][::-1] * SUPERSAMPLE], 1)
+            pts = np.concatenate([upper, lower])
+            self.draw.polygon(pts.ravel().tolist(), fill=fill)
+
     def rect(self, box: tuple[float, float, float, float], outline, width: float = 1.0, fill=None) -> None:
         self.draw.rectangle(tuple(v * SUPERSAMPLE for v in box), outline=outline, width=round(width * SUPERSAMPLE),
                             fill=fill)
@@ -149,8 +163,10 @@ def png_bytes(rgb: np.ndarray, level: int = 3) -> bytes:
 
 def _panel(page: _Page, top: float, caption: str, legend: list[tuple[tuple[int, int, int], str]],
            t_s: np.ndarray, series: list[tuple[np.ndarray, tuple[int, int, int], float]], min_span: float,
-           x_labels: bool, motors_on_s: float | None, empty: str = "", motors_label: bool = False) -> None:
-    """One panel: its caption and legend above, the frame, grid and tick labels, the series."""
+           x_labels: bool, motors_on_s: float | None, empty: str = "", motors_label: bool = False,
+           band: tuple[np.ndarray, np.ndarray, tuple[int, int, int]] | None = None) -> None:
+    """One panel: its caption and legend above, the frame, grid and tick labels, the series (and a
+    band (low, high, colour) shaded under them)."""
     w = PAGE_SIZE[0]
     x0, x1, y0, y1 = _LEFT, w - _RIGHT, top + _CAPTION, top + _CAPTION + _PANEL
     page.text((x0, top + _CAPTION - 6), caption, size=15, anchor="ld")
@@ -160,7 +176,8 @@ def _panel(page: _Page, top: float, caption: str, legend: list[tuple[tuple[int, 
         page.line(np.array([x - 22.0, x]), np.array([top + _CAPTION - 12.0] * 2), rgb, 3.0)
         x -= 36
     t_lo, t_hi = float(t_s[0]), float(t_s[-1]) if t_s[-1] > t_s[0] else float(t_s[0]) + 1.0
-    vals = np.concatenate([s[0][np.isfinite(s[0])] for s in series]) if series else np.zeros(0)
+    shown = [s[0] for s in series] + ([band[0], band[1]] if band is not None else [])
+    vals = np.concatenate([v[np.isfinite(v)] for v in shown]) if shown else np.zeros(0)
     lo, hi = (float(vals.min()), float(vals.max())) if len(vals) else (-1.0, 1.0)
     if hi - lo < min_span:
         mid = 0.5 * (hi + lo)
@@ -190,6 +207,8 @@ def _panel(page: _Page, top: float, caption: str, legend: list[tuple[tuple[int, 
             page.text((xx + 4, y1 - 3), "motors on", size=12, fill=_MUTED, anchor="ld")
     if empty:
         page.text((0.5 * (x0 + x1), 0.5 * (y0 + y1)), empty, size=15, fill=_MUTED, anchor="mm")
+    if band is not None:
+        page.fill_between(px(t_s), py(band[0]), py(band[1]), band[2])
     for values, rgb, width in series:
         page.line(px(t_s), py(values), rgb, width)
     page.rect((x0, y0, x1, y1), _FRAME)
@@ -211,8 +230,14 @@ def compare_png(tr: CompareTrace) -> bytes:
         if axis in tr.free:
             series = [(tr.log_rad[:, j] * DEG_PER_RAD, LOG_RGB, 3.0),
                       (tr.model_rad[:, j] * DEG_PER_RAD, AXIS_RGB[axis], 1.6)]
-            _panel(page, top, f"{axis} [deg]", [(LOG_RGB, "log"), (AXIS_RGB[axis], which)], tr.t_s, series,
-                   _MIN_SPAN_DEG, False, tr.motors_on_s, motors_label=axis == tr.free[0])
+            keys = [(LOG_RGB, "log"), (AXIS_RGB[axis], which)]
+            band = None
+            if tr.band_low_rad is not None and tr.band_high_rad is not None:
+                tint = band_rgb(AXIS_RGB[axis])
+                band = (tr.band_low_rad[:, j] * DEG_PER_RAD, tr.band_high_rad[:, j] * DEG_PER_RAD, tint)
+                keys.append((tint, "90 % band"))
+            _panel(page, top, f"{axis} [deg]", keys, tr.t_s, series,
+                   _MIN_SPAN_DEG, False, tr.motors_on_s, motors_label=axis == tr.free[0], band=band)
         else:
             _panel(page, top, f"{axis} [deg]", [], tr.t_s, [], _MIN_SPAN_DEG, False, None,
                    empty=f"{axis} is locked on this log")

@@ -27,6 +27,16 @@ LOG_RGB = (20, 20, 20)
 AXIS_RGB = {"roll": (214, 39, 40), "pitch": (44, 160, 44), "yaw": (31, 119, 180)}
 ROTOR_RGB = ((255, 127, 14), (148, 103, 189), (140, 86, 75), (23, 190, 207))
 LOG_ROTOR_RGB = ((40, 40, 40), (90, 90, 90), (130, 130, 130), (170, 170, 170))
+#: how far a prediction band's shade goes from its axis's colour towards white [-]
+BAND_TINT = 0.75
+
+
+def band_rgb(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    """An axis's colour moved BAND_TINT of the way to white: its band's shade under its lines."""
+    r, g, b = (round(c + BAND_TINT * (255 - c)) for c in rgb)
+    return (r, g, b)
+
+
 #: the colours' names, for titles that stand in for legends
 AXIS_COLOUR = {"roll": "red", "pitch": "green", "yaw": "blue"}
 ROTOR_COLOUR = ("orange", "purple", "brown", "cyan")
@@ -55,6 +65,8 @@ class CompareTrace:
         fit_percent: the score's NRMSE fit per free axis [%].
         rmse_deg: the score's RMSE per free axis [deg].
         status: "" (open loop), "completed" or "diverged: ..." (closed loop).
+        band_low_rad, band_high_rad: the model's 90 % prediction band (n, 3) [rad] (NaN where it has
+            none), or None (no posterior in the rig file, or not asked for).
     """
 
     name: str
@@ -73,6 +85,8 @@ class CompareTrace:
     fit_percent: dict[str, float]
     rmse_deg: dict[str, float]
     status: str = ""
+    band_low_rad: np.ndarray | None = None
+    band_high_rad: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t_s)
@@ -80,7 +94,8 @@ class CompareTrace:
             raise InputError(f"{self.source}: rows", "one or more rows to show", n)
         for field, value, cols in (("log_rad", self.log_rad, 3), ("model_rad", self.model_rad, 3),
                                    ("log_rotor_rpm", self.log_rotor_rpm, 4),
-                                   ("model_rotor_rpm", self.model_rotor_rpm, 4)):
+                                   ("model_rotor_rpm", self.model_rotor_rpm, 4),
+                                   ("band_low_rad", self.band_low_rad, 3), ("band_high_rad", self.band_high_rad, 3)):
             if value is not None and np.shape(value) != (n, cols):
                 raise InputError(f"{self.source}: {field}", f"shape ({n}, {cols})", np.shape(value))
         if self.kind not in ("open loop", "closed loop"):
@@ -129,8 +144,19 @@ def _locked_zero(attitude: np.ndarray, free: tuple[str, ...]) -> np.ndarray:
     return out
 
 
+def _band(bands: Sequence, k: int, n: int, free: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The k-th band's first n rows as a trace's band fields (locked axes NaN), or none."""
+    if k >= len(bands):
+        return {}
+    lo, hi = (np.array(b[:n, :3], dtype=float) for b in bands[k])
+    for j, axis in enumerate(AXES):
+        if axis not in free:
+            lo[:, j] = hi[:, j] = np.nan
+    return {"band_low_rad": lo, "band_high_rad": hi}
+
+
 def traces(windows: Sequence, preds: Sequence, open_scores: Sequence = (), runs: Sequence = (),
-           closed_scores: Sequence = ()) -> list[CompareTrace]:
+           closed_scores: Sequence = (), open_bands: Sequence = (), closed_bands: Sequence = ()) -> list[CompareTrace]:
     """Every compared log as a trace: the open-loop replays first, then the closed-loop re-runs.
 
     Args:
@@ -139,6 +165,8 @@ def traces(windows: Sequence, preds: Sequence, open_scores: Sequence = (), runs:
         open_scores: the replays' `LogScore`s, in the order of windows.
         runs: the closed-loop re-runs (`identification.compare.ClosedLoopRun`), from motors-on.
         closed_scores: their `ClosedLoopScore`s, in the order of runs.
+        open_bands, closed_bands: the 90 % bands (low, high), each (rows, 3) [rad], of the windows and of
+            the re-runs (from motors-on), in their order (empty: none).
     """
     rows = []
     for k, (w, pr) in enumerate(zip(windows, preds)):
@@ -151,7 +179,8 @@ def traces(windows: Sequence, preds: Sequence, open_scores: Sequence = (), runs:
                          log_rotor_rpm=None if lg.omega_rpm is None else lg.omega_rpm[a:b],
                          model_rotor_rpm=None,
                          motors_on_s=lg.motors_on_s - t[0] if lg.motors_on_s > t[0] else None,
-                         fit_percent=dict(sc.fit_percent) if sc else {}, rmse_deg=dict(sc.rmse_deg) if sc else {}))
+                         fit_percent=dict(sc.fit_percent) if sc else {}, rmse_deg=dict(sc.rmse_deg) if sc else {},
+                         **_band(open_bands, k, len(t), lg.free)))
     for k, run in enumerate(runs):
         lg, traj, a = run.log, run.trajectory, run.first_row
         n = min(len(traj.t_s), len(lg.t_s) - a)
@@ -165,6 +194,7 @@ def traces(windows: Sequence, preds: Sequence, open_scores: Sequence = (), runs:
                          log_rotor_rpm=None if lg.omega_rpm is None else lg.omega_rpm[a:a + n],
                          model_rotor_rpm=np.asarray(traj.omega_cmd_rpm[:n], dtype=float),
                          motors_on_s=0.0, fit_percent=dict(sc.score.fit_percent) if sc else {},
-                         rmse_deg=dict(sc.score.rmse_deg) if sc else {}, status=sc.status if sc else ""))
+                         rmse_deg=dict(sc.score.rmse_deg) if sc else {}, status=sc.status if sc else "",
+                         **_band(closed_bands, k, n, lg.free)))
     names = _unique([_stem(r["source"]) for r in rows])
     return [CompareTrace(name=nm, **r) for nm, r in zip(names, rows)]

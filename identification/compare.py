@@ -242,6 +242,34 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
     return scores, skipped, runs
 
 
+def closed_loop_bands(logs: Sequence[Log], twin: Calibration, posterior: bands_lib.Posterior,
+                      seed: int = bands_lib.SEED
+                      ) -> tuple[tuple[tuple[np.ndarray, np.ndarray], ...], tuple[dict[str, float], ...]]:
+    """Per re-run closed-loop log (in `closed_loop_runs`' order) the 90 % band (low, high), each (rows
+    from motors-on, 3) [rad], of an ensemble of twins drawn from the posterior about the rig file's
+    twin (`bands.draws`, seeded), each re-run through the rig chain from motors-on like the twin
+    itself (a draw that diverges is NaN from there); and per free axis the fraction of the log's
+    samples after motors-on inside it."""
+    ensemble = bands_lib.draws(twin.parameters, posterior, fit.handbook_prior(), seed=seed)
+    reruns = [closed_loop_runs(logs, dataclasses.replace(twin, parameters=p))[2] for p in ensemble]
+    out, bs = [], []
+    for i, first in enumerate(reruns[0]):
+        lg, k_on = first.log, first.first_row
+        n = len(lg.t_s) - k_on
+        stack = []
+        for runs in reruns:
+            q = np.full((n, 3), np.nan)
+            m = min(n, len(runs[i].trajectory.t_s))
+            q[:m] = runs[i].trajectory.state[:m, :3]
+            stack.append(q)
+        lo, hi = bands_lib.band(stack)
+        bs.append((lo, hi))
+        # row 0 is the logged state at motors-on, every re-run's: not a prediction
+        out.append({a: bands_lib.coverage(lg.attitude[k_on + 1:, j], lo[1:, j], hi[1:, j])
+                    for j, a in enumerate(AXES) if a in lg.free})
+    return tuple(bs), tuple(out)
+
+
 def _responses(t_s: np.ndarray, ref_rad: np.ndarray, log_rad: np.ndarray, twin_rad: np.ndarray,
                cols: list[int]) -> dict[str, dict[str, response.AxisResponse]]:
     """The closed-loop measures of the log's and the twin's free axes against the log's set-point,

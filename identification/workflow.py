@@ -8,6 +8,8 @@ import fnmatch
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from quad3dof.identification import compare as compare_lib
 from quad3dof.identification import fit, gamma, logs as logs_lib, manifest, rigfile, windows
 from quad3dof.identification.logs import Log
@@ -115,6 +117,10 @@ class Comparison:
         open_loop: the open-loop logs' replays (None: none given).
         closed_loop: the closed-loop re-runs' scores; closed_loop_skipped: the logs not re-run, and why.
         runs: the re-runs themselves (for a recording).
+        closed_loop_bands: per re-run, the 90 % band (low, high) of the posterior's ensemble from
+            motors-on (`compare.closed_loop_bands`; empty: not asked for, or the rig file has no
+            posterior); closed_loop_band_coverage_90: per re-run and free axis, the fraction of the
+            log's samples in it.
     """
 
     rig: str
@@ -122,12 +128,17 @@ class Comparison:
     closed_loop: tuple[compare_lib.ClosedLoopScore, ...]
     closed_loop_skipped: tuple[compare_lib.Skipped, ...]
     runs: tuple[compare_lib.ClosedLoopRun, ...]
+    closed_loop_bands: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    closed_loop_band_coverage_90: tuple[dict[str, float], ...] = ()
 
 
 def compare(logs: Sequence[Log], rig_path: str | Path | None = None,
-            commander_factory: compare_lib.CommanderFactory | None = None) -> Comparison:
+            commander_factory: compare_lib.CommanderFactory | None = None,
+            closed_loop_bands: bool = False) -> Comparison:
     """Replay open-loop logs and re-run closed-loop ones on the twin of a rig file (None: the shipped
-    identified rig, models/rig.toml); `commander_factory`: as `compare.closed_loop_runs`'.
+    identified rig, models/rig.toml); `commander_factory`: as `compare.closed_loop_runs`';
+    `closed_loop_bands`: also re-run each closed-loop log with every twin of the posterior's ensemble
+    (`compare.closed_loop_bands`: 32 re-runs more, with the Python rig chain).
 
     Raises:
         InputError: the rig file is not one (its field), a log has nothing to replay.
@@ -139,4 +150,7 @@ def compare(logs: Sequence[Log], rig_path: str | Path | None = None,
     ol = compare_lib.open_loop(opened, twin, rigfile.read_posterior(path)) if opened else None
     scores, skipped, runs = compare_lib.closed_loop_runs(closed, twin, commander_factory=commander_factory) \
         if closed else ([], [], [])
-    return Comparison(str(path), ol, tuple(scores), tuple(skipped), tuple(runs))
+    posterior = rigfile.read_posterior(path) if closed_loop_bands and runs else None
+    bs, cover = compare_lib.closed_loop_bands([r.log for r in runs], twin, posterior) if posterior is not None \
+        else ((), ())
+    return Comparison(str(path), ol, tuple(scores), tuple(skipped), tuple(runs), bs, cover)

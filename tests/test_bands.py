@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 
 from quad3dof.core.errors import InputError
 from quad3dof.identification import bands, fit, rigfile, terms as T
+
+from support import SHARED, needs_shared
 
 
 def _posterior(scale: float = 1e-4) -> bands.Posterior:
@@ -126,3 +129,32 @@ def test_a_posterior_recorded_before_the_body_dampers_reads_with_them_held(tmp_p
     np.testing.assert_array_equal(post.covariance[np.ix_(idx, idx)], cov)
     body = [T.INDEX[f"body_damping_{a}"] for a in "xyz"]
     assert not post.covariance[body].any() and not post.covariance[:, body].any()
+
+
+@needs_shared
+@pytest.mark.slow  # 33 closed-loop re-runs of a 30 s log (about 10 s)
+def test_a_closed_loop_rerun_gets_a_band_from_the_posteriors_twins(capsys, tmp_path):
+    """`compare --closed-loop-bands`: with the shipped rig and a posterior of a tenth of the prior's
+    sds, the re-run of pitch_LQR1 gets `band_coverage_90` on its free axis; a posterior of no spread
+    draws the twin itself 32 times, whose band is its own re-run and holds no logged sample (the
+    twin misses the log everywhere by more than round-off)."""
+    from quad3dof.cli import main
+    from quad3dof.core import tomlfile
+    from quad3dof.identification import compare, manifest
+    from quad3dof.twin import calibration, variants
+
+    doc = tomlfile.read(variants.IDENTIFIED_PATH, "rig file")
+    sd = 0.1 * np.array([t.prior_sd for t in T.TERMS])
+    doc["identification"]["posterior"] = {"terms": list(T.NAMES), "covariance": np.diag(sd ** 2).tolist()}
+    rig = tmp_path / "rig.toml"
+    rig.write_text(tomlfile.dumps(doc))
+    m = str(SHARED / "rig-data" / "manifest.toml")
+    assert main(["compare", "--manifest", m, "--kind", "closed-loop", "--match", "*pitch_LQR1*",
+                 "--closed-loop-bands", "--params", str(rig), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (entry,) = out["closed_loop"]
+    assert set(entry["band_coverage_90"]) == {"pitch"} and 0.0 < entry["band_coverage_90"]["pitch"] <= 1.0
+    logs = manifest.read_all(m, kind="closed-loop", pattern="*pitch_LQR1*")
+    none = bands.Posterior(T.NAMES, np.zeros((len(T.NAMES),) * 2))
+    (cover,) = compare.closed_loop_bands(logs, calibration.load(variants.IDENTIFIED_PATH), none)
+    assert cover == {"pitch": 0.0}

@@ -13,7 +13,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
-from quad3dof.cli.traces import AXIS_COLOUR, AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_COLOUR, ROTOR_RGB
+from quad3dof.cli.traces import (AXIS_COLOUR, AXIS_RGB, LOG_ROTOR_RGB, LOG_RGB, ROTOR_COLOUR, ROTOR_RGB,
+                                 band_rgb)
 from quad3dof.core.outputs import atomic_path
 from quad3dof.twin import meshes, poses
 from quad3dof.twin.model import AXES, build as build_rig
@@ -109,10 +110,18 @@ def _compare_log(rec: rr.RecordingStream, m: mujoco.MjModel, stem: str, tr,
         scalars(rec, log_path, times, tr.log_rad[:, j] * DEG_PER_RAD)
         scalars(rec, model_path, times, tr.model_rad[:, j] * DEG_PER_RAD)
         scalars(rec, f"{root}/error/{axis}_deg", times, tr.error_rad[:, j] * DEG_PER_RAD)
+        contents = [log_path, model_path]
+        if tr.band_low_rad is not None and tr.band_high_rad is not None:  # the 90 % band's edges, faint
+            for edge, values in (("low", tr.band_low_rad), ("high", tr.band_high_rad)):
+                path_ = f"{root}/angles/{axis}_band_{edge}_deg"
+                series_style(rec, path_, band_rgb(AXIS_RGB[axis]), 1.0, f"{axis} 90 % band, {edge}")
+                scalars(rec, path_, times, values[:, j] * DEG_PER_RAD)
+                contents.append(path_)
         score = (f": fit {tr.fit_percent[axis]:.1f} %, RMSE {tr.rmse_deg[axis]:.2f} deg"
                  if axis in tr.fit_percent and axis in tr.rmse_deg else "")
-        plots.append(rrb.TimeSeriesView(origin=f"{root}/angles", contents=[log_path, model_path],
-                                        name=f"{axis} [deg]: log (black), {which} (colour){score}",
+        band = ", 90 % band (faint)" if len(contents) > 2 else ""
+        plots.append(rrb.TimeSeriesView(origin=f"{root}/angles", contents=contents,
+                                        name=f"{axis} [deg]: log (black), {which} (colour){band}{score}",
                                         axis_x=time_axis(tr.t_s), plot_legend=rrb.PlotLegend(visible=False)))
     for i in range(4):
         if tr.model_rotor_rpm is None:  # open loop: the log's commands drive the model too
