@@ -152,6 +152,8 @@ def _print_compare(cmp, args, hook, figures: dict, over: list) -> None:
     refused = dict(hook.refused) if hook is not None else {}
     chain = "" if hook is None else f" through its exported chain ({args.impl})"
     cover = _closed_loop_cover(cmp)
+    if args.closed_loop_bands and cmp.closed_loop and not cover:
+        print("  no closed-loop bands: the rig file has no posterior ([identification.posterior])")
     for c in cmp.closed_loop:
         band = "" if c.score.path not in cover else "; in its 90 % band: " + ", ".join(
             f"{a} {v:.0%}" for a, v in cover[c.score.path].items())
@@ -205,6 +207,7 @@ def _response_text(log, twin) -> str:
 def _summary(cmp: workflow.Comparison) -> dict:
     """compare's JSON: the rig, the open-loop windows and scores, the closed-loop scores."""
     ol = cmp.open_loop
+    cover = _closed_loop_cover(cmp)
     return {"params": cmp.rig,
             "open_loop": None if ol is None else {
                 "logs": [s | {"ended_by": w.ended_by} | ({"band_coverage_90": ol.band_coverage_90[i]}
@@ -213,8 +216,8 @@ def _summary(cmp: workflow.Comparison) -> dict:
                 "band": _band_summary(ol),
                 "skipped": [outputs.json_ready(x) for x in ol.skipped],
                 "moving_axes": outputs.json_ready(scores.moving_score(ol.scores))},
-            "closed_loop": [outputs.json_ready(c) | ({"band_coverage_90": _closed_loop_cover(cmp)[c.score.path]}
-                                                     if c.score.path in _closed_loop_cover(cmp) else {})
+            "closed_loop": [outputs.json_ready(c) | ({"band_coverage_90": cover[c.score.path]}
+                                                     if c.score.path in cover else {})
                             for c in cmp.closed_loop],
             "closed_loop_skipped": [outputs.json_ready(x) for x in cmp.closed_loop_skipped],
             "closed_loop_scored_from": "motors-on (identification/compare.py)"}

@@ -27,6 +27,7 @@ import numpy as np
 
 from quad3dof.core.errors import InputError
 from quad3dof.identification import terms as T
+from quad3dof.twin.variants import AXES
 from quad3dof.twin.calibration import RigParameters
 
 LEVEL = 0.9  # the band's central probability [-]
@@ -63,7 +64,7 @@ class Posterior:
 #: uncertainty; above, the draws leave the region where the spread scales the band [-]
 MIN_SCALE = 1.0
 MAX_SCALE = 10.0
-#: the ratio a sample outside every band gets (a NaN band, a band of no width): beyond any factor [-]
+#: the ratio a sample outside a band of no width gets: beyond any factor [-]
 OUTSIDE = 10.0 * MAX_SCALE
 
 
@@ -111,6 +112,13 @@ def coverage(logged: np.ndarray, low: np.ndarray, high: np.ndarray) -> float:
     return float(np.mean(inside)) if len(logged) else float("nan")
 
 
+def axis_coverage(logged: np.ndarray, low: np.ndarray, high: np.ndarray, free: Sequence[str]) -> dict[str, float]:
+    """Per free axis, the fraction of a prediction's logged rows (rows, 3) [rad] inside its band
+    (low, high, each (rows, 3)) after row 0 (the measured start every replay shares: not a
+    prediction)."""
+    return {a: coverage(logged[1:, j], low[1:, j], high[1:, j]) for j, a in enumerate(AXES) if a in free}
+
+
 def calibration_scale(logged: Sequence[np.ndarray], replays: Sequence[Sequence[np.ndarray]],
                       level: float = LEVEL) -> float:
     """The factor on the posterior's spread that puts `level` of the logged samples inside the band.
@@ -122,7 +130,8 @@ def calibration_scale(logged: Sequence[np.ndarray], replays: Sequence[Sequence[n
     To first order a draw's departure from the ensemble's median scales with the spread, so at a
     factor s the band is median + s (edge - median); a sample is inside when s is at least its
     departure over the half-band on its side.  The factor is the `level` quantile of those ratios
-    over every sample (NaN bands count as outside), within [MIN_SCALE, MAX_SCALE].
+    over every sample with a band (a row where too many draws diverged has none at any factor, and is
+    left out), within [MIN_SCALE, MAX_SCALE].
 
     Raises:
         InputError: no logged sample (field "logged"), or replays unlike their logs (field "replays").
@@ -141,7 +150,8 @@ def calibration_scale(logged: Sequence[np.ndarray], replays: Sequence[Sequence[n
             half = np.where(y >= mid, hi - mid, mid - lo)
             r = np.abs(y - mid) / half
         r = np.where(np.abs(y - mid) == 0, 0.0, r)
-        ratios.append(np.where(np.isfinite(r), np.minimum(r, OUTSIDE), OUTSIDE).ravel())
+        has_band = np.isfinite(lo) & np.isfinite(hi) & np.isfinite(y)
+        ratios.append(np.where(np.isfinite(r), np.minimum(r, OUTSIDE), OUTSIDE)[has_band])
     if not ratios or not sum(len(r) for r in ratios):
-        raise InputError("logged", "one or more logged samples", "none")
+        raise InputError("logged", "one or more logged samples with a band", "none")
     return float(np.clip(np.quantile(np.concatenate(ratios), level), MIN_SCALE, MAX_SCALE))

@@ -99,9 +99,8 @@ def ensemble_bands(wins: Sequence[windows.Window], p: calibration.RigParameters,
     ensemble = bands_lib.draws(p, posterior, fit.handbook_prior(), seed=seed)
     runs = replay.simulate(wins, ensemble, timestep_s)
     bs = tuple(bands_lib.band([r[i] for r in runs]) for i in range(len(wins)))
-    # row 0 is the measured start, every replay's: not a prediction
-    cover = tuple({a: bands_lib.coverage(w.log.attitude[w.start + 1:w.stop, j], lo[1:, j], hi[1:, j])
-                   for j, a in enumerate(AXES) if a in w.log.free} for w, (lo, hi) in zip(wins, bs))
+    cover = tuple(bands_lib.axis_coverage(w.log.attitude[w.start:w.stop], lo, hi, w.log.free)
+                  for w, (lo, hi) in zip(wins, bs))
     return bs, cover
 
 
@@ -252,6 +251,9 @@ def closed_loop_bands(logs: Sequence[Log], twin: Calibration, posterior: bands_l
     samples after motors-on inside it."""
     ensemble = bands_lib.draws(twin.parameters, posterior, fit.handbook_prior(), seed=seed)
     reruns = [closed_loop_runs(logs, dataclasses.replace(twin, parameters=p))[2] for p in ensemble]
+    sources = [[r.log.source for r in runs] for runs in reruns]
+    if any(s != sources[0] for s in sources):  # a log re-run by one draw and not another: no band
+        raise InputError("closed_loop_bands", "every draw re-running the same logs", sources)
     out, bs = [], []
     for i, first in enumerate(reruns[0]):
         lg, k_on = first.log, first.first_row
@@ -264,9 +266,7 @@ def closed_loop_bands(logs: Sequence[Log], twin: Calibration, posterior: bands_l
             stack.append(q)
         lo, hi = bands_lib.band(stack)
         bs.append((lo, hi))
-        # row 0 is the logged state at motors-on, every re-run's: not a prediction
-        out.append({a: bands_lib.coverage(lg.attitude[k_on + 1:, j], lo[1:, j], hi[1:, j])
-                    for j, a in enumerate(AXES) if a in lg.free})
+        out.append(bands_lib.axis_coverage(lg.attitude[k_on:], lo, hi, lg.free))  # row 0: the logged state
     return tuple(bs), tuple(out)
 
 

@@ -318,9 +318,13 @@ class Problem:
                 y = s.log.attitude[s.start:s.stop]
                 q = sim[k] if sim is not None else np.full_like(y, np.nan)
                 r = np.concatenate([wt[j] * (q[1:, j] - y[1:, j]) for j in range(3) if wt[j] > 0])
+                finite = bool(np.isfinite(r).all())
                 r = np.where(np.isfinite(r), r, DIVERGED)
                 if self.starts is None:
                     parts.append(r)
+                elif not finite:  # a diverged replay keeps its whole penalty: no start explains it
+                    parts.append(r)
+                    offsets.append(np.zeros(self.starts.gains[k].shape[0]))
                 else:
                     both = self.starts.apply(k, r)
                     parts.append(both[:len(r)])
@@ -551,6 +555,9 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     best = int(np.argmin([c for c, _ in screened]))
     # empirical Bayes: the error model's scale set to the misfit the best start reached (a rig the
     # model class misses by 30 % must not outweigh the prior as if it were missed by 5 %)
+    # (the scale from the replay errors without the start states: with them, the held-out runs scored
+    # alike (the split 60.9 against 59.7 %, leave-one-out 35.4 against 36.9 %) and the closed-loop
+    # bands held 38 % of the samples against 55 %)
     problem = problem.scaled(problem.error_scale(screened[best][1])).with_start_states(screened[best][1])
     sol = problem.solve(screened[best][1], options.max_nfev, counter, lambda n, c: report("refinement", n, c))
     sol = _scale_moves(problem, sol, options, counter, lambda n, c: report("refinement", n, c))

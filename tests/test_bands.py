@@ -156,5 +156,6 @@ def test_a_closed_loop_rerun_gets_a_band_from_the_posteriors_twins(capsys, tmp_p
     assert set(entry["band_coverage_90"]) == {"pitch"} and 0.0 < entry["band_coverage_90"]["pitch"] <= 1.0
     logs = manifest.read_all(m, kind="closed-loop", pattern="*pitch_LQR1*")
     none = bands.Posterior(T.NAMES, np.zeros((len(T.NAMES),) * 2))
-    (cover,) = compare.closed_loop_bands(logs, calibration.load(variants.IDENTIFIED_PATH), none)
+    (band,), (cover,) = compare.closed_loop_bands(logs, calibration.load(variants.IDENTIFIED_PATH), none)
     assert cover == {"pitch": 0.0}
+    assert np.array_equal(band[0], band[1], equal_nan=True)  # every draw the twin: a band of no width

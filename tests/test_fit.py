@@ -445,9 +445,9 @@ def test_the_fit_estimates_a_segments_start_rate_it_was_given_wrong():
     """A noise-free synthetic run (a rig the twin represents exactly, from its true states) whose
     logged start rates are 0.6 deg/s off on every axis: replayed from them the terms at the truth
     miss the log; with the start states estimated (`Problem.with_start_states`) the offset the
-    estimate finds is the error put in, within 10 % (first order in the offset, shrunk by the
-    offset's prior of 1 deg/s over a rate the replay pins much tighter), and the replay error
-    falls by more than 5x."""
+    estimate finds is the error put in, within 20 % (first order in the offset; shrunk by the
+    offset's prior of 1 deg/s; the two simulators differ by up to 0.3 deg over the run, the test
+    above), and the replay error falls by more than 5x."""
     truth = dataclasses.replace(synthrig.draw(1), esc="speed", exponent=2.0, efficiency=(1.0, 1.0, 1.0, 1.0),
                                 coulomb_nm=(0.0, 0.0, 0.0), **NOISE_FREE)
     run = next(r for r in (synthrig.simulate(truth, synthrig.AXES, [4, -3, 20], 1.5, 100 + a, "x") for a in range(40))

@@ -315,7 +315,7 @@ def load(path) -> Calibration:
         raise InputError(f"{path}: rig", "a [rig] table (quad3dof identify --out FILE)", "missing")
     unknown = sorted(set(rig) - RIG_KEYS - OPTIONAL_RIG_KEYS - {"timestep_s"})
     if unknown:
-        raise UnknownKey(f"{path}: rig.{unknown[0]}", unknown[0], RIG_KEYS, "a rig parameter")
+        raise UnknownKey(f"{path}: rig.{unknown[0]}", unknown[0], RIG_KEYS | OPTIONAL_RIG_KEYS, "a rig parameter")
     missing = sorted(RIG_KEYS - set(rig))
     if missing:
         raise InputError(f"{path}: rig.{missing[0]}", "present", "missing")

@@ -61,4 +61,3 @@ def body_rates_rows(attitude: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
     """`body_rates` over rows: attitude (n, 3) [rad], Euler rates (n, 3) -> (n, 3) [rad/s]."""
     return np.column_stack(body_rates(attitude[:, 0], attitude[:, 1], euler_dot[:, 0], euler_dot[:, 1],
                                       euler_dot[:, 2]))
-

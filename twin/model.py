@@ -478,5 +478,7 @@ def rig_from_model(model: mujoco.MjModel, variant: str, free: tuple[str, ...]) -
 def body_damping_nms(m: mujoco.MjModel) -> np.ndarray:
     """The body dampers' coefficients about x_B, y_B, z_B (3,) [N m s/rad] (the MJCF's
     `body_damping_*` actuators: torque -c w_axis from their affine velocity bias)."""
-    return np.array([-float(m.actuator_biasprm[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                                                 f"body_damping_{a}"), 2]) for a in "xyz"])
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"body_damping_{a}") for a in "xyz"]
+    if min(ids) < 0:
+        raise InputError("model", "an MJCF with the actuators body_damping_x, _y, _z", "a model without them")
+    return np.array([-float(m.actuator_biasprm[i, 2]) for i in ids])
