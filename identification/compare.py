@@ -206,22 +206,7 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
         measured = np.hstack([lg.attitude, euler + lg.rate_bias])  # what the rig's AHRS gave its chain
         measured[:, 2] = (measured[:, 2] + math.pi) % (2.0 * math.pi) - math.pi  # yaw wrapped, as the AHRS
         commander = _FromRow(made, ref, k_on, measured)
-        x0 = [math.degrees(lg.attitude[k_on, i]) if a in lg.free else 0.0 for i, a in enumerate(AXES)]
-        for i, a in enumerate(AXES):  # the twin's stops: a log that starts beyond one starts on it
-            lim = rig.limits_rad[i]
-            if lim is not None and a in lg.free:
-                x0[i] = min(max(x0[i], math.degrees(lim[0]) + 0.1), math.degrees(lim[1]) - 0.1)
-        free = np.array([a in lg.free for a in AXES])
-        # the body rates of the free joints' logged rates (a locked joint's rate is 0; its body
-        # component need not be: pitch moving at roll != 0 has a body yaw rate)
-        rates0 = np.degrees(kinematics.body_rates_rows(np.radians([x0]), np.where(free, euler[k_on], 0.0)[None]))[0]
-        n = len(lg.t_s) - k_on
-        plan = loop.RunPlan(duration_s=n / rate, rate_hz=rate, attitude0_deg=model.per_axis(x0),
-                            rates0_dps=model.per_axis([float(v) for v in rates0]), omega0_rpm=(0.0, 0.0, 0.0, 0.0),
-                            ahrs=AhrsConfig(angle_noise_deg=0.0, rate_noise_dps=0.0, rates="euler",
-                                            rate_bias_dps=model.per_axis([float(v)
-                                                                          for v in np.degrees(lg.rate_bias)])),
-                            record_poses=False, setpoint=Setpoint())
+        plan = _rerun_plan(lg, rig, k_on, euler)
         try:
             traj = loop.simulate(rig, plan, commander)
             status = "completed"
@@ -239,6 +224,27 @@ def closed_loop_runs(logs: Sequence[Log], twin: Calibration | None = None, varia
             _responses(lg.t_s[sel], ref[sel], lg.attitude[sel], twin_q[:, :3], cols)))
         runs.append(ClosedLoopRun(lg, k_on, traj))
     return scores, skipped, runs
+
+
+def _rerun_plan(lg: Log, rig: model.Rig, k_on: int, euler: np.ndarray) -> loop.RunPlan:
+    """A closed-loop re-run's plan: from the logged state at motors-on (`closed_loop_runs`) to the
+    log's end, the rotors at rest, a noise-free AHRS with the log's gyro bias."""
+    rate = 1.0 / lg.sample_time_s
+    x0 = [math.degrees(lg.attitude[k_on, i]) if a in lg.free else 0.0 for i, a in enumerate(AXES)]
+    for i, a in enumerate(AXES):  # the twin's stops: a log that starts beyond one starts on it
+        lim = rig.limits_rad[i]
+        if lim is not None and a in lg.free:
+            x0[i] = min(max(x0[i], math.degrees(lim[0]) + 0.1), math.degrees(lim[1]) - 0.1)
+    free = np.array([a in lg.free for a in AXES])
+    # the body rates of the free joints' logged rates (a locked joint's rate is 0; its body
+    # component need not be: pitch moving at roll != 0 has a body yaw rate)
+    rates0 = np.degrees(kinematics.body_rates_rows(np.radians([x0]), np.where(free, euler[k_on], 0.0)[None]))[0]
+    n = len(lg.t_s) - k_on
+    return loop.RunPlan(duration_s=n / rate, rate_hz=rate, attitude0_deg=model.per_axis(x0),
+                        rates0_dps=model.per_axis([float(v) for v in rates0]), omega0_rpm=(0.0, 0.0, 0.0, 0.0),
+                        ahrs=AhrsConfig(angle_noise_deg=0.0, rate_noise_dps=0.0, rates="euler",
+                                        rate_bias_dps=model.per_axis([float(v) for v in np.degrees(lg.rate_bias)])),
+                        record_poses=False, setpoint=Setpoint())
 
 
 def closed_loop_bands(logs: Sequence[Log], twin: Calibration, posterior: bands_lib.Posterior,

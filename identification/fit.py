@@ -496,6 +496,38 @@ def score(windows: Sequence[Window], p: RigParameters, timestep_s: float, nthrea
     return tuple(LogScore.of(w.log, slice(w.start, w.stop), q) for w, q in zip(windows, pred))
 
 
+def _screen(problem: Problem, seeds: Sequence[tuple[str, np.ndarray]], options: Options, counter: list[int],
+            report: Progress) -> tuple[list[Start], list[tuple[float, np.ndarray]]]:
+    """The screening stage: each start's cost, then successive halving (every start gets
+    screen_nfev evaluations, then the better half as many again from where it got to, until one is
+    left: the regression's points start 3-4 orders of magnitude above the optimum on the shared
+    rig, and which of them drops first after a few evaluations decides the basin).  Returns the
+    starts and each one's (cost, fitted coordinates) where it got to."""
+    starts: list[Start] = []
+    screened: list[tuple[float, np.ndarray]] = []
+    for origin, z0 in seeds:
+        c0 = problem.cost(z0)
+        counter[0] += 1
+        starts.append(Start(origin, c0, c0, tuple(float(a) for a in T.from_z(z0))))
+        screened.append((c0, z0))
+    alive = list(range(len(seeds)))
+    while options.screen_nfev and alive:
+        for k in alive:
+            so_far = min(s.cost for s in starts)
+
+            def screening(n: int, c: float, best: float = so_far) -> None:
+                report("screening", n, min(c, best))
+
+            sol = problem.solve(screened[k][1], options.screen_nfev, counter, screening)
+            screened[k] = (float(sol.cost), sol.x)
+            starts[k] = dataclasses.replace(starts[k], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
+            report("screening", counter[0], min(s.cost for s in starts))
+        if len(alive) == 1:
+            break
+        alive = sorted(alive, key=lambda k: screened[k][0])[:max(1, len(alive) // 2)]
+    return starts, screened
+
+
 def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.Prior | None = None,
              options: Options = DEFAULTS, progress: Progress | None = None) -> Identification:
     """Identify the twin's terms from the training windows, from the generic prior alone (see the
@@ -523,32 +555,7 @@ def identify(train: Sequence[Window], validate: Sequence[Window] = (), prior: T.
     counter = [0]
     seeds = [(f"regression n={g.exponent:.3g} n_d={g.drag_exponent:.3g} tau={g.lag_s:.3g} s", T.to_z(np.asarray(g.x)))
              for g in starting_points(reg, options.starts)]
-    starts: list[Start] = []
-    screened = []
-    for origin, z0 in seeds:
-        c0 = problem.cost(z0)
-        counter[0] += 1
-        starts.append(Start(origin, c0, c0, tuple(float(a) for a in T.from_z(z0))))
-        screened.append((c0, z0))
-    # successive halving: every start gets screen_nfev evaluations, then the better half as many
-    # again from where it got to, until one is left (the regression's points start 3-4 orders of
-    # magnitude above the optimum on the shared rig, and which of them drops first after a few
-    # evaluations decides the basin)
-    alive = list(range(len(seeds)))
-    while options.screen_nfev and alive:
-        for k in alive:
-            so_far = min(s.cost for s in starts)
-
-            def screening(n: int, c: float, best: float = so_far) -> None:
-                report("screening", n, min(c, best))
-
-            sol = problem.solve(screened[k][1], options.screen_nfev, counter, screening)
-            screened[k] = (float(sol.cost), sol.x)
-            starts[k] = dataclasses.replace(starts[k], cost=float(sol.cost), x=tuple(float(a) for a in T.from_z(sol.x)))
-            report("screening", counter[0], min(s.cost for s in starts))
-        if len(alive) == 1:
-            break
-        alive = sorted(alive, key=lambda k: screened[k][0])[:max(1, len(alive) // 2)]
+    starts, screened = _screen(problem, seeds, options, counter, report)
     stage_s["screening"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -115,6 +115,76 @@ def unfold_rates(rates: np.ndarray, angles: np.ndarray, dt: float, period: float
     return out
 
 
+def _checked_layout(entry: dict, src: str) -> tuple[str, ...]:
+    """The free axes of a description whose layout tables are what `read_mat` reads (the first
+    field that is not, as an InputError)."""
+    free = entry.get("free")
+    if not isinstance(free, list) or not free or any(a not in AXES for a in free):
+        raise InputError(f"{src}: free", "a list of axes from roll, pitch, yaw", free)
+    for key in ("angles", "rates"):
+        if not isinstance(entry.get(key), dict):
+            raise InputError(f"{src}: [{key}]", "a table describing the variable", "missing")
+    for key in LAYOUT_KEYS:
+        table = entry.get(key)
+        unknown = sorted(set(table) - LAYOUT_KEYS[key]) if isinstance(table, dict) else []
+        if unknown:
+            raise UnknownKey(f"{src}: {key}.{unknown[0]}", unknown[0], LAYOUT_KEYS[key])
+    for key, table in (("drop_leading_invalid", entry), ("omega.constant", entry.get("omega") or {})):
+        v = table.get(key.split(".")[-1], True)
+        if not isinstance(v, bool):
+            raise InputError(f"{src}: {key}", "true or false", v)
+    return tuple(a for a in AXES if a in free)
+
+
+def _check_angle_range(ang: np.ndarray, unit, src: str) -> None:
+    """Angles (n, 3) [rad] within the gimbal's limits, or an InputError that asks about the unit."""
+    for i, (axis, limit) in enumerate(zip(AXES, logio.ANGLE_LIMITS_DEG)):
+        peak = float(np.abs(np.degrees(ang[:, i])).max())
+        if peak > limit:
+            raise InputError(f"{src}: angles.unit", f"{axis} angles within +-{limit:g} deg",
+                             f"{peak / math.degrees(ANGLE_UNITS[unit]):.4g} {unit} (is unit = {unit!r} right?)")
+
+
+def _row_spacings(entry: dict, src: str) -> tuple[float, float]:
+    """The description's nominal and effective row spacing [s] (the effective one: the nominal's)."""
+    nominal = entry.get("sample_time_s", 0.02)
+    if isinstance(nominal, bool) or not isinstance(nominal, (int, float)) or not nominal > 0:
+        raise InputError(f"{src}: sample_time_s", "a row spacing > 0 [s]", nominal)
+    dt = entry.get("effective_sample_time_s", nominal)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
+        raise InputError(f"{src}: effective_sample_time_s", "a row spacing > 0 [s]", dt)
+    return nominal, dt
+
+
+def _omega(mat, om_t: dict, src: str, rows: int) -> np.ndarray:
+    """The rotor commands (rows, 4) [rpm] an `[omega]` table describes (a constant one repeated)."""
+    om = _columns(_get(mat, str(om_t.get("var")), src, "omega"), om_t, src, "omega")
+    if om.shape[1] != 4:
+        raise InputError(f"{src}: omega.columns", "4 columns (rotors 1-4)", om.shape[1])
+    if len(om) == 1 or (om_t.get("constant") and len(om) != rows):
+        om = np.tile(om[:1], (rows, 1))
+    if len(om) != rows:
+        raise InputError(f"{src}: omega.var", f"as many rows as the angles ({rows})", len(om))
+    omega = om * _unit(om_t, OMEGA_UNITS, src, "omega")
+    lo, hi = logio.OMEGA_PLAUSIBLE_RPM
+    bad = np.flatnonzero(np.any((omega != 0) & ((omega < lo) | (omega > hi)), axis=1))
+    if bad.size:
+        v = float(omega[bad[0]][(omega[bad[0]] != 0) & ((omega[bad[0]] < lo) | (omega[bad[0]] > hi))][0])
+        hint = f" (is omega.unit = {om_t.get('unit')!r} right?)" if v > 0 else ""
+        raise InputError(f"{src}: omega, row {bad[0]}", f"rotor commands of 0 or {lo:g} to {hi:g} rpm",
+                         f"{v:.6g} rpm{hint}")
+    return omega
+
+
+def _resting_bias(t: np.ndarray, ang: np.ndarray, rate: np.ndarray, motors_on_s: float) -> np.ndarray:
+    """The gyro bias (3,) [rate unit]: the mean rate over the second before motors-on on each axis
+    whose angle did not move then (resting), else 0."""
+    static = (t >= motors_on_s - 1.0) & (t < motors_on_s)
+    resting = np.count_nonzero(static) >= 10
+    still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if resting else np.zeros(3, bool)
+    return np.where(still, rate[static].mean(axis=0) if np.any(static) else 0.0, 0.0)
+
+
 def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log:
     """Read a .mat log through its description (a `[[log]]` table of the manifest schema).
 
@@ -137,23 +207,8 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         raise InputError(str(path), "a readable MATLAB .mat file (v5/v7)",
                          f"{type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'truncated or damaged'}") from None
-    free = entry.get("free")
-    if not isinstance(free, list) or not free or any(a not in AXES for a in free):
-        raise InputError(f"{src}: free", "a list of axes from roll, pitch, yaw", free)
-    free_t = tuple(a for a in AXES if a in free)
-    for key in ("angles", "rates"):
-        if not isinstance(entry.get(key), dict):
-            raise InputError(f"{src}: [{key}]", "a table describing the variable", "missing")
+    free_t = _checked_layout(entry, src)
     ang_t, rate_t = entry["angles"], entry["rates"]
-    for key in LAYOUT_KEYS:
-        table = entry.get(key)
-        unknown = sorted(set(table) - LAYOUT_KEYS[key]) if isinstance(table, dict) else []
-        if unknown:
-            raise UnknownKey(f"{src}: {key}.{unknown[0]}", unknown[0], LAYOUT_KEYS[key])
-    for key, table in (("drop_leading_invalid", entry), ("omega.constant", entry.get("omega") or {})):
-        v = table.get(key.split(".")[-1], True)
-        if not isinstance(v, bool):
-            raise InputError(f"{src}: {key}", "true or false", v)
     ang = _columns(_get(mat, str(ang_t.get("var")), src, "angles"), ang_t, src, "angles")
     rate = _columns(_get(mat, str(rate_t.get("var")), src, "rates"), rate_t, src, "rates")
     if len(ang) != len(rate):
@@ -166,41 +221,13 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         raise InputError(f"{src}: rates.quantity", f"one of {', '.join(RATE_QUANTITIES)}", quantity)
     ang = _full(ang, _axes(ang_t, src, "angles", ang.shape[1]))
     rate = _full(rate, _axes(rate_t, src, "rates", rate.shape[1]))
-    omega = None
-    if isinstance(entry.get("omega"), dict):
-        om_t = entry["omega"]
-        om = _columns(_get(mat, str(om_t.get("var")), src, "omega"), om_t, src, "omega")
-        if om.shape[1] != 4:
-            raise InputError(f"{src}: omega.columns", "4 columns (rotors 1-4)", om.shape[1])
-        if len(om) == 1 or (om_t.get("constant") and len(om) != len(ang)):
-            om = np.tile(om[:1], (len(ang), 1))
-        if len(om) != len(ang):
-            raise InputError(f"{src}: omega.var", f"as many rows as the angles ({len(ang)})", len(om))
-        omega = om * _unit(om_t, OMEGA_UNITS, src, "omega")
-        lo, hi = logio.OMEGA_PLAUSIBLE_RPM
-        bad = np.flatnonzero(np.any((omega != 0) & ((omega < lo) | (omega > hi)), axis=1))
-        if bad.size:
-            v = float(omega[bad[0]][(omega[bad[0]] != 0) & ((omega[bad[0]] < lo) | (omega[bad[0]] > hi))][0])
-            hint = f" (is omega.unit = {om_t.get('unit')!r} right?)" if v > 0 else ""
-            raise InputError(f"{src}: omega, row {bad[0]}", f"rotor commands of 0 or {lo:g} to {hi:g} rpm",
-                             f"{v:.6g} rpm{hint}")
+    omega = _omega(mat, entry["omega"], src, len(ang)) if isinstance(entry.get("omega"), dict) else None
     for name, arr in (("angles", ang), ("rates", rate), ("omega", omega)):
         if arr is not None and not np.all(np.isfinite(arr)):
             row = int(np.argmax(~np.isfinite(arr).all(axis=1)))
             raise InputError(f"{src}: {name}, row {row}", "finite numbers", "NaN or Inf")
-    ang_unit = ang_t.get("unit")
-    for i, (axis, limit) in enumerate(zip(AXES, logio.ANGLE_LIMITS_DEG)):
-        peak = float(np.abs(np.degrees(ang[:, i])).max())
-        if peak > limit:
-            raise InputError(f"{src}: angles.unit", f"{axis} angles within +-{limit:g} deg",
-                             f"{peak / math.degrees(ANGLE_UNITS[ang_unit]):.4g} {ang_unit} "
-                             f"(is unit = {ang_unit!r} right?)")
-    nominal = entry.get("sample_time_s", 0.02)
-    if isinstance(nominal, bool) or not isinstance(nominal, (int, float)) or not nominal > 0:
-        raise InputError(f"{src}: sample_time_s", "a row spacing > 0 [s]", nominal)
-    dt = entry.get("effective_sample_time_s", nominal)
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
-        raise InputError(f"{src}: effective_sample_time_s", "a row spacing > 0 [s]", dt)
+    _check_angle_range(ang, ang_t.get("unit"), src)
+    nominal, dt = _row_spacings(entry, src)
     drop = entry.get("leading_invalid_rows", 0) if entry.get("drop_leading_invalid", True) else 0
     if isinstance(drop, bool) or not isinstance(drop, int) or drop < 0 or drop >= len(ang) - 2:
         raise InputError(f"{src}: leading_invalid_rows", f"0 to {len(ang) - 3}", drop)
@@ -221,11 +248,7 @@ def read_mat(entry: dict, base_dir: Path | str, where: str | None = None) -> Log
         raise InputError(f"{src}: motors_on_s", f"a time within the log (0 to {(len(ang) + drop - 1) * nominal:g} s "
                          f"at sample_time_s = {nominal:g})", motors_on)
     motors_on_t = float(motors_on) / float(nominal) * float(dt)  # model-clock events happen at a row
-    static = (t >= motors_on_t - 1.0) & (t < motors_on_t)
-    # the bias is the mean rate over that second, where the angle did not move (resting)
-    resting = np.count_nonzero(static) >= 10
-    still = np.ptp(np.degrees(ang[static]), axis=0) < STATIC_DEG if resting else np.zeros(3, bool)
-    bias = np.where(still, rate[static].mean(axis=0) if np.any(static) else 0.0, 0.0)
+    bias = _resting_bias(t, ang, rate, motors_on_t)
     rate = rate - bias
     mix = logio.unit_mismatch(t, ang, rate if quantity == "euler_rates" else kinematics.euler_rates_rows(ang, rate))
     if mix is not None:
