@@ -147,10 +147,10 @@ def compare(logs: Sequence[Log], rig_path: str | Path | None = None,
     twin = calibration.load(path)
     closed = [lg for lg in logs if (lg.description or {}).get("kind") == "closed-loop"]
     opened = [lg for lg in logs if lg not in closed]
-    ol = compare_lib.open_loop(opened, twin, rigfile.read_posterior(path)) if opened else None
+    posterior = rigfile.read_posterior(path)
+    ol = compare_lib.open_loop(opened, twin, posterior) if opened else None
     scores, skipped, runs = compare_lib.closed_loop_runs(closed, twin, commander_factory=commander_factory) \
         if closed else ([], [], [])
-    posterior = rigfile.read_posterior(path) if closed_loop_bands and runs else None
-    bs, cover = compare_lib.closed_loop_bands([r.log for r in runs], twin, posterior) if posterior is not None \
-        else ((), ())
+    bs, cover = compare_lib.closed_loop_bands([r.log for r in runs], twin, posterior) \
+        if closed_loop_bands and runs and posterior is not None else ((), ())
     return Comparison(str(path), ol, tuple(scores), tuple(skipped), tuple(runs), bs, cover)
